@@ -1,0 +1,14 @@
+#include "app/cli.h"
+
+#include <CLI/CLI.hpp>
+
+namespace sd {
+
+int runCli(int argc, char** argv) {
+  CLI::App app{"SafeDrive: lane markers from earlier clear imagery when the camera cannot see them"};
+  app.require_subcommand(1);
+  CLI11_PARSE(app, argc, argv);
+  return 0;
+}
+
+}  // namespace sd

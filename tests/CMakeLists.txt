@@ -1,0 +1,21 @@
+find_package(doctest REQUIRED)
+include(doctest)
+
+# Every tests/test_*.cpp is one doctest executable; its test cases are registered with ctest one by one.
+# Tests find ../shared/data through SAFEDRIVE_DATA_DIR and the safedrive binary through SAFEDRIVE_BIN.
+get_filename_component(SAFEDRIVE_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
+add_library(sd_test_main STATIC test_main.cpp test_support.cpp)
+target_link_libraries(sd_test_main PUBLIC sd_app doctest::doctest safedrive_warnings)
+target_compile_definitions(sd_test_main PUBLIC SAFEDRIVE_DATA_DIR="${SAFEDRIVE_SHARED_DATA}"
+                                               SAFEDRIVE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                               SAFEDRIVE_BIN="$<TARGET_FILE:safedrive>")
+
+file(GLOB _tests CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp")
+list(FILTER _tests EXCLUDE REGEX ".*/test_(main|support)\\.cpp$")
+foreach(_t ${_tests})
+  get_filename_component(_n ${_t} NAME_WE)
+  add_executable(${_n} ${_t})
+  target_link_libraries(${_n} PRIVATE sd_test_main)
+  add_dependencies(${_n} safedrive)
+  doctest_discover_tests(${_n} WORKING_DIRECTORY "${PROJECT_BINARY_DIR}" PROPERTIES TIMEOUT 600)
+endforeach()

@@ -1,0 +1,160 @@
+#include <doctest/doctest.h>
+
+#include <Eigen/Core>
+#include <cmath>
+
+#include "core/camera.h"
+#include "core/config.h"
+#include "core/geo_pose.h"
+#include "core/geodesy.h"
+#include "core/homography.h"
+#include "core/lane_metrics.h"
+#include "core/rotation.h"
+
+using namespace sd;
+
+TEST_CASE("geodesy: destination, distance and bearing agree") {
+  const double lat = 44.9745, lon = -93.2705;
+  const LatLon p = destination(lat, lon, 30.0, 100.0);
+  CHECK(distanceM(lat, lon, p.lat_deg, p.lon_deg) == doctest::Approx(100.0).epsilon(1e-9));
+  CHECK(bearingDeg(lat, lon, p.lat_deg, p.lon_deg) == doctest::Approx(30.0).epsilon(1e-9));
+  // 0.0001 deg of latitude is about 11.1 m at 45 N.
+  CHECK(distanceM(lat, lon, lat + 1e-4, lon) == doctest::Approx(11.12).epsilon(0.01));
+  const LatLon mid = interpolateGeodesic(lat, lon, p.lat_deg, p.lon_deg, 0.5);
+  CHECK(distanceM(lat, lon, mid.lat_deg, mid.lon_deg) == doctest::Approx(50.0).epsilon(1e-9));
+}
+
+TEST_CASE("geodesy: local ENU round trip and ECEF") {
+  LocalEnu enu(44.9745, -93.2705, 250.0);
+  const LatLon north = destination(44.9745, -93.2705, 0.0, 50.0);
+  Eigen::Vector3d v = enu.toEnu(north.lat_deg, north.lon_deg, 250.0);
+  CHECK(v.x() == doctest::Approx(0.0).epsilon(1e-6));
+  CHECK(v.y() == doctest::Approx(50.0).epsilon(1e-4));
+  double h = 0;
+  LatLon back = enu.toGeo(v, &h);
+  CHECK(back.lat_deg == doctest::Approx(north.lat_deg).epsilon(1e-12));
+  CHECK(back.lon_deg == doctest::Approx(north.lon_deg).epsilon(1e-12));
+  const Eigen::Vector3d e = geoToEcef(37.77, -122.41, 10.0);
+  LatLon g = ecefToGeo(e, &h);
+  CHECK(g.lat_deg == doctest::Approx(37.77).epsilon(1e-12));
+  CHECK(h == doctest::Approx(10.0).epsilon(1e-6));
+}
+
+TEST_CASE("angles wrap through north") {
+  CHECK(angleDiffDeg(359.0, 1.0) == doctest::Approx(2.0));
+  CHECK(angleDiffDeg(1.0, 359.0) == doctest::Approx(-2.0));
+  CHECK(wrap360(-10.0) == doctest::Approx(350.0));
+  CHECK(wrap360(720.0) == doctest::Approx(0.0));
+}
+
+TEST_CASE("coordinates print with at least 7 decimals") {
+  CHECK(formatCoord(44.9745647) == "44.974564700");
+  GeoPose p{44.9745647, -93.2704977, 0, 218.36, 0, 0};
+  CHECK(p.str().find("44.974564700,-93.270497700") == 0);
+}
+
+TEST_CASE("camera orientation: heading and pitch") {
+  Eigen::Matrix3d R = cameraToEnu(90.0, 0.0);  // looking east
+  CHECK(R(0, 2) == doctest::Approx(1.0));
+  CHECK(R(2, 1) == doctest::Approx(-1.0));  // image down is world down
+  double h, p, r;
+  enuToHeadingPitchRoll(cameraToEnu(218.36, -3.0, 2.0), h, p, r);
+  CHECK(h == doctest::Approx(218.36));
+  CHECK(p == doctest::Approx(-3.0));
+  CHECK(r == doctest::Approx(2.0));
+}
+
+TEST_CASE("rotation homography: identity and a heading turn") {
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(90.0, 640, 480);
+  CHECK(maxDeviationFromIdentity(rotationHomography(K, 10, 0, 0, K, 10, 0, 0)) < 1e-12);
+  // Turning right by 10 degrees moves the image content left: the old principal point goes to x = cx - f tan 10.
+  const cv::Matx33d H = rotationHomography(K, 0, 0, 0, K, 10, 0, 0);
+  const cv::Point2d q = applyH(H, {K.cx, K.cy});
+  CHECK(q.x == doctest::Approx(K.cx - K.fx * std::tan(10.0 * M_PI / 180.0)));
+  CHECK(q.y == doctest::Approx(K.cy));
+  CHECK(K.hfovDeg() == doctest::Approx(90.0));
+}
+
+TEST_CASE("homography helpers") {
+  const cv::Matx33d H(1.0, 0.01, 5, 0.02, 1.1, -3, 1e-5, 2e-5, 1);
+  CHECK(meanCornerError(H, H, {640, 480}) == doctest::Approx(0.0));
+  const cv::Matx33d Hs = rescaleH(rescaleH(H, 0.5, 0.5), 2.0, 2.0);
+  CHECK(meanCornerError(Hs, H, {640, 480}) < 1e-9);
+  CHECK(isUsableH(H));
+  CHECK_FALSE(isUsableH(cv::Matx33d::zeros()));
+}
+
+TEST_CASE("lane pixel score with tolerance") {
+  cv::Mat truth = cv::Mat::zeros(100, 100, CV_8U), pred = cv::Mat::zeros(100, 100, CV_8U);
+  truth.col(50).setTo(255);
+  pred.col(52).setTo(255);
+  CHECK(scoreLanePixels(pred, truth, 3.0).f1 == doctest::Approx(1.0));
+  CHECK(scoreLanePixels(pred, truth, 1.0).f1 == doctest::Approx(0.0));
+}
+
+namespace {
+struct DemoOptions {
+  int count = 3;
+  double ratio = 0.7;
+  bool flag = false;
+  std::string name = "x";
+  std::array<int, 3> bgr{1, 2, 3};
+  template <class V>
+  void visit(V& v) {
+    v("count", count);
+    v("ratio", ratio);
+    v("flag", flag);
+    v("name", name);
+    v("bgr", bgr);
+  }
+  std::string check() const { return ratio > 0 && ratio <= 1 ? "" : "ratio must be in (0, 1], got " + std::to_string(ratio); }
+};
+}  // namespace
+
+TEST_CASE("config: sections map onto options, unknown keys and bad values are errors") {
+  {
+    auto r = ConfigReader::fromText("%YAML:1.0\ndemo:\n  count: 7\n  ratio: 0.5\n  flag: true\n  name: abc\n  bgr: [4, 5, 6]\n",
+                                    "test.yaml");
+    DemoOptions o;
+    r.section("demo", o);
+    r.finish();
+    CHECK(o.count == 7);
+    CHECK(o.ratio == 0.5);
+    CHECK(o.flag);
+    CHECK(o.name == "abc");
+    CHECK(o.bgr[2] == 6);
+  }
+  {
+    auto r = ConfigReader::fromText("%YAML:1.0\ndemo:\n  cuont: 7\n", "test.yaml");
+    DemoOptions o;
+    CHECK_THROWS_WITH_AS(r.section("demo", o), doctest::Contains("test.yaml: unknown key 'demo.cuont'"), ConfigError);
+  }
+  {
+    auto r = ConfigReader::fromText("%YAML:1.0\ndemo:\n  ratio: 1.5\n", "test.yaml");
+    DemoOptions o;
+    CHECK_THROWS_WITH_AS(r.section("demo", o), doctest::Contains("ratio must be in (0, 1]"), ConfigError);
+  }
+  {
+    auto r = ConfigReader::fromText("%YAML:1.0\ndemo:\n  count: many\n", "test.yaml");
+    DemoOptions o;
+    CHECK_THROWS_WITH_AS(r.section("demo", o), doctest::Contains("'demo.count' must be an integer"), ConfigError);
+  }
+  {
+    auto r = ConfigReader::fromText("%YAML:1.0\nother:\n  a: 1\n", "test.yaml");
+    DemoOptions o;
+    r.section("demo", o);
+    CHECK_THROWS_WITH_AS(r.finish(), doctest::Contains("unknown section 'other'"), ConfigError);
+  }
+  {
+    ConfigReader r("");
+    r.addOverride("demo.count=11");
+    r.addOverride("demo.bgr=[7,8,9]");
+    DemoOptions o;
+    r.section("demo", o);
+    r.finish();
+    CHECK(o.count == 11);
+    CHECK(o.bgr[0] == 7);
+    r.addOverride("demo.nope=1");
+    CHECK_THROWS_WITH_AS(r.finish(), doctest::Contains("unknown key 'demo.nope'"), ConfigError);
+  }
+}

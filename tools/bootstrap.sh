@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Sets up a fresh Debian 12 machine (as root) for SafeDrive and builds it.
+# Idempotent: re-running only installs what is missing and rebuilds what changed.
+#   tools/bootstrap.sh            install packages, configure and build (Release)
+#   tools/bootstrap.sh --deps     install packages only
+# Environment: SAFEDRIVE_PRESET (default: release), SAFEDRIVE_WERROR=ON for warnings as errors.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$here"
+
+packages=(
+  build-essential cmake ninja-build pkg-config ccache git
+  libopencv-dev libtbb-dev libeigen3-dev libconcurrentqueue-dev
+  libgeographiclib-dev doctest-dev libsqlite3-dev libcurl4-openssl-dev
+  libv4l-dev libgps-dev libcli11-dev nlohmann-json3-dev
+  python3 python3-matplotlib python3-numpy ffmpeg
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  if [ "$(id -u)" -ne 0 ]; then
+    echo "bootstrap: missing packages (${missing[*]}); run as root to install them" >&2
+    exit 1
+  fi
+  echo "bootstrap: installing ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update
+  apt-get install -y --no-install-recommends "${missing[@]}"
+else
+  echo "bootstrap: all packages present"
+fi
+
+[ "${1:-}" = "--deps" ] && exit 0
+
+preset="${SAFEDRIVE_PRESET:-release}"
+cmake --preset "$preset" -DSAFEDRIVE_WERROR="${SAFEDRIVE_WERROR:-OFF}"
+cmake --build --preset "$preset" -j"$(nproc)"
