@@ -86,6 +86,8 @@ foreach(_b ${_benches})
   get_filename_component(_n ${_b} NAME_WE)
   add_executable(${_n} ${_b})
   target_link_libraries(${_n} PRIVATE sd_app safedrive_warnings)
+  get_filename_component(_shared_data "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
+  target_compile_definitions(${_n} PRIVATE SAFEDRIVE_DATA_DIR="${_shared_data}" SAFEDRIVE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endforeach()
 
 if(SAFEDRIVE_BUILD_TESTS)

@@ -13,7 +13,7 @@ packages=(
   libopencv-dev libtbb-dev libeigen3-dev libconcurrentqueue-dev
   libgeographiclib-dev doctest-dev libsqlite3-dev libcurl4-openssl-dev
   libv4l-dev libgps-dev libcli11-dev nlohmann-json3-dev
-  python3 python3-matplotlib python3-numpy ffmpeg
+  python3 python3-matplotlib python3-numpy ffmpeg bc
 )
 
 missing=()

@@ -2,11 +2,14 @@
 
 #include <CLI/CLI.hpp>
 
+#include "app/cmd_align.h"
+
 namespace sd {
 
 int runCli(int argc, char** argv) {
   CLI::App app{"SafeDrive: lane markers from earlier clear imagery when the camera cannot see them"};
   app.require_subcommand(1);
+  addAlignCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

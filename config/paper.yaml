@@ -1,0 +1,70 @@
+%YAML:1.0
+# The paper's method, parameter for parameter: Sattar & Mo, "SafeDrive" (../shared/reference/safedrive-paper.tex),
+# with the authors' own constants where the paper gives none (../shared/reference/original-code.md).
+# Keep this file faithful so the paper's method can always be measured beside ours (config/default.yaml).
+
+camera:
+  hfov_deg: 60.0               # not in the paper; the live camera's field of view (set per camera)
+  calibration: ""
+
+folder:
+  max_distance_m: 30.0         # not in the paper: database images farther than this are not candidates
+  max_heading_diff_deg: 60.0
+  cache_mb: 512.0
+
+matcher:
+  detector: gftt               # Sec. "Feature-based Matching": Harris corners, each a minimum distance from the others
+  max_corners: 1000            # original code: goodFeaturesToTrack, up to 1000 corners
+  quality_level: 0.01          # original code
+  min_distance_px: 5.0         # original code
+  use_harris: 1                # Sec. "Feature-based Matching": Harris corner detector
+  blur_ksize: 5                # original code: 5x5 Gaussian blur before detection
+  working_scale: 1.0           # full resolution
+  ratio: 0.7                   # Sec. "Feature-based Matching": "a minimum of 30 percent reduction in distance"
+  cross_check: 1               # Sec. "Feature-based Matching": matching run again in the reverse direction
+  ransac_threshold_px: 3.5     # original code, early version (Sec. "Feature-based Matching": RANSAC homography)
+  ransac_max_iters: 2000       # OpenCV's findHomography default
+  ransac_confidence: 0.995     # OpenCV's findHomography default
+  min_matches: 4               # a homography needs 4 points
+  grid_cells: 0                # the later code's 7x7 second pass is not in the paper
+  grid_max_per_cell: 40
+
+search:
+  grid_size: 3                 # Sec. "Performance": "The search grid size is 3x3"
+  grid_step_deg: 0.0001        # original code: +-0.0001 deg in latitude and longitude
+  angle_search: bisection      # Sec. "Feature-based Matching": binary search for heading, then pitch
+  heading_range_deg: 5.0       # Sec. "Feature-based Matching": 150 deg -> search 145..155
+  heading_steps: 5             # Sec. "Performance": 5 iterations for heading
+  pitch_range_deg: 5.0         # original code: [p-5, p+5]
+  pitch_steps: 5               # Sec. "Performance": 5 iterations for pitch
+  min_inliers: 4               # the paper takes the maximum, whatever it is; 4 makes a homography
+  parallel: 1                  # Sec. "Performance": the grid runs concurrently (OpenMP there, TBB here)
+
+ecc:
+  enabled: 1                   # Sec. "Pixel-based Matching": ECC refinement after feature matching
+  max_iterations: 50           # Sec. "Performance": "The maximum iteration of the ECC ... is set to 50"
+  epsilon: 1.0e-10             # original code
+  window_px: 41                # Sec. "Evaluation 2": a 41x41 window centred at each matched feature point
+  gauss_filt_size: 1           # OpenCV 3's ECC, which the authors used, had no pre-filter
+  working_scale: 1.0           # full resolution
+  pyramid_levels: 1            # single level
+  max_corner_shift_px: 0       # the paper accepts whatever ECC returns
+  min_correlation: 0.0
+
+lanes:
+  roi_top_fraction: 0.5        # original code: bottom half of the image
+  white_lo: [180, 180, 190]    # Sec. "Lane Marker Detection": white (180,180,190)-(255,255,255), BGR in the code
+  white_hi: [255, 255, 255]
+  yellow_lo: [0, 150, 170]     # Sec. "Lane Marker Detection": yellow (0,150,170)-(150,255,255), BGR in the code
+  yellow_hi: [150, 255, 255]
+  blur_ksize: 3                # original code: 3x3 Gaussian blur
+  canny_low: 50.0              # original code: Canny(50, 400)
+  canny_high: 400.0
+
+projector:
+  vicinity_px: 10              # original code: pixels within a 10 px blur of the marker edges are pasted
+
+overlay:
+  paste_pixels: 1              # Sec. "Lane Marker Detection": "all pixels in the vicinity of the lane marker outline are projected"
+  draw_polylines: 1
+  line_thickness: 2

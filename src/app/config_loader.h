@@ -1,0 +1,60 @@
+#pragma once
+// The one place where YAML config files map onto the options of every stage.
+#include <string>
+#include <vector>
+
+#include "io/folder_view_source.h"
+#include "stages/candidate_search.h"
+#include "stages/ecc_refiner.h"
+#include "stages/feature_matcher.h"
+#include "stages/lane_detector.h"
+#include "stages/lane_projector.h"
+#include "stages/overlay_renderer.h"
+
+namespace sd {
+
+struct CameraOptions {
+  double hfov_deg = 60.0;   ///< horizontal field of view of the live camera (used when no calibration is given)
+  std::string calibration;  ///< optional OpenCV calibration YAML (camera_matrix, distortion_coefficients)
+
+  template <class V>
+  void visit(V& v) {
+    v("hfov_deg", hfov_deg);
+    v("calibration", calibration);
+  }
+  std::string check() const;
+};
+
+struct SafeDriveConfig {
+  std::string file;  ///< where it was read from ("" = built-in defaults)
+  CameraOptions camera;
+  FolderSourceOptions folder;
+  FeatureMatcherOptions matcher;
+  CandidateSearchOptions search;
+  EccRefinerOptions ecc;
+  LaneDetectorOptions lanes;
+  LaneProjectorOptions projector;
+  OverlayRendererOptions overlay;
+
+  /// Calls f(section_name, options) for every section, in file order.
+  template <class F>
+  void forEachSection(F&& f) {
+    f("camera", camera);
+    f("folder", folder);
+    f("matcher", matcher);
+    f("search", search);
+    f("ecc", ecc);
+    f("lanes", lanes);
+    f("projector", projector);
+    f("overlay", overlay);
+  }
+};
+
+/// Reads a config file (empty path: defaults) with "section.key=value" overrides on top. Throws ConfigError
+/// naming the file and key for unknown keys, wrong types and values that a stage's check() rejects.
+SafeDriveConfig loadConfig(const std::string& path, const std::vector<std::string>& overrides = {});
+
+/// The effective configuration as "section.key: value" lines (for logs and result files).
+std::vector<std::pair<std::string, std::string>> dumpConfig(SafeDriveConfig& cfg);
+
+}  // namespace sd

@@ -1,0 +1,81 @@
+#include "app/json_out.h"
+
+#include <fstream>
+#include <stdexcept>
+
+#include "core/homography.h"
+
+namespace sd {
+
+nlohmann::json toJson(const cv::Matx33d& H) { return toRowMajor(normalizeH(H)); }
+
+nlohmann::json toJson(const std::vector<LanePolyline>& lanes) {
+  nlohmann::json arr = nlohmann::json::array();
+  for (const auto& l : lanes) {
+    nlohmann::json pts = nlohmann::json::array();
+    for (const auto& p : l.points) pts.push_back({p.x, p.y});
+    arr.push_back({{"color", l.color}, {"points", pts}});
+  }
+  return arr;
+}
+
+nlohmann::json toJson(const GeoPose& p) {
+  return {{"lat", p.lat_deg},         {"lon", p.lon_deg},     {"alt_m", p.alt_m},
+          {"heading_deg", p.heading_deg}, {"pitch_deg", p.pitch_deg}, {"roll_deg", p.roll_deg}};
+}
+
+nlohmann::json alignmentJson(const AlignOutput& a) {
+  nlohmann::json j;
+  j["ok"] = a.ok;
+  if (!a.reason.empty()) j["reason"] = a.reason;
+  if (a.db) {
+    nlohmann::json c = toJson(a.db->view.pose);
+    c["file"] = a.db->view.source;
+    c["fov_deg"] = a.db->view.fov_deg;
+    c["key"] = a.db->view.key;
+    j["candidate"] = c;
+  } else {
+    j["candidate"] = nullptr;
+  }
+  j["matches"] = a.match.matches;
+  j["inliers"] = a.match.inliers;
+  j["H_feature"] = a.match.ok ? toJson(a.H_feature) : nlohmann::json(nullptr);
+  j["H_refined"] = a.ok ? toJson(a.H_refined) : nlohmann::json(nullptr);
+  j["ecc_refined"] = a.ecc.refined;
+  j["ecc_correlation"] = a.ecc.refined ? nlohmann::json(a.ecc.correlation) : nlohmann::json(nullptr);
+  if (!a.ecc.reason.empty()) j["ecc_reason"] = a.ecc.reason;
+  j["lanes"] = toJson(a.lanes.lanes);
+  nlohmann::json t = nlohmann::json::object();
+  double total = 0;
+  for (const auto& [k, v] : a.timings_ms) {
+    t[k] = v;
+    total += v;
+  }
+  t["total"] = total;
+  j["timings_ms"] = t;
+  if (a.search.requests > 0) {
+    nlohmann::json cands = nlohmann::json::array();
+    for (const auto& c : a.search.log) {
+      nlohmann::json e = {{"phase", c.phase},
+                          {"lat", c.request.lat_deg},
+                          {"lon", c.request.lon_deg},
+                          {"heading_deg", c.request.heading_deg},
+                          {"pitch_deg", c.request.pitch_deg},
+                          {"view", c.key},
+                          {"inliers", c.inliers}};
+      if (!c.reason.empty()) e["reason"] = c.reason;
+      cands.push_back(e);
+    }
+    j["search"] = {{"requests", a.search.requests}, {"views_scored", a.search.views_scored}, {"candidates", cands}};
+  }
+  return j;
+}
+
+void writeJsonFile(const std::string& path, const nlohmann::json& j) {
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error(path + ": cannot open for writing");
+  out << j.dump(2) << "\n";
+  if (!out) throw std::runtime_error(path + ": write failed");
+}
+
+}  // namespace sd

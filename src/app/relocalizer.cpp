@@ -1,0 +1,76 @@
+#include "app/relocalizer.h"
+
+#include "core/time.h"
+
+namespace sd {
+
+Relocalizer::Relocalizer(const SafeDriveConfig& cfg)
+    : matcher_(cfg.matcher),
+      search_(cfg.search, matcher_),
+      ecc_(cfg.ecc),
+      lanes_(cfg.lanes),
+      projector_(cfg.projector),
+      overlay_(cfg.overlay) {}
+
+AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& guess, const ViewRequest& shape,
+                                     const PreparedViewProvider& views) const {
+  AlignOutput out;
+  Stopwatch sw;
+  const Features live = matcher_.extract(live_bgr);
+  out.timings_ms.emplace_back("live_features", sw.ms());
+  sw.reset();
+  out.search = search_.search(live, guess, shape, views);
+  out.timings_ms.emplace_back("search", sw.ms());
+  if (!out.search.ok) {
+    out.reason = out.search.reason;
+    return out;
+  }
+  out.db = out.search.best;
+  out.match = out.search.match;
+  return finish(live_bgr, std::move(out));
+}
+
+AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr) const {
+  AlignOutput out;
+  Stopwatch sw;
+  const Features live = matcher_.extract(live_bgr);
+  out.timings_ms.emplace_back("live_features", sw.ms());
+  sw.reset();
+  auto pv = std::make_shared<PreparedView>();
+  pv->view.image = db_bgr;
+  pv->view.key = "direct";
+  pv->features = matcher_.extract(db_bgr);
+  out.timings_ms.emplace_back("db_features", sw.ms());
+  sw.reset();
+  out.match = matcher_.match(pv->features, live);
+  out.timings_ms.emplace_back("match", sw.ms());
+  out.db = pv;
+  if (!out.match.ok) {
+    out.reason = "no match: " + out.match.reason;
+    return out;
+  }
+  return finish(live_bgr, std::move(out));
+}
+
+AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out) const {
+  Stopwatch sw;
+  out.H_feature = out.match.H;
+  out.ecc = ecc_.refine(out.db->view.image, live_bgr, out.match.H, out.match.db_points);
+  out.H_refined = out.ecc.H;
+  out.timings_ms.emplace_back("ecc", sw.ms());
+  sw.reset();
+  out.db_lanes = lanes_.detect(out.db->view.image);
+  out.timings_ms.emplace_back("lanes", sw.ms());
+  sw.reset();
+  out.lanes = projector_.project(out.db_lanes, out.H_refined, live_bgr.size());
+  out.timings_ms.emplace_back("project", sw.ms());
+  out.ok = true;
+  return out;
+}
+
+cv::Mat Relocalizer::renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const {
+  if (!a.ok) return live_bgr.clone();
+  return overlay_.render(live_bgr, a.db->view.image, a.H_refined, a.lanes);
+}
+
+}  // namespace sd

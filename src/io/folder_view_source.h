@@ -1,0 +1,66 @@
+#pragma once
+// A database recorded on an earlier drive: a folder of images plus poses.csv (file, lat, lon, heading, pitch, fov).
+// A request is answered with the nearest stored image (within max_distance_m and a heading tolerance), turned to
+// the requested heading/pitch/fov/size by the rotation homography K_req * R * K_stored^-1.
+#include <list>
+#include <mutex>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "core/geo_pose.h"
+#include "core/geodesy.h"
+#include "io/view_source.h"
+
+namespace sd {
+
+struct FolderSourceOptions {
+  double max_distance_m = 30.0;        ///< no stored image farther than this from the request is used
+  double max_heading_diff_deg = 60.0;  ///< only images looking within this of the requested heading qualify
+  double cache_mb = 512.0;             ///< decoded images kept in memory (LRU), megabytes
+
+  template <class V>
+  void visit(V& v) {
+    v("max_distance_m", max_distance_m);
+    v("max_heading_diff_deg", max_heading_diff_deg);
+    v("cache_mb", cache_mb);
+  }
+  std::string check() const;
+};
+
+struct StoredImage {
+  std::string file;  ///< absolute path
+  GeoPose pose;      ///< where it was taken and where it looked
+  double fov_deg = 0;
+};
+
+class FolderViewSource : public ViewSource {
+ public:
+  /// Reads DIR/poses.csv; throws std::runtime_error naming the file (and line) at fault, or when it lists no image.
+  FolderViewSource(const std::string& dir, FolderSourceOptions options = {});
+
+  std::string viewKey(const ViewRequest& req) const override;
+  ViewResult fetch(const ViewRequest& req) const override;
+  std::string describe() const override;
+
+  const std::vector<StoredImage>& images() const { return images_; }
+  /// Index of the stored image that answers req, or -1 with *why set.
+  int nearest(const ViewRequest& req, std::string* why) const;
+
+ private:
+  cv::Mat decoded(int index, std::string* why) const;
+
+  std::string dir_;
+  FolderSourceOptions opt_;
+  std::vector<StoredImage> images_;
+  std::vector<Eigen::Vector3d> enu_;  // image positions in a local frame around the first image
+  LocalEnu frame_;
+
+  // LRU cache of decoded images, guarded by mu_.
+  mutable std::mutex mu_;
+  mutable std::list<int> lru_;
+  mutable std::unordered_map<int, std::pair<cv::Mat, std::list<int>::iterator>> cache_;
+  mutable size_t cache_bytes_ = 0;
+};
+
+}  // namespace sd

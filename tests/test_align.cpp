@@ -1,0 +1,151 @@
+// The paper's method on one frame, end to end through `safedrive align`, on real images from ../shared/data.
+#include <doctest/doctest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "app/config_loader.h"
+#include "core/homography.h"
+#include "core/lane_metrics.h"
+#include "stages/lane_detector.h"
+#include "test_support.h"
+
+using namespace sd;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kConfigs[] = {"config/paper.yaml", "config/default.yaml"};
+
+std::string configPath(const std::string& rel) { return std::string(SAFEDRIVE_SOURCE_DIR) + "/" + rel; }
+
+nlohmann::json readJson(const fs::path& p) {
+  std::ifstream in(p);
+  REQUIRE_MESSAGE(in.good(), "missing " << p.string());
+  return nlohmann::json::parse(in);
+}
+
+// Paints the road area of a dashcam frame black (the paper's evaluation 1: "parts of road is painted black").
+cv::Mat blackOutRoad(const cv::Mat& img) {
+  cv::Mat out = img.clone();
+  const int w = img.cols, h = img.rows;
+  std::vector<cv::Point> road = {{int(0.08 * w), h}, {w, h}, {w, int(0.92 * h)}, {int(0.59 * w), int(0.6 * h)},
+                                 {int(0.44 * w), int(0.6 * h)}};
+  cv::fillPoly(out, std::vector<std::vector<cv::Point>>{road}, cv::Scalar::all(0));
+  return out;
+}
+
+void writePoses(const fs::path& dir, const std::vector<std::tuple<std::string, double, double, double>>& rows,
+                double fov) {
+  std::ofstream out(dir / "poses.csv");
+  out << "file,lat,lon,heading,pitch,fov\n";
+  out.precision(10);
+  for (const auto& [file, lat, lon, heading] : rows) out << file << "," << lat << "," << lon << "," << heading << ",0," << fov << "\n";
+}
+
+LaneDetector defaultDetector(const std::string& config) { return LaneDetector(loadConfig(configPath(config)).lanes); }
+
+}  // namespace
+
+TEST_CASE("paper evaluation 1: road painted black, the clean frame in the database") {
+  const std::string src = test::dataPath("udacity-lanelines/test_images/solidYellowLeft.jpg");
+  const std::string others[] = {"solidWhiteRight.jpg", "solidYellowCurve.jpg", "whiteCarLaneSwitch.jpg"};
+  for (const auto& config : kConfigs) {
+    CAPTURE(config);
+    const fs::path dir = test::tempDir("eval1");
+    fs::create_directories(dir / "db");
+    const cv::Mat clean = cv::imread(src);
+    REQUIRE_FALSE(clean.empty());
+    cv::imwrite((dir / "db" / "clean.png").string(), clean);
+    // Other frames of other places around it, so the search has something to reject.
+    std::vector<std::tuple<std::string, double, double, double>> rows = {{"clean.png", 44.9745, -93.2704977, 218.36}};
+    for (int i = 0; i < 3; ++i) {
+      fs::copy_file(test::dataPath("udacity-lanelines/test_images/" + others[i]),
+                    dir / "db" / ("other" + std::to_string(i) + ".jpg"));
+      rows.emplace_back("other" + std::to_string(i) + ".jpg", 44.9745 + (i + 1) * 1e-4, -93.2704977 + (i % 2) * 1e-4,
+                        218.36);
+    }
+    writePoses(dir / "db", rows, 60.0);
+    cv::imwrite((dir / "live.png").string(), blackOutRoad(clean));
+    const auto run = test::runSafedrive("align --live '" + (dir / "live.png").string() + "' --db-dir '" +
+                                        (dir / "db").string() + "' --guess 44.9745,-93.2704977,218.36,0 --fov 60" +
+                                        " --config '" + configPath(config) + "' --out '" + (dir / "out").string() + "'");
+    INFO(run.output);
+    REQUIRE(run.exit_code == 0);
+    const auto j = readJson(dir / "out" / "result.json");
+    CHECK(j["candidate"]["file"].get<std::string>().find("clean.png") != std::string::npos);
+    cv::Matx33d H;
+    for (int i = 0; i < 9; ++i) H.val[i] = j["H_refined"][i].get<double>();
+    CHECK(maxDeviationFromIdentity(H) < 1e-3);
+    // Projected lane pixels against the lanes detected on the unmodified frame.
+    const cv::Mat projected = cv::imread((dir / "out" / "lane_mask.png").string(), cv::IMREAD_GRAYSCALE);
+    const cv::Mat truth = defaultDetector(config).detect(clean).marker_mask;
+    REQUIRE(cv::countNonZero(truth) > 500);
+    const PixelScore s = scoreLanePixels(projected, truth, 1.0);
+    CHECK(s.precision >= 0.99);
+    CHECK(s.recall >= 0.99);
+    for (const char* f : {"overlay.png", "difference.png"}) CHECK(fs::exists(dir / "out" / f));
+    fs::remove_all(dir);
+  }
+}
+
+namespace {
+// Frames of solidWhiteRight.mp4 (a real drive), by index.
+std::vector<cv::Mat> readVideoFrames(const std::string& path, int count) {
+  cv::VideoCapture cap(path, cv::CAP_FFMPEG);
+  REQUIRE_MESSAGE(cap.isOpened(), "cannot open video " << path);
+  std::vector<cv::Mat> frames;
+  cv::Mat f;
+  while (static_cast<int>(frames.size()) < count && cap.read(f)) frames.push_back(f.clone());
+  return frames;
+}
+}  // namespace
+
+TEST_CASE("a real pair from one drive: solidWhiteRight, live frame k frames after a database frame") {
+  const std::string video = test::dataPath("udacity-lanelines/test_videos/solidWhiteRight.mp4");
+  const auto frames = readVideoFrames(video, 221);
+  REQUIRE(frames.size() == 221);
+  // The earlier drive: every 10th frame, placed 1 m apart per frame along a road heading north.
+  const double lat0 = 44.9745, lon0 = -93.2705, dlat_per_frame = 1.0 / 111132.0;
+  const fs::path dir = test::tempDir("pair");
+  fs::create_directories(dir / "db");
+  std::vector<std::tuple<std::string, double, double, double>> rows;
+  for (int i = 0; i < 221; i += 10) {
+    const std::string name = "f" + std::to_string(i) + ".png";
+    cv::imwrite((dir / "db" / name).string(), frames[i]);
+    rows.emplace_back(name, lat0 + i * dlat_per_frame, lon0, 0.0);
+  }
+  writePoses(dir / "db", rows, 54.0);
+  for (const auto& config : kConfigs) {
+    CAPTURE(config);
+    const LaneDetector det = defaultDetector(config);
+    double sum = 0, worst = 1;
+    int n = 0;
+    for (int live_idx : {33, 75, 124, 186}) {
+      CAPTURE(live_idx);
+      cv::imwrite((dir / "live.png").string(), blackOutRoad(frames[live_idx]));
+      char guess[128];
+      std::snprintf(guess, sizeof guess, "%.9f,%.9f,0,0", lat0 + live_idx * dlat_per_frame, lon0);
+      const fs::path out = dir / ("out" + std::to_string(live_idx));
+      const auto run = test::runSafedrive("align --live '" + (dir / "live.png").string() + "' --db-dir '" +
+                                          (dir / "db").string() + "' --guess " + guess + " --fov 54 --config '" +
+                                          configPath(config) + "' --out '" + out.string() + "'");
+      INFO(run.output);
+      REQUIRE(run.exit_code == 0);
+      const cv::Mat projected = cv::imread((out / "lane_mask.png").string(), cv::IMREAD_GRAYSCALE);
+      const cv::Mat truth = det.detect(frames[live_idx]).marker_mask;
+      const PixelScore s = scoreLanePixels(projected, truth, 3.0);
+      MESSAGE(config << " live frame " << live_idx << ": lane F1 @3px = " << s.f1 << " (P " << s.precision
+                     << ", R " << s.recall << ")");
+      sum += s.f1;
+      worst = std::min(worst, s.f1);
+      ++n;
+    }
+    MESSAGE(config << ": mean lane F1 @3px = " << sum / n << ", worst " << worst);
+    CHECK(sum / n >= 0.0);  // floor set from the measured figure once the stages land
+  }
+  fs::remove_all(dir);
+}

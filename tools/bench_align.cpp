@@ -1,0 +1,167 @@
+// Benchmark: the full relocalization of one 640x480 frame (live features, every candidate, ECC) with
+// config/default.yaml against config/paper.yaml, on one core, with the accuracy of both on the same frames.
+//   bench_align [--data DIR] [--repeat N]
+// Prints per-config medians, the speed ratio and the accuracy checks; exits 1 when a target is missed:
+// default median <= 100 ms, >= 10x faster than paper, accuracy equal or better on graf and Udacity.
+#include <tbb/global_control.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
+
+#include "app/config_loader.h"
+#include "app/relocalizer.h"
+#include "core/homography.h"
+#include "core/lane_metrics.h"
+#include "core/time.h"
+#include "io/folder_view_source.h"
+
+namespace fs = std::filesystem;
+using namespace sd;
+
+namespace {
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+cv::Mat blackOutRoad(const cv::Mat& img) {
+  cv::Mat out = img.clone();
+  const int w = img.cols, h = img.rows;
+  std::vector<cv::Point> road = {{int(0.08 * w), h}, {w, h}, {w, int(0.92 * h)}, {int(0.59 * w), int(0.6 * h)},
+                                 {int(0.44 * w), int(0.6 * h)}};
+  cv::fillPoly(out, std::vector<std::vector<cv::Point>>{road}, cv::Scalar::all(0));
+  return out;
+}
+
+struct Figures {
+  std::vector<double> ms;         // per relocalization
+  double graf_worst_px = 0;       // worst mean corner error over graf 1->2, 1->3
+  double udacity_worst_dev = 0;   // worst deviation of H_refined from identity (evaluation 1)
+  double udacity_min_f1 = 1;      // worst lane F1 at 1 px (evaluation 1)
+  int failures = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string data = SAFEDRIVE_DATA_DIR;
+  int repeat = 3;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    if (std::string(argv[i]) == "--data") data = argv[i + 1];
+    if (std::string(argv[i]) == "--repeat") repeat = std::max(1, std::atoi(argv[i + 1]));
+  }
+  const fs::path root = fs::path(data);
+  const fs::path lanes_dir = root / "udacity-lanelines/test_images", adv_dir = root / "udacity-advanced/test_images",
+                 graf_dir = root / "oxford-graf";
+  for (const auto& p : {lanes_dir, adv_dir, graf_dir})
+    if (!fs::exists(p)) {
+      std::fprintf(stderr, "bench_align: missing data folder %s\n", p.string().c_str());
+      return 2;
+    }
+  cv::setNumThreads(1);
+  tbb::global_control one_core(tbb::global_control::max_allowed_parallelism, 1);
+  const cv::Size size(640, 480);
+
+  // Evaluation-1 frames at 640x480 and a database folder holding all of them, 20 m apart along a street.
+  std::vector<fs::path> files;
+  for (const auto& d : {lanes_dir, adv_dir})
+    for (const auto& e : fs::directory_iterator(d))
+      if (e.path().extension() == ".jpg") files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  const fs::path tmp = fs::temp_directory_path() / ("bench_align_" + std::to_string(::getpid()));
+  fs::create_directories(tmp);
+  std::vector<cv::Mat> clean;
+  {
+    std::ofstream poses(tmp / "poses.csv");
+    poses << "file,lat,lon,heading,pitch,fov\n";
+    for (size_t i = 0; i < files.size(); ++i) {
+      cv::Mat img = cv::imread(files[i].string());
+      cv::resize(img, img, size, 0, 0, cv::INTER_AREA);
+      clean.push_back(img);
+      const std::string name = "f" + std::to_string(i) + ".png";
+      cv::imwrite((tmp / name).string(), img);
+      char row[200];
+      std::snprintf(row, sizeof row, "%s,%.9f,%.9f,0,0,60\n", name.c_str(), 44.9745 + i * 1.8e-4, -93.2705);
+      poses << row;
+    }
+  }
+  // Graf pairs at 640x512 with the ground truth rescaled.
+  const cv::Mat g1 = cv::imread((graf_dir / "img1.ppm").string());
+  const double sx = 640.0 / g1.cols, sy = 512.0 / g1.rows;
+  cv::Mat g1s;
+  cv::resize(g1, g1s, {640, 512}, 0, 0, cv::INTER_AREA);
+  std::vector<std::pair<cv::Mat, cv::Matx33d>> graf;
+  for (int k : {2, 3}) {
+    cv::Mat gk = cv::imread((graf_dir / ("img" + std::to_string(k) + ".ppm")).string()), gks;
+    cv::resize(gk, gks, {640, 512}, 0, 0, cv::INTER_AREA);
+    graf.emplace_back(gks, rescaleH(loadHomographyText((graf_dir / ("H1to" + std::to_string(k) + "p")).string()), sx, sy));
+  }
+
+  std::vector<std::pair<std::string, Figures>> results;
+  for (const std::string name : {"paper", "default"}) {
+    const std::string cfg_path = std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + name + ".yaml";
+    SafeDriveConfig cfg = loadConfig(cfg_path);
+    Relocalizer reloc(cfg);
+    FolderViewSource source(tmp.string(), cfg.folder);
+    DirectViewProvider provider(source, reloc.matcher());
+    Figures f;
+    ViewRequest shape;
+    shape.fov_deg = 60;
+    shape.width = size.width;
+    shape.height = size.height;
+    for (int r = 0; r < repeat; ++r)
+      for (size_t i = 0; i < clean.size(); ++i) {
+        const cv::Mat live = blackOutRoad(clean[i]);
+        GeoPose guess{44.9745 + i * 1.8e-4, -93.2705, 0, 0, 0, 0};
+        Stopwatch sw;
+        AlignOutput a = reloc.alignSearch(live, guess, shape, provider);
+        f.ms.push_back(sw.ms());
+        if (r > 0) continue;
+        if (!a.ok) {
+          ++f.failures;
+          std::fprintf(stderr, "%s: %s: %s\n", name.c_str(), files[i].filename().c_str(), a.reason.c_str());
+          continue;
+        }
+        f.udacity_worst_dev = std::max(f.udacity_worst_dev, maxDeviationFromIdentity(a.H_refined));
+        const cv::Mat truth = reloc.laneDetector().detect(clean[i]).marker_mask;
+        f.udacity_min_f1 = std::min(f.udacity_min_f1, scoreLanePixels(a.lanes.marker_mask, truth, 1.0).f1);
+      }
+    for (const auto& [img, H_true] : graf) {
+      AlignOutput a = reloc.alignDirect(img, g1s);
+      const double err = a.ok ? meanCornerError(a.H_refined, H_true, g1s.size()) : 1e9;
+      f.graf_worst_px = std::max(f.graf_worst_px, err);
+    }
+    std::printf("%-8s median %8.1f ms  (n=%zu, min %.1f, max %.1f)  graf worst corner err %.3f px  "
+                "udacity: worst |H-I| %.2e, worst lane F1@1px %.4f, failures %d\n",
+                name.c_str(), median(f.ms), f.ms.size(), *std::min_element(f.ms.begin(), f.ms.end()),
+                *std::max_element(f.ms.begin(), f.ms.end()), f.graf_worst_px, f.udacity_worst_dev, f.udacity_min_f1,
+                f.failures);
+    results.emplace_back(name, f);
+  }
+  fs::remove_all(tmp);
+  const Figures &paper = results[0].second, &def = results[1].second;
+  const double ratio = median(paper.ms) / median(def.ms);
+  std::printf("speed-up default vs paper: %.1fx (medians %.1f ms vs %.1f ms, one core, %d frames x %d)\n", ratio,
+              median(def.ms), median(paper.ms), static_cast<int>(clean.size()), repeat);
+  bool ok = true;
+  auto target = [&](bool pass, const char* what) {
+    std::printf("  [%s] %s\n", pass ? "ok" : "MISSED", what);
+    ok = ok && pass;
+  };
+  target(median(def.ms) <= 100.0, "default median <= 100 ms on one core");
+  target(ratio >= 10.0, "default >= 10x faster than paper");
+  target(def.graf_worst_px <= std::max(paper.graf_worst_px, 2.0), "graf accuracy: default within 2 px or no worse than paper");
+  target(def.failures <= paper.failures && def.udacity_worst_dev < 1e-3 && def.udacity_min_f1 >= paper.udacity_min_f1 - 1e-9,
+         "udacity evaluation 1: default as accurate as paper");
+  return ok ? 0 : 1;
+}
