@@ -32,7 +32,10 @@ nlohmann::json readJson(const fs::path& p) {
 cv::Mat blackOutRoad(const cv::Mat& img) {
   cv::Mat out = img.clone();
   const int w = img.cols, h = img.rows;
-  std::vector<cv::Point> road = {{int(0.08 * w), h}, {w, h}, {w, int(0.92 * h)}, {int(0.59 * w), int(0.6 * h)},
+  std::vector<cv::Point> road = {{int(0.08 * w), h},
+                                 {w, h},
+                                 {w, int(0.92 * h)},
+                                 {int(0.59 * w), int(0.6 * h)},
                                  {int(0.44 * w), int(0.6 * h)}};
   cv::fillPoly(out, std::vector<std::vector<cv::Point>>{road}, cv::Scalar::all(0));
   return out;
@@ -43,10 +46,13 @@ void writePoses(const fs::path& dir, const std::vector<std::tuple<std::string, d
   std::ofstream out(dir / "poses.csv");
   out << "file,lat,lon,heading,pitch,fov\n";
   out.precision(10);
-  for (const auto& [file, lat, lon, heading] : rows) out << file << "," << lat << "," << lon << "," << heading << ",0," << fov << "\n";
+  for (const auto& [file, lat, lon, heading] : rows)
+    out << file << "," << lat << "," << lon << "," << heading << ",0," << fov << "\n";
 }
 
-LaneDetector defaultDetector(const std::string& config) { return LaneDetector(loadConfig(configPath(config)).lanes); }
+LaneDetector defaultDetector(const std::string& config) {
+  return LaneDetector(loadConfig(configPath(config)).lanes);
+}
 
 }  // namespace
 
@@ -61,18 +67,20 @@ TEST_CASE("paper evaluation 1: road painted black, the clean frame in the databa
     REQUIRE_FALSE(clean.empty());
     cv::imwrite((dir / "db" / "clean.png").string(), clean);
     // Other frames of other places around it, so the search has something to reject.
-    std::vector<std::tuple<std::string, double, double, double>> rows = {{"clean.png", 44.9745, -93.2704977, 218.36}};
+    std::vector<std::tuple<std::string, double, double, double>> rows = {
+        {"clean.png", 44.9745, -93.2704977, 218.36}};
     for (int i = 0; i < 3; ++i) {
       fs::copy_file(test::dataPath("udacity-lanelines/test_images/" + others[i]),
                     dir / "db" / ("other" + std::to_string(i) + ".jpg"));
-      rows.emplace_back("other" + std::to_string(i) + ".jpg", 44.9745 + (i + 1) * 1e-4, -93.2704977 + (i % 2) * 1e-4,
-                        218.36);
+      rows.emplace_back("other" + std::to_string(i) + ".jpg", 44.9745 + (i + 1) * 1e-4,
+                        -93.2704977 + (i % 2) * 1e-4, 218.36);
     }
     writePoses(dir / "db", rows, 60.0);
     cv::imwrite((dir / "live.png").string(), blackOutRoad(clean));
-    const auto run = test::runSafedrive("align --live '" + (dir / "live.png").string() + "' --db-dir '" +
-                                        (dir / "db").string() + "' --guess 44.9745,-93.2704977,218.36,0 --fov 60" +
-                                        " --config '" + configPath(config) + "' --out '" + (dir / "out").string() + "'");
+    const auto run =
+        test::runSafedrive("align --live '" + (dir / "live.png").string() + "' --db-dir '" +
+                           (dir / "db").string() + "' --guess 44.9745,-93.2704977,218.36,0 --fov 60" +
+                           " --config '" + configPath(config) + "' --out '" + (dir / "out").string() + "'");
     INFO(run.output);
     REQUIRE(run.exit_code == 0);
     const auto j = readJson(dir / "out" / "result.json");
@@ -130,9 +138,10 @@ TEST_CASE("a real pair from one drive: solidWhiteRight, live frame k frames afte
       char guess[128];
       std::snprintf(guess, sizeof guess, "%.9f,%.9f,0,0", lat0 + live_idx * dlat_per_frame, lon0);
       const fs::path out = dir / ("out" + std::to_string(live_idx));
-      const auto run = test::runSafedrive("align --live '" + (dir / "live.png").string() + "' --db-dir '" +
-                                          (dir / "db").string() + "' --guess " + guess + " --fov 54 --config '" +
-                                          configPath(config) + "' --out '" + out.string() + "'");
+      const auto run =
+          test::runSafedrive("align --live '" + (dir / "live.png").string() + "' --db-dir '" +
+                             (dir / "db").string() + "' --guess " + guess + " --fov 54 --config '" +
+                             configPath(config) + "' --out '" + out.string() + "'");
       INFO(run.output);
       REQUIRE(run.exit_code == 0);
       const cv::Mat projected = cv::imread((out / "lane_mask.png").string(), cv::IMREAD_GRAYSCALE);

@@ -1,4 +1,5 @@
-// Bad inputs to `safedrive align` each get one clear line naming the cause and a non-zero exit, never a crash.
+// Bad inputs to `safedrive align` each get one clear line naming the cause and a non-zero exit, never a
+// crash.
 #include <doctest/doctest.h>
 
 #include <fstream>
@@ -18,11 +19,13 @@ struct Fixture {
   Fixture() {
     fs::create_directories(dir / "db");
     fs::copy_file(good, dir / "db" / "a.jpg");
-    std::ofstream(dir / "db" / "poses.csv") << "file,lat,lon,heading,pitch,fov\na.jpg,44.9745,-93.2705,0,0,60\n";
+    std::ofstream(dir / "db" / "poses.csv")
+        << "file,lat,lon,heading,pitch,fov\na.jpg,44.9745,-93.2705,0,0,60\n";
   }
   ~Fixture() { fs::remove_all(dir); }
   test::RunResult align(const std::string& live, const std::string& rest) const {
-    return test::runSafedrive("align --live '" + live + "' " + rest + " --out '" + (dir / "out").string() + "'");
+    return test::runSafedrive("align --live '" + live + "' " + rest + " --out '" + (dir / "out").string() +
+                              "'");
   }
   std::string db() const { return "--db-dir '" + (dir / "db").string() + "'"; }
 };

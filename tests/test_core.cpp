@@ -67,7 +67,8 @@ TEST_CASE("camera orientation: heading and pitch") {
 TEST_CASE("rotation homography: identity and a heading turn") {
   const CameraIntrinsics K = CameraIntrinsics::fromFov(90.0, 640, 480);
   CHECK(maxDeviationFromIdentity(rotationHomography(K, 10, 0, 0, K, 10, 0, 0)) < 1e-12);
-  // Turning right by 10 degrees moves the image content left: the old principal point goes to x = cx - f tan 10.
+  // Turning right by 10 degrees moves the image content left: the old principal point goes to x = cx - f
+  // tan 10.
   const cv::Matx33d H = rotationHomography(K, 0, 0, 0, K, 10, 0, 0);
   const cv::Point2d q = applyH(H, {K.cx, K.cy});
   CHECK(q.x == doctest::Approx(K.cx - K.fx * std::tan(10.0 * M_PI / 180.0)));
@@ -107,14 +108,17 @@ struct DemoOptions {
     v("name", name);
     v("bgr", bgr);
   }
-  std::string check() const { return ratio > 0 && ratio <= 1 ? "" : "ratio must be in (0, 1], got " + std::to_string(ratio); }
+  std::string check() const {
+    return ratio > 0 && ratio <= 1 ? "" : "ratio must be in (0, 1], got " + std::to_string(ratio);
+  }
 };
 }  // namespace
 
 TEST_CASE("config: sections map onto options, unknown keys and bad values are errors") {
   {
-    auto r = ConfigReader::fromText("%YAML:1.0\ndemo:\n  count: 7\n  ratio: 0.5\n  flag: true\n  name: abc\n  bgr: [4, 5, 6]\n",
-                                    "test.yaml");
+    auto r = ConfigReader::fromText(
+        "%YAML:1.0\ndemo:\n  count: 7\n  ratio: 0.5\n  flag: true\n  name: abc\n  bgr: [4, 5, 6]\n",
+        "test.yaml");
     DemoOptions o;
     r.section("demo", o);
     r.finish();
@@ -127,7 +131,8 @@ TEST_CASE("config: sections map onto options, unknown keys and bad values are er
   {
     auto r = ConfigReader::fromText("%YAML:1.0\ndemo:\n  cuont: 7\n", "test.yaml");
     DemoOptions o;
-    CHECK_THROWS_WITH_AS(r.section("demo", o), doctest::Contains("test.yaml: unknown key 'demo.cuont'"), ConfigError);
+    CHECK_THROWS_WITH_AS(r.section("demo", o), doctest::Contains("test.yaml: unknown key 'demo.cuont'"),
+                         ConfigError);
   }
   {
     auto r = ConfigReader::fromText("%YAML:1.0\ndemo:\n  ratio: 1.5\n", "test.yaml");
@@ -137,7 +142,8 @@ TEST_CASE("config: sections map onto options, unknown keys and bad values are er
   {
     auto r = ConfigReader::fromText("%YAML:1.0\ndemo:\n  count: many\n", "test.yaml");
     DemoOptions o;
-    CHECK_THROWS_WITH_AS(r.section("demo", o), doctest::Contains("'demo.count' must be an integer"), ConfigError);
+    CHECK_THROWS_WITH_AS(r.section("demo", o), doctest::Contains("'demo.count' must be an integer"),
+                         ConfigError);
   }
   {
     auto r = ConfigReader::fromText("%YAML:1.0\nother:\n  a: 1\n", "test.yaml");

@@ -12,14 +12,16 @@ namespace sd::test {
 
 std::string dataPath(const std::string& relative) {
   const std::filesystem::path p = std::filesystem::path(SAFEDRIVE_DATA_DIR) / relative;
-  if (!std::filesystem::exists(p)) FAIL("missing test data: " << p.string() << " (expected ../shared/data beside the project)");
+  if (!std::filesystem::exists(p))
+    FAIL("missing test data: " << p.string() << " (expected ../shared/data beside the project)");
   return p.string();
 }
 
 std::filesystem::path tempDir(const std::string& tag) {
   static std::atomic<int> counter{0};
-  const auto p = std::filesystem::temp_directory_path() /
-                 ("safedrive-test-" + tag + "-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+  const auto p =
+      std::filesystem::temp_directory_path() /
+      ("safedrive-test-" + tag + "-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
   std::filesystem::remove_all(p);
   std::filesystem::create_directories(p);
   return p;

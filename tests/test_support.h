@@ -5,7 +5,8 @@
 
 namespace sd::test {
 
-/// Absolute path of a file or folder under ../shared/data; fails the current test, naming the path, when absent.
+/// Absolute path of a file or folder under ../shared/data; fails the current test, naming the path, when
+/// absent.
 std::string dataPath(const std::string& relative);
 /// A fresh empty folder under the system temp dir, unique to this process and call.
 std::filesystem::path tempDir(const std::string& tag);

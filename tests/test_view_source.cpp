@@ -47,7 +47,7 @@ TEST_CASE("folder source: nearest image, heading filter, distance limit") {
   std::string why;
   CHECK(src.nearest(req(44.97454, -93.2705, 5), &why) == 1);
   CHECK(src.nearest(req(44.97454, -93.2705, 175), &why) == 2);  // opposite direction of travel
-  CHECK(src.nearest(req(44.9741, -93.2705, 0), &why) == 0);
+  CHECK(src.nearest(req(44.97448, -93.2705, 0), &why) == 0);
   CHECK(src.nearest(req(44.9800, -93.2705, 0), &why) == -1);
   CHECK(why.find("no database image within 30.0 m") != std::string::npos);
   // Two requests resolving to the same image and angles share a key; other angles do not.
@@ -79,10 +79,11 @@ TEST_CASE("folder source: the stored view is returned untouched, other angles by
 TEST_CASE("folder source: bad poses.csv rows name the file and line") {
   auto expectError = [](const std::string& rows, const std::string& needle) {
     const fs::path dir = makeDb(rows);
-    CHECK_THROWS_WITH(FolderViewSource(dir.string()), doctest::Contains(needle));
+    CHECK_THROWS_WITH(FolderViewSource(dir.string()), doctest::Contains(needle.c_str()));
     fs::remove_all(dir);
   };
-  expectError("a.png,44.9745,-93.2705,0,0,60\nmissing.png,44.9745,-93.2705,0,0,60\n", "poses.csv:3: image 'missing.png' does not exist");
+  expectError("a.png,44.9745,-93.2705,0,0,60\nmissing.png,44.9745,-93.2705,0,0,60\n",
+              "poses.csv:3: image 'missing.png' does not exist");
   expectError("a.png,abc,-93.2705,0,0,60\n", "poses.csv:2: column 'lat': 'abc' is not a finite number");
   expectError("a.png,44.9745,-93.2705,0,0\n", "poses.csv:2: 5 cells, header has 6");
   expectError("", "lists no image");

@@ -37,17 +37,20 @@ double median(std::vector<double> v) {
 cv::Mat blackOutRoad(const cv::Mat& img) {
   cv::Mat out = img.clone();
   const int w = img.cols, h = img.rows;
-  std::vector<cv::Point> road = {{int(0.08 * w), h}, {w, h}, {w, int(0.92 * h)}, {int(0.59 * w), int(0.6 * h)},
+  std::vector<cv::Point> road = {{int(0.08 * w), h},
+                                 {w, h},
+                                 {w, int(0.92 * h)},
+                                 {int(0.59 * w), int(0.6 * h)},
                                  {int(0.44 * w), int(0.6 * h)}};
   cv::fillPoly(out, std::vector<std::vector<cv::Point>>{road}, cv::Scalar::all(0));
   return out;
 }
 
 struct Figures {
-  std::vector<double> ms;         // per relocalization
-  double graf_worst_px = 0;       // worst mean corner error over graf 1->2, 1->3
-  double udacity_worst_dev = 0;   // worst deviation of H_refined from identity (evaluation 1)
-  double udacity_min_f1 = 1;      // worst lane F1 at 1 px (evaluation 1)
+  std::vector<double> ms;        // per relocalization
+  double graf_worst_px = 0;      // worst mean corner error over graf 1->2, 1->3
+  double udacity_worst_dev = 0;  // worst deviation of H_refined from identity (evaluation 1)
+  double udacity_min_f1 = 1;     // worst lane F1 at 1 px (evaluation 1)
   int failures = 0;
 };
 
@@ -61,8 +64,8 @@ int main(int argc, char** argv) {
     if (std::string(argv[i]) == "--repeat") repeat = std::max(1, std::atoi(argv[i + 1]));
   }
   const fs::path root = fs::path(data);
-  const fs::path lanes_dir = root / "udacity-lanelines/test_images", adv_dir = root / "udacity-advanced/test_images",
-                 graf_dir = root / "oxford-graf";
+  const fs::path lanes_dir = root / "udacity-lanelines/test_images",
+                 adv_dir = root / "udacity-advanced/test_images", graf_dir = root / "oxford-graf";
   for (const auto& p : {lanes_dir, adv_dir, graf_dir})
     if (!fs::exists(p)) {
       std::fprintf(stderr, "bench_align: missing data folder %s\n", p.string().c_str());
@@ -104,7 +107,8 @@ int main(int argc, char** argv) {
   for (int k : {2, 3}) {
     cv::Mat gk = cv::imread((graf_dir / ("img" + std::to_string(k) + ".ppm")).string()), gks;
     cv::resize(gk, gks, {640, 512}, 0, 0, cv::INTER_AREA);
-    graf.emplace_back(gks, rescaleH(loadHomographyText((graf_dir / ("H1to" + std::to_string(k) + "p")).string()), sx, sy));
+    graf.emplace_back(
+        gks, rescaleH(loadHomographyText((graf_dir / ("H1to" + std::to_string(k) + "p")).string()), sx, sy));
   }
 
   std::vector<std::pair<std::string, Figures>> results;
@@ -141,18 +145,19 @@ int main(int argc, char** argv) {
       const double err = a.ok ? meanCornerError(a.H_refined, H_true, g1s.size()) : 1e9;
       f.graf_worst_px = std::max(f.graf_worst_px, err);
     }
-    std::printf("%-8s median %8.1f ms  (n=%zu, min %.1f, max %.1f)  graf worst corner err %.3f px  "
-                "udacity: worst |H-I| %.2e, worst lane F1@1px %.4f, failures %d\n",
-                name.c_str(), median(f.ms), f.ms.size(), *std::min_element(f.ms.begin(), f.ms.end()),
-                *std::max_element(f.ms.begin(), f.ms.end()), f.graf_worst_px, f.udacity_worst_dev, f.udacity_min_f1,
-                f.failures);
+    std::printf(
+        "%-8s median %8.1f ms  (n=%zu, min %.1f, max %.1f)  graf worst corner err %.3f px  "
+        "udacity: worst |H-I| %.2e, worst lane F1@1px %.4f, failures %d\n",
+        name.c_str(), median(f.ms), f.ms.size(), *std::min_element(f.ms.begin(), f.ms.end()),
+        *std::max_element(f.ms.begin(), f.ms.end()), f.graf_worst_px, f.udacity_worst_dev, f.udacity_min_f1,
+        f.failures);
     results.emplace_back(name, f);
   }
   fs::remove_all(tmp);
   const Figures &paper = results[0].second, &def = results[1].second;
   const double ratio = median(paper.ms) / median(def.ms);
-  std::printf("speed-up default vs paper: %.1fx (medians %.1f ms vs %.1f ms, one core, %d frames x %d)\n", ratio,
-              median(def.ms), median(paper.ms), static_cast<int>(clean.size()), repeat);
+  std::printf("speed-up default vs paper: %.1fx (medians %.1f ms vs %.1f ms, one core, %d frames x %d)\n",
+              ratio, median(def.ms), median(paper.ms), static_cast<int>(clean.size()), repeat);
   bool ok = true;
   auto target = [&](bool pass, const char* what) {
     std::printf("  [%s] %s\n", pass ? "ok" : "MISSED", what);
@@ -160,8 +165,10 @@ int main(int argc, char** argv) {
   };
   target(median(def.ms) <= 100.0, "default median <= 100 ms on one core");
   target(ratio >= 10.0, "default >= 10x faster than paper");
-  target(def.graf_worst_px <= std::max(paper.graf_worst_px, 2.0), "graf accuracy: default within 2 px or no worse than paper");
-  target(def.failures <= paper.failures && def.udacity_worst_dev < 1e-3 && def.udacity_min_f1 >= paper.udacity_min_f1 - 1e-9,
+  target(def.graf_worst_px <= std::max(paper.graf_worst_px, 2.0),
+         "graf accuracy: default within 2 px or no worse than paper");
+  target(def.failures <= paper.failures && def.udacity_worst_dev < 1e-3 &&
+             def.udacity_min_f1 >= paper.udacity_min_f1 - 1e-9,
          "udacity evaluation 1: default as accurate as paper");
   return ok ? 0 : 1;
 }

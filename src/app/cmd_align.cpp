@@ -31,7 +31,8 @@ GeoPose parseGuess(const std::string& text) {
     char* end = nullptr;
     const double d = std::strtod(item.c_str(), &end);
     if (item.empty() || !end || *end != '\0' || !std::isfinite(d))
-      throw std::runtime_error("--guess: '" + item + "' is not a finite number (expected LAT,LON,HEADING,PITCH)");
+      throw std::runtime_error("--guess: '" + item +
+                               "' is not a finite number (expected LAT,LON,HEADING,PITCH)");
     v.push_back(d);
   }
   if (v.size() != 3 && v.size() != 4)
@@ -57,8 +58,9 @@ int runAlign(const AlignArgs& a) {
   if (!a.db_image.empty()) {
     const cv::Mat db = loadImageOrThrow(a.db_image);
     result = reloc.alignDirect(live, db);
-    if (result.db) result.db = std::make_shared<PreparedView>(PreparedView{
-                       View{"direct", a.db_image, {}, 0.0, db}, result.db->features});
+    if (result.db)
+      result.db = std::make_shared<PreparedView>(
+          PreparedView{View{"direct", a.db_image, {}, 0.0, db}, result.db->features});
   } else {
     const GeoPose guess = parseGuess(a.guess);
     FolderViewSource source(a.db_dir, cfg.folder);
@@ -101,21 +103,25 @@ int runAlign(const AlignArgs& a) {
 
 void addAlignCommand(CLI::App& app) {
   auto args = std::make_shared<AlignArgs>();
-  CLI::App* cmd = app.add_subcommand("align", "Align one live frame to database imagery and project its lanes");
+  CLI::App* cmd =
+      app.add_subcommand("align", "Align one live frame to database imagery and project its lanes");
   cmd->add_option("--live", args->live, "live camera frame (JPEG/PNG)")->required();
-  auto* dir = cmd->add_option("--db-dir", args->db_dir, "database folder with poses.csv (file,lat,lon,heading,pitch,fov)");
+  auto* dir = cmd->add_option("--db-dir", args->db_dir,
+                              "database folder with poses.csv (file,lat,lon,heading,pitch,fov)");
   auto* img = cmd->add_option("--db-image", args->db_image, "align against this one database image instead");
   cmd->add_option("--guess", args->guess, "pose guess LAT,LON,HEADING[,PITCH] (degrees) for --db-dir");
   cmd->add_option("--config", args->config, "YAML config (default: built-in defaults = config/default.yaml)");
   cmd->add_option("--set", args->sets, "override a config value: section.key=value (repeatable)");
   cmd->add_option("--fov", args->fov_deg, "horizontal field of view of the live camera in degrees");
-  cmd->add_option("--out", args->out, "output folder (overlay.png, difference.png, lane_mask.png, result.json)")
+  cmd->add_option("--out", args->out,
+                  "output folder (overlay.png, difference.png, lane_mask.png, result.json)")
       ->required();
   dir->excludes(img);
   cmd->callback([args]() {
     if (args->db_dir.empty() && args->db_image.empty())
       throw std::runtime_error("align: give --db-dir DIR with --guess, or --db-image FILE");
-    if (!args->db_dir.empty() && args->guess.empty()) throw std::runtime_error("align: --db-dir needs --guess LAT,LON,HEADING[,PITCH]");
+    if (!args->db_dir.empty() && args->guess.empty())
+      throw std::runtime_error("align: --db-dir needs --guess LAT,LON,HEADING[,PITCH]");
     const int code = runAlign(*args);
     if (code != 0) throw CLI::RuntimeError(code);
   });

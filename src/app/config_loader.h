@@ -14,7 +14,8 @@
 namespace sd {
 
 struct CameraOptions {
-  double hfov_deg = 60.0;   ///< horizontal field of view of the live camera (used when no calibration is given)
+  double hfov_deg =
+      60.0;  ///< horizontal field of view of the live camera (used when no calibration is given)
   std::string calibration;  ///< optional OpenCV calibration YAML (camera_matrix, distortion_coefficients)
 
   template <class V>

@@ -20,8 +20,9 @@ nlohmann::json toJson(const std::vector<LanePolyline>& lanes) {
 }
 
 nlohmann::json toJson(const GeoPose& p) {
-  return {{"lat", p.lat_deg},         {"lon", p.lon_deg},     {"alt_m", p.alt_m},
-          {"heading_deg", p.heading_deg}, {"pitch_deg", p.pitch_deg}, {"roll_deg", p.roll_deg}};
+  return {{"lat", p.lat_deg},         {"lon", p.lon_deg},
+          {"alt_m", p.alt_m},         {"heading_deg", p.heading_deg},
+          {"pitch_deg", p.pitch_deg}, {"roll_deg", p.roll_deg}};
 }
 
 nlohmann::json alignmentJson(const AlignOutput& a) {
@@ -66,7 +67,8 @@ nlohmann::json alignmentJson(const AlignOutput& a) {
       if (!c.reason.empty()) e["reason"] = c.reason;
       cands.push_back(e);
     }
-    j["search"] = {{"requests", a.search.requests}, {"views_scored", a.search.views_scored}, {"candidates", cands}};
+    j["search"] = {
+        {"requests", a.search.requests}, {"views_scored", a.search.views_scored}, {"candidates", cands}};
   }
   return j;
 }

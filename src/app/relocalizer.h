@@ -1,7 +1,7 @@
 #pragma once
-// The paper's method on one live frame: live features -> candidate search -> ECC refinement -> lane detection on
-// the chosen database view -> projection into the live frame -> overlay. Built from the stage classes; used by
-// `safedrive align`, the benchmarks and the sequential runner.
+// The paper's method on one live frame: live features -> candidate search -> ECC refinement -> lane detection
+// on the chosen database view -> projection into the live frame -> overlay. Built from the stage classes;
+// used by `safedrive align`, the benchmarks and the sequential runner.
 #include <opencv2/core.hpp>
 #include <string>
 #include <utility>
@@ -13,15 +13,15 @@ namespace sd {
 
 struct AlignOutput {
   bool ok = false;
-  std::string reason;                   ///< why there is no alignment (first failing step)
-  SearchResult search;                  ///< candidates and the chosen view (search mode)
-  PreparedViewPtr db;                   ///< the database view aligned to
-  MatchResult match;                    ///< feature match of the chosen view
-  EccResult ecc;                        ///< refinement (ecc.H is the final homography)
+  std::string reason;   ///< why there is no alignment (first failing step)
+  SearchResult search;  ///< candidates and the chosen view (search mode)
+  PreparedViewPtr db;   ///< the database view aligned to
+  MatchResult match;    ///< feature match of the chosen view
+  EccResult ecc;        ///< refinement (ecc.H is the final homography)
   cv::Matx33d H_feature = cv::Matx33d::eye();
   cv::Matx33d H_refined = cv::Matx33d::eye();
-  LaneDetection db_lanes;               ///< lanes on the database view
-  ProjectedLanes lanes;                 ///< lanes in the live frame
+  LaneDetection db_lanes;                                  ///< lanes on the database view
+  ProjectedLanes lanes;                                    ///< lanes in the live frame
   std::vector<std::pair<std::string, double>> timings_ms;  ///< per step, in order
 };
 

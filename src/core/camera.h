@@ -7,11 +7,11 @@
 namespace sd {
 
 struct CameraIntrinsics {
-  int width = 0;              ///< image width in pixels
-  int height = 0;             ///< image height in pixels
-  double fx = 0, fy = 0;      ///< focal lengths in pixels
-  double cx = 0, cy = 0;      ///< principal point in pixels
-  std::vector<double> dist;   ///< OpenCV distortion coefficients (k1 k2 p1 p2 [k3 ...]); empty = none
+  int width = 0;             ///< image width in pixels
+  int height = 0;            ///< image height in pixels
+  double fx = 0, fy = 0;     ///< focal lengths in pixels
+  double cx = 0, cy = 0;     ///< principal point in pixels
+  std::vector<double> dist;  ///< OpenCV distortion coefficients (k1 k2 p1 p2 [k3 ...]); empty = none
 
   /// Square pixels, centred principal point, horizontal field of view hfov_deg.
   static CameraIntrinsics fromFov(double hfov_deg, int width, int height);

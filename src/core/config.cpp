@@ -58,7 +58,8 @@ ConfigReader::ConfigReader(const std::string& path) : file_(path) {
     throw ConfigError(path + ": cannot parse YAML: " + e.msg);
   }
   if (!fs_.isOpened()) throw ConfigError(path + ": cannot open config file");
-  if (!fs_.root().isMap() && !fs_.root().empty()) throw ConfigError(path + ": top level must be a map of sections");
+  if (!fs_.root().isMap() && !fs_.root().empty())
+    throw ConfigError(path + ": top level must be a map of sections");
 }
 
 ConfigReader ConfigReader::fromText(const std::string& yaml, const std::string& name) {
@@ -118,7 +119,8 @@ void ConfigReader::finish() {
         throw ConfigError(where() + ": unknown section '" + key + "' (known sections: " + list + ")");
       }
   for (const auto& [k, v] : overrides_)
-    if (!used_overrides_.count(k)) throw ConfigError("override '" + k + "=" + v + "': unknown key '" + k + "'");
+    if (!used_overrides_.count(k))
+      throw ConfigError("override '" + k + "=" + v + "': unknown key '" + k + "'");
 }
 
 #define SD_BAD(what) throw ConfigError(where() + ": '" + s + "." + k + "' " + what)

@@ -24,7 +24,8 @@ double angleDiffDeg(double a_deg, double b_deg) { return wrap180(b_deg - a_deg);
 
 LatLon destination(double lat_deg, double lon_deg, double heading_deg, double distance_m) {
   LatLon out;
-  GeographicLib::Geodesic::WGS84().Direct(lat_deg, lon_deg, heading_deg, distance_m, out.lat_deg, out.lon_deg);
+  GeographicLib::Geodesic::WGS84().Direct(lat_deg, lon_deg, heading_deg, distance_m, out.lat_deg,
+                                          out.lon_deg);
   return out;
 }
 

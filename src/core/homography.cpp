@@ -31,8 +31,8 @@ cv::Matx33d rescaleH(const cv::Matx33d& H, double sx, double sy) {
 }
 
 double meanCornerError(const cv::Matx33d& H, const cv::Matx33d& H_true, cv::Size size) {
-  const cv::Point2d corners[4] = {{0, 0}, {size.width - 1.0, 0}, {size.width - 1.0, size.height - 1.0},
-                                  {0, size.height - 1.0}};
+  const cv::Point2d corners[4] = {
+      {0, 0}, {size.width - 1.0, 0}, {size.width - 1.0, size.height - 1.0}, {0, size.height - 1.0}};
   double sum = 0;
   for (const auto& c : corners) {
     const cv::Point2d a = applyH(H, c), b = applyH(H_true, c);

@@ -8,8 +8,8 @@ struct PixelScore {
   double precision = 0;  ///< share of predicted pixels within tol of a truth pixel
   double recall = 0;     ///< share of truth pixels within tol of a predicted pixel
   double f1 = 0;
-  long predicted = 0;    ///< predicted pixel count
-  long truth = 0;        ///< truth pixel count
+  long predicted = 0;  ///< predicted pixel count
+  long truth = 0;      ///< truth pixel count
 };
 
 /// Both masks CV_8U, non-zero = lane pixel, same size. Empty prediction and empty truth: all zero.

@@ -53,7 +53,8 @@ Eigen::Matrix3d quaternionToMatrix(double w, double x, double y, double z) {
   return Eigen::Quaterniond(w, x, y, z).normalized().toRotationMatrix();
 }
 
-void enuToHeadingPitchRoll(const Eigen::Matrix3d& R, double& heading_deg, double& pitch_deg, double& roll_deg) {
+void enuToHeadingPitchRoll(const Eigen::Matrix3d& R, double& heading_deg, double& pitch_deg,
+                           double& roll_deg) {
   const Eigen::Vector3d f = R.col(2);
   pitch_deg = std::asin(std::clamp(f.z(), -1.0, 1.0)) / kDeg;
   heading_deg = wrap360(std::atan2(f.x(), f.y()) / kDeg);

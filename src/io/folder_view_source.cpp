@@ -20,7 +20,8 @@ namespace fs = std::filesystem;
 
 std::string FolderSourceOptions::check() const {
   if (!(max_distance_m > 0)) return "max_distance_m must be > 0";
-  if (!(max_heading_diff_deg > 0 && max_heading_diff_deg <= 180)) return "max_heading_diff_deg must be in (0, 180]";
+  if (!(max_heading_diff_deg > 0 && max_heading_diff_deg <= 180))
+    return "max_heading_diff_deg must be in (0, 180]";
   if (!(cache_mb >= 0)) return "cache_mb must be >= 0";
   return {};
 }
@@ -63,7 +64,9 @@ FolderViewSource::FolderViewSource(const std::string& dir, FolderSourceOptions o
   auto col = [&](const std::string& name, bool required) {
     for (size_t i = 0; i < header.size(); ++i)
       if (header[i] == name) return static_cast<int>(i);
-    if (required) throw std::runtime_error(csv + ": header has no column '" + name + "' (need file,lat,lon,heading,pitch,fov)");
+    if (required)
+      throw std::runtime_error(csv + ": header has no column '" + name +
+                               "' (need file,lat,lon,heading,pitch,fov)");
     return -1;
   };
   const int c_file = col("file", true), c_lat = col("lat", true), c_lon = col("lon", true),
@@ -80,7 +83,8 @@ FolderViewSource::FolderViewSource(const std::string& dir, FolderSourceOptions o
                                std::to_string(header.size()));
     StoredImage s;
     s.file = (fs::path(dir) / cells[c_file]).string();
-    if (!fs::exists(s.file)) throw std::runtime_error(where + ": image '" + cells[c_file] + "' does not exist");
+    if (!fs::exists(s.file))
+      throw std::runtime_error(where + ": image '" + cells[c_file] + "' does not exist");
     s.pose.lat_deg = parseNumber(cells[c_lat], where, "lat");
     s.pose.lon_deg = parseNumber(cells[c_lon], where, "lon");
     s.pose.heading_deg = wrap360(parseNumber(cells[c_head], where, "heading"));
@@ -90,7 +94,8 @@ FolderViewSource::FolderViewSource(const std::string& dir, FolderSourceOptions o
     if (c_roll >= 0 && !cells[c_roll].empty()) s.pose.roll_deg = parseNumber(cells[c_roll], where, "roll");
     if (std::abs(s.pose.lat_deg) > 90 || std::abs(s.pose.lon_deg) > 180)
       throw std::runtime_error(where + ": latitude/longitude out of range");
-    if (!(s.fov_deg > 1 && s.fov_deg < 179)) throw std::runtime_error(where + ": fov must be in (1, 179) degrees");
+    if (!(s.fov_deg > 1 && s.fov_deg < 179))
+      throw std::runtime_error(where + ": fov must be in (1, 179) degrees");
     images_.push_back(s);
   }
   if (images_.empty()) throw std::runtime_error(csv + ": lists no image");
@@ -114,7 +119,8 @@ int FolderViewSource::nearest(const ViewRequest& req, std::string* why) const {
   for (size_t i = 0; i < images_.size(); ++i) {
     const double d = (enu_[i] - p).head<2>().norm();
     nearest_any = std::min(nearest_any, d);
-    if (std::abs(angleDiffDeg(images_[i].pose.heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg) continue;
+    if (std::abs(angleDiffDeg(images_[i].pose.heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg)
+      continue;
     if (d < best_d) {
       best_d = d;
       best = static_cast<int>(i);
@@ -139,8 +145,8 @@ std::string FolderViewSource::viewKey(const ViewRequest& req) const {
   const int i = nearest(req, nullptr);
   if (i < 0) return {};
   char buf[96];
-  std::snprintf(buf, sizeof buf, "|h%.2f|p%.2f|f%.2f|%dx%d", wrap360(req.heading_deg), req.pitch_deg, req.fov_deg,
-                req.width, req.height);
+  std::snprintf(buf, sizeof buf, "|h%.2f|p%.2f|f%.2f|%dx%d", wrap360(req.heading_deg), req.pitch_deg,
+                req.fov_deg, req.width, req.height);
   return images_[i].file + buf;
 }
 
@@ -186,8 +192,8 @@ ViewResult FolderViewSource::fetch(const ViewRequest& req) const {
   if (img.empty()) return r;
   const CameraIntrinsics k_stored = CameraIntrinsics::fromFov(s.fov_deg, img.cols, img.rows);
   const CameraIntrinsics k_req = CameraIntrinsics::fromFov(req.fov_deg, req.width, req.height);
-  const cv::Matx33d H = rotationHomography(k_stored, s.pose.heading_deg, s.pose.pitch_deg, s.pose.roll_deg, k_req,
-                                           req.heading_deg, req.pitch_deg, 0.0);
+  const cv::Matx33d H = rotationHomography(k_stored, s.pose.heading_deg, s.pose.pitch_deg, s.pose.roll_deg,
+                                           k_req, req.heading_deg, req.pitch_deg, 0.0);
   View v;
   v.key = viewKey(req);
   v.source = s.file;

@@ -1,7 +1,7 @@
 #pragma once
-// A database recorded on an earlier drive: a folder of images plus poses.csv (file, lat, lon, heading, pitch, fov).
-// A request is answered with the nearest stored image (within max_distance_m and a heading tolerance), turned to
-// the requested heading/pitch/fov/size by the rotation homography K_req * R * K_stored^-1.
+// A database recorded on an earlier drive: a folder of images plus poses.csv (file, lat, lon, heading, pitch,
+// fov). A request is answered with the nearest stored image (within max_distance_m and a heading tolerance),
+// turned to the requested heading/pitch/fov/size by the rotation homography K_req * R * K_stored^-1.
 #include <list>
 #include <mutex>
 #include <string>
@@ -36,7 +36,8 @@ struct StoredImage {
 
 class FolderViewSource : public ViewSource {
  public:
-  /// Reads DIR/poses.csv; throws std::runtime_error naming the file (and line) at fault, or when it lists no image.
+  /// Reads DIR/poses.csv; throws std::runtime_error naming the file (and line) at fault, or when it lists no
+  /// image.
   FolderViewSource(const std::string& dir, FolderSourceOptions options = {});
 
   std::string viewKey(const ViewRequest& req) const override;

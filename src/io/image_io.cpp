@@ -3,9 +3,9 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
-#include <vector>
 #include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
+#include <vector>
 
 namespace sd {
 
@@ -19,13 +19,15 @@ cv::Mat loadImage(const std::string& path, std::string* why, int min_side) {
   if (std::filesystem::is_directory(path, ec)) return fail("is a folder, not an image");
   std::ifstream f(path, std::ios::binary);
   if (!f) return fail("cannot open for reading");
-  const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(f)),
+                                         std::istreambuf_iterator<char>());
   // libjpeg only warns about a truncated file and OpenCV then returns a half-grey picture: refuse it.
   // Some writers append metadata after the end-of-image marker, so look for it near the end.
   if (bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8) {
     bool has_eoi = false;
     const size_t from = bytes.size() > 4096 ? bytes.size() - 4096 : 2;
-    for (size_t i = bytes.size() - 1; i > from && !has_eoi; --i) has_eoi = bytes[i - 1] == 0xFF && bytes[i] == 0xD9;
+    for (size_t i = bytes.size() - 1; i > from && !has_eoi; --i)
+      has_eoi = bytes[i - 1] == 0xFF && bytes[i] == 0xD9;
     if (!has_eoi) return fail("truncated or corrupt JPEG (no end-of-image marker)");
   }
   cv::Mat img;

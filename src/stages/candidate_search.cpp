@@ -11,7 +11,8 @@
 namespace sd {
 
 std::string CandidateSearchOptions::check() const {
-  if (grid_size < 1 || grid_size % 2 == 0) return "grid_size must be a positive odd number, got " + std::to_string(grid_size);
+  if (grid_size < 1 || grid_size % 2 == 0)
+    return "grid_size must be a positive odd number, got " + std::to_string(grid_size);
   if (!(grid_step_deg > 0 && grid_step_deg < 0.01)) return "grid_step_deg must be in (0, 0.01)";
   if (angle_search != "bisection" && angle_search != "none")
     return "angle_search must be \"bisection\" or \"none\", got \"" + angle_search + "\"";
@@ -76,7 +77,8 @@ class Scorer {
     std::vector<std::string> todo;
     for (size_t i = 0; i < reqs.size(); ++i) {
       keys[i] = views_.key(reqs[i]);
-      if (!keys[i].empty() && !cache_.count(keys[i]) && std::find(todo.begin(), todo.end(), keys[i]) == todo.end())
+      if (!keys[i].empty() && !cache_.count(keys[i]) &&
+          std::find(todo.begin(), todo.end(), keys[i]) == todo.end())
         todo.push_back(keys[i]);
     }
     std::vector<size_t> first_req(todo.size());
@@ -205,8 +207,8 @@ SearchResult CandidateSearch::search(const Features& live, const GeoPose& guess,
   if (opt_.angle_search == "bisection") {
     bracketSearch(scorer, scorer.bestRequest(), &ViewRequest::heading_deg, opt_.heading_range_deg,
                   opt_.heading_steps, "heading");
-    bracketSearch(scorer, scorer.bestRequest(), &ViewRequest::pitch_deg, opt_.pitch_range_deg, opt_.pitch_steps,
-                  "pitch");
+    bracketSearch(scorer, scorer.bestRequest(), &ViewRequest::pitch_deg, opt_.pitch_range_deg,
+                  opt_.pitch_steps, "pitch");
   }
   const auto* best = scorer.best();
   if (best->match.inliers < opt_.min_inliers) {

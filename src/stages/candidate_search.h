@@ -1,8 +1,8 @@
 #pragma once
 // Finds the database view that best matches the live frame (paper, section "Feature-based Matching"):
-// a grid of latitude/longitude cells around the pose guess, then a bracket search over heading and then pitch,
-// every candidate scored by FeatureMatcher inliers. Candidates are scored in parallel (tbb::parallel_for) and a
-// view that several requests resolve to (the same key) is scored once.
+// a grid of latitude/longitude cells around the pose guess, then a bracket search over heading and then
+// pitch, every candidate scored by FeatureMatcher inliers. Candidates are scored in parallel
+// (tbb::parallel_for) and a view that several requests resolve to (the same key) is scored once.
 #include <functional>
 #include <memory>
 #include <string>
@@ -15,15 +15,16 @@
 namespace sd {
 
 struct CandidateSearchOptions {
-  int grid_size = 3;                ///< n x n latitude/longitude cells (odd; paper: 3)
-  double grid_step_deg = 0.0001;    ///< spacing of the cells in degrees of latitude and longitude (original code)
+  int grid_size = 3;  ///< n x n latitude/longitude cells (odd; paper: 3)
+  double grid_step_deg =
+      0.0001;  ///< spacing of the cells in degrees of latitude and longitude (original code)
   std::string angle_search = "bisection";  ///< "bisection" (paper: heading, then pitch) or "none"
-  double heading_range_deg = 5.0;   ///< heading bracket is guess +- this (paper: 5; original code: 10)
-  int heading_steps = 5;            ///< bisection steps for heading (paper: 5)
-  double pitch_range_deg = 5.0;     ///< pitch bracket is guess +- this (paper/original code: 5)
-  int pitch_steps = 5;              ///< bisection steps for pitch (paper: 5)
-  int min_inliers = 4;              ///< the best candidate needs at least this many inliers, else "no match"
-  bool parallel = true;             ///< score the candidates of one round with tbb::parallel_for
+  double heading_range_deg = 5.0;          ///< heading bracket is guess +- this (paper: 5; original code: 10)
+  int heading_steps = 5;                   ///< bisection steps for heading (paper: 5)
+  double pitch_range_deg = 5.0;            ///< pitch bracket is guess +- this (paper/original code: 5)
+  int pitch_steps = 5;                     ///< bisection steps for pitch (paper: 5)
+  int min_inliers = 4;   ///< the best candidate needs at least this many inliers, else "no match"
+  bool parallel = true;  ///< score the candidates of one round with tbb::parallel_for
 
   template <class V>
   void visit(V& v) {
@@ -60,7 +61,8 @@ class PreparedViewProvider {
 /// Fetches from a ViewSource and extracts features on every call.
 class DirectViewProvider : public PreparedViewProvider {
  public:
-  DirectViewProvider(const ViewSource& source, const FeatureMatcher& matcher) : source_(source), matcher_(matcher) {}
+  DirectViewProvider(const ViewSource& source, const FeatureMatcher& matcher)
+      : source_(source), matcher_(matcher) {}
   std::string key(const ViewRequest& req) const override { return source_.viewKey(req); }
   PreparedViewPtr get(const ViewRequest& req, std::string* why) const override;
 
@@ -71,22 +73,22 @@ class DirectViewProvider : public PreparedViewProvider {
 
 /// One scored candidate, for logs and result files.
 struct CandidateScore {
-  std::string phase;     ///< "grid", "heading" or "pitch"
-  ViewRequest request;   ///< what was asked
-  std::string key;       ///< the view it resolved to (empty: none)
-  int inliers = 0;       ///< score (0 when there was no view or no match)
-  std::string reason;    ///< why the score is 0, when it is
+  std::string phase;    ///< "grid", "heading" or "pitch"
+  ViewRequest request;  ///< what was asked
+  std::string key;      ///< the view it resolved to (empty: none)
+  int inliers = 0;      ///< score (0 when there was no view or no match)
+  std::string reason;   ///< why the score is 0, when it is
 };
 
 struct SearchResult {
   bool ok = false;
-  std::string reason;                   ///< why no candidate matched
-  PreparedViewPtr best;                 ///< the chosen database view
-  ViewRequest best_request;             ///< the request that produced it
-  MatchResult match;                    ///< its match against the live frame
-  int requests = 0;                     ///< candidate requests made
-  int views_scored = 0;                 ///< distinct views fetched and matched
-  std::vector<CandidateScore> log;      ///< every request in order
+  std::string reason;               ///< why no candidate matched
+  PreparedViewPtr best;             ///< the chosen database view
+  ViewRequest best_request;         ///< the request that produced it
+  MatchResult match;                ///< its match against the live frame
+  int requests = 0;                 ///< candidate requests made
+  int views_scored = 0;             ///< distinct views fetched and matched
+  std::vector<CandidateScore> log;  ///< every request in order
 };
 
 class CandidateSearch {
@@ -94,8 +96,8 @@ class CandidateSearch {
   /// Throws std::invalid_argument with check()'s message for invalid options.
   CandidateSearch(CandidateSearchOptions options, const FeatureMatcher& matcher);
 
-  /// Searches around `guess` for the view best matching `live`. `shape` gives the fov and size of the views to
-  /// ask for (the live camera's); its position and angles are ignored. Never throws.
+  /// Searches around `guess` for the view best matching `live`. `shape` gives the fov and size of the views
+  /// to ask for (the live camera's); its position and angles are ignored. Never throws.
   SearchResult search(const Features& live, const GeoPose& guess, const ViewRequest& shape,
                       const PreparedViewProvider& views) const;
 

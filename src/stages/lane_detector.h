@@ -9,16 +9,16 @@
 namespace sd {
 
 struct LaneDetectorOptions {
-  double roi_top_fraction = 0.5;                  ///< road region starts at this fraction of the height (paper: bottom half)
-  std::array<int, 3> white_lo{180, 180, 190};     ///< BGR lower bound of white paint (paper)
-  std::array<int, 3> white_hi{255, 255, 255};     ///< BGR upper bound of white paint
-  std::array<int, 3> yellow_lo{0, 150, 170};      ///< BGR lower bound of yellow paint (paper)
-  std::array<int, 3> yellow_hi{150, 255, 255};    ///< BGR upper bound of yellow paint
-  int blur_ksize = 3;                             ///< Gaussian blur before Canny (odd; paper: 3)
-  double canny_low = 50;                          ///< Canny lower hysteresis threshold (paper: 50)
-  double canny_high = 400;                        ///< Canny upper hysteresis threshold (paper: 400)
-  int min_component_px = 20;                      ///< paint blobs smaller than this are noise
-  int polyline_step_px = 10;                      ///< vertical spacing of polyline vertices
+  double roi_top_fraction = 0.5;  ///< road region starts at this fraction of the height (paper: bottom half)
+  std::array<int, 3> white_lo{180, 180, 190};   ///< BGR lower bound of white paint (paper)
+  std::array<int, 3> white_hi{255, 255, 255};   ///< BGR upper bound of white paint
+  std::array<int, 3> yellow_lo{0, 150, 170};    ///< BGR lower bound of yellow paint (paper)
+  std::array<int, 3> yellow_hi{150, 255, 255};  ///< BGR upper bound of yellow paint
+  int blur_ksize = 3;                           ///< Gaussian blur before Canny (odd; paper: 3)
+  double canny_low = 50;                        ///< Canny lower hysteresis threshold (paper: 50)
+  double canny_high = 400;                      ///< Canny upper hysteresis threshold (paper: 400)
+  int min_component_px = 20;                    ///< paint blobs smaller than this are noise
+  int polyline_step_px = 10;                    ///< vertical spacing of polyline vertices
 
   template <class V>
   void visit(V& v) {

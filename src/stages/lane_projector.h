@@ -9,7 +9,8 @@
 namespace sd {
 
 struct LaneProjectorOptions {
-  int vicinity_px = 10;  ///< pixels within this distance of a marker outline are projected (original code: 10)
+  int vicinity_px =
+      10;  ///< pixels within this distance of a marker outline are projected (original code: 10)
 
   template <class V>
   void visit(V& v) {
