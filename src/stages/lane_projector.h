@@ -9,12 +9,18 @@
 namespace sd {
 
 struct LaneProjectorOptions {
-  int vicinity_px = 10;  ///< pixels within this distance of a marker outline are projected (original code: 10)
+  /// Live pixels within this many pixels (square neighbourhood) of a projected marker outline are pasted. The
+  /// original code box-blurred the outlines with a 10x10 kernel, which reaches 5 px.
+  int vicinity_px = 5;
+  bool paste_interior =
+      true;  ///< also paste the marker paint itself, however wide (the original pasted outlines only)
 
   template <class V>
   void visit(V& v) {
     v("vicinity_px", vicinity_px);
+    v("paste_interior", paste_interior);
   }
+  /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;
 };
 
@@ -27,7 +33,8 @@ struct ProjectedLanes {
 class LaneProjector {
  public:
   explicit LaneProjector(LaneProjectorOptions options);
-  /// H maps database pixels to live pixels. Never throws.
+  /// H maps database pixels to live pixels. Never throws; an unusable H or an empty detection gives empty
+  /// (all-zero) masks of live_size and no lanes.
   ProjectedLanes project(const LaneDetection& db_lanes, const cv::Matx33d& H, cv::Size live_size) const;
   const LaneProjectorOptions& options() const { return opt_; }
 
