@@ -1,0 +1,277 @@
+// Lane-marker detection on real dashcam frames (../shared/data/udacity-*), and the options of the lane
+// stages.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <functional>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
+
+#include "core/config.h"
+#include "core/lane_metrics.h"
+#include "stages/lane_detector.h"
+#include "stages/lane_projector.h"
+#include "stages/overlay_renderer.h"
+#include "test_support.h"
+
+using namespace sd;
+
+namespace {
+
+const std::vector<std::string> kLaneLines = {"solidWhiteCurve.jpg",  "solidWhiteRight.jpg",
+                                             "solidYellowCurve.jpg", "solidYellowCurve2.jpg",
+                                             "solidYellowLeft.jpg",  "whiteCarLaneSwitch.jpg"};
+const std::vector<std::string> kAdvanced = {
+    "straight_lines1.jpg", "straight_lines2.jpg", "test1.jpg", "test2.jpg",
+    "test3.jpg",           "test4.jpg",           "test5.jpg", "test6.jpg"};
+
+cv::Mat load(const std::string& relative) {
+  const std::string path = test::dataPath(relative);
+  cv::Mat im = cv::imread(path, cv::IMREAD_COLOR);
+  REQUIRE_MESSAGE(!im.empty(), "cannot decode " << path);
+  return im;
+}
+
+// A lane line on the left of the ego lane runs from the bottom left up to the right; one on the right mirrors
+// it.
+struct LaneSides {
+  bool left = false, right = false, all_in_road = true;
+};
+
+LaneSides sides(const LaneDetection& d, cv::Size size) {
+  LaneSides s;
+  for (const LanePolyline& l : d.lanes) {
+    const cv::Point2f bottom = l.points.front(), top = l.points.back();
+    for (const auto& p : l.points) s.all_in_road = s.all_in_road && p.y >= 0.5f * size.height - 1e-3f;
+    if (top.y >= bottom.y - 0.1f * size.height) continue;  // too short to have a direction
+    if (bottom.x < 0.5f * size.width && top.x > bottom.x) s.left = true;
+    if (bottom.x > 0.5f * size.width && top.x < bottom.x) s.right = true;
+  }
+  return s;
+}
+
+}  // namespace
+
+TEST_CASE("lanes: every udacity-lanelines test image gives a left and a right lane line") {
+  LaneDetector det{LaneDetectorOptions{}};
+  // Measured with OpenCV 4.6 and the default options: paint pixels per image, in kLaneLines order.
+  const std::vector<int> measured_paint = {3020, 2808, 2763, 4278, 3544, 3842};
+  for (size_t i = 0; i < kLaneLines.size(); ++i) {
+    const cv::Mat im = load("udacity-lanelines/test_images/" + kLaneLines[i]);
+    const LaneDetection d = det.detect(im);
+    const LaneSides s = sides(d, im.size());
+    const int paint = cv::countNonZero(d.marker_mask);
+    MESSAGE(kLaneLines[i] << ": lanes " << d.lanes.size() << ", paint px " << paint << ", outline px "
+                          << cv::countNonZero(d.edge_mask));
+    CHECK_MESSAGE(s.left, kLaneLines[i]);
+    CHECK_MESSAGE(s.right, kLaneLines[i]);
+    CHECK_MESSAGE(s.all_in_road, kLaneLines[i]);
+    CHECK(d.lanes.size() <= 4);
+    CHECK(paint >= 0.9 * measured_paint[i]);
+    // Paint and outlines only in the road region (bottom half), and outlines only beside paint.
+    CHECK(cv::countNonZero(d.marker_mask.rowRange(0, im.rows / 2)) == 0);
+    cv::Mat near;
+    cv::dilate(d.marker_mask, near, cv::Mat::ones(7, 7, CV_8U));
+    CHECK(cv::countNonZero(d.edge_mask & ~near) == 0);
+    CHECK(cv::countNonZero(d.edge_mask) > 0);
+    for (const LanePolyline& l : d.lanes) {
+      CHECK((l.color == "white" || l.color == "yellow"));
+      for (size_t k = 1; k < l.points.size(); ++k)
+        CHECK(l.points[k].y < l.points[k - 1].y);  // bottom upwards
+    }
+  }
+}
+
+TEST_CASE("lanes: yellow and white paint are told apart on udacity-lanelines") {
+  LaneDetector det{LaneDetectorOptions{}};
+  for (const std::string name : {"solidYellowCurve.jpg", "solidYellowLeft.jpg", "solidWhiteRight.jpg"}) {
+    const LaneDetection d = det.detect(load("udacity-lanelines/test_images/" + name));
+    bool yellow_left = false, white_right = false;
+    for (const LanePolyline& l : d.lanes) {
+      const bool left = l.points.front().x < 480;
+      yellow_left = yellow_left || (left && l.color == "yellow");
+      white_right = white_right || (!left && l.color == "white");
+    }
+    CHECK_MESSAGE(white_right, name);
+    CHECK_MESSAGE(yellow_left == (name.find("Yellow") != std::string::npos), name);
+  }
+}
+
+TEST_CASE("lanes: udacity-advanced test images (shadows, concrete, curves)") {
+  LaneDetector det{LaneDetectorOptions{}};
+  int both = 0;
+  for (const std::string& name : kAdvanced) {
+    const cv::Mat im = load("udacity-advanced/test_images/" + name);
+    const LaneDetection d = det.detect(im);
+    const LaneSides s = sides(d, im.size());
+    MESSAGE(name << ": lanes " << d.lanes.size() << " left " << s.left << " right " << s.right
+                 << ", paint px " << cv::countNonZero(d.marker_mask));
+    CHECK_MESSAGE(s.left, name);  // the yellow line on the left is found on all eight
+    CHECK(s.all_in_road);
+    both += s.left && s.right;
+  }
+  MESSAGE("advanced images with both lane lines: " << both << " of " << kAdvanced.size());
+  CHECK(both >= 7);  // measured 7 of 8: test4's right dashes are faint on concrete
+}
+
+TEST_CASE("lanes: the paper's own settings keep every colour pixel of the road region") {
+  // original-code.md: inRange, a 3x3 Gaussian blur of each mask, Canny(50, 400) on it, no blob filtering.
+  LaneDetectorOptions o;
+  o.canny_input = "mask";
+  o.canny_high = 400;
+  o.tophat_width = 0;
+  o.min_edge_support = 0;
+  o.min_component_px = 0;
+  o.max_marker_width = 0;
+  o.min_elongation = 0;
+  o.max_lane_angle_deg = 90;
+  o.mask_lanes_only = false;
+  const cv::Mat im = load("udacity-lanelines/test_images/solidYellowCurve2.jpg");
+  const LaneDetection d = LaneDetector(o).detect(im);
+  cv::Mat white, yellow;
+  const cv::Mat roi = im.rowRange(im.rows / 2, im.rows);
+  cv::inRange(roi, cv::Scalar(180, 180, 190), cv::Scalar(255, 255, 255), white);
+  cv::inRange(roi, cv::Scalar(0, 150, 170), cv::Scalar(150, 255, 255), yellow);
+  CHECK(cv::countNonZero((white | yellow) != d.marker_mask.rowRange(im.rows / 2, im.rows)) == 0);
+  // Every paint blob has an outline in this mode: the outlines are the mask's own boundaries.
+  const LaneDetection ours = LaneDetector(LaneDetectorOptions{}).detect(im);
+  MESSAGE("paper-mode paint px " << cv::countNonZero(d.marker_mask) << " vs default "
+                                 << cv::countNonZero(ours.marker_mask));
+  CHECK(cv::countNonZero(d.marker_mask) >
+        4 * cv::countNonZero(ours.marker_mask));  // grass and verges included
+}
+
+TEST_CASE("lanes: odd inputs give empty detections, never exceptions") {
+  LaneDetector det{LaneDetectorOptions{}};
+  LaneDetection d = det.detect(cv::Mat());
+  CHECK(d.marker_mask.empty());
+  CHECK(d.lanes.empty());
+  d = det.detect(cv::Mat(10, 10, CV_16UC3, cv::Scalar(60000, 60000, 60000)));
+  CHECK(d.marker_mask.empty());
+  d = det.detect(cv::Mat(1, 1, CV_8UC3, cv::Scalar(255, 255, 255)));
+  CHECK(d.marker_mask.size() == cv::Size(1, 1));
+  d = det.detect(cv::Mat(48, 64, CV_8UC1, cv::Scalar(255)));  // grey frames are accepted
+  CHECK(d.marker_mask.size() == cv::Size(64, 48));
+  CHECK(d.lanes.empty());  // a uniform bright frame has no paint standing out of the road
+  d = det.detect(cv::Mat(48, 64, CV_8UC4, cv::Scalar(0, 0, 0, 255)));
+  CHECK(cv::countNonZero(d.marker_mask) == 0);
+}
+
+TEST_CASE("lanes: options check names the key at fault") {
+  CHECK(LaneDetectorOptions{}.check().empty());
+  CHECK(LaneProjectorOptions{}.check().empty());
+  CHECK(OverlayRendererOptions{}.check().empty());
+  struct Bad {
+    const char* key;
+    std::function<void(LaneDetectorOptions&)> set;
+  };
+  const std::vector<Bad> bad = {
+      {"roi_top_fraction", [](auto& o) { o.roi_top_fraction = 1.0; }},
+      {"white_lo",
+       [](auto& o) {
+         o.white_lo = {200, 0, 0}, o.white_hi = {100, 255, 255};
+       }},
+      {"yellow_lo",
+       [](auto& o) {
+         o.yellow_hi = {150, 255, 256};
+       }},
+      {"blur_ksize", [](auto& o) { o.blur_ksize = 4; }},
+      {"blur_sigma", [](auto& o) { o.blur_sigma = -1; }},
+      {"canny_low", [](auto& o) { o.canny_low = -5; }},
+      {"canny_high", [](auto& o) { o.canny_high = 10; }},
+      {"canny_input", [](auto& o) { o.canny_input = "colour"; }},
+      {"tophat_width", [](auto& o) { o.tophat_width = 0.9; }},
+      {"min_contrast", [](auto& o) { o.min_contrast = 300; }},
+      {"support_radius_px", [](auto& o) { o.support_radius_px = -1; }},
+      {"min_edge_support", [](auto& o) { o.min_edge_support = 1.5; }},
+      {"min_component_px", [](auto& o) { o.min_component_px = -1; }},
+      {"max_marker_width", [](auto& o) { o.max_marker_width = 2; }},
+      {"min_elongation", [](auto& o) { o.min_elongation = -1; }},
+      {"max_lane_angle_deg", [](auto& o) { o.max_lane_angle_deg = 120; }},
+      {"join_tolerance", [](auto& o) { o.join_tolerance = 0; }},
+      {"join_angle_deg", [](auto& o) { o.join_angle_deg = 100; }},
+      {"poly_degree", [](auto& o) { o.poly_degree = 3; }},
+      {"min_lane_span", [](auto& o) { o.min_lane_span = 2; }},
+      {"min_lane_area", [](auto& o) { o.min_lane_area = -0.1; }},
+      {"max_lanes", [](auto& o) { o.max_lanes = -1; }},
+      {"polyline_step_px", [](auto& o) { o.polyline_step_px = 0; }},
+  };
+  for (const Bad& b : bad) {
+    LaneDetectorOptions o;
+    b.set(o);
+    const std::string err = o.check();
+    CHECK_MESSAGE(err.find(b.key) != std::string::npos, b.key << " -> '" << err << "'");
+    CHECK_THROWS_WITH_AS(LaneDetector{o}, doctest::Contains(b.key), std::invalid_argument);
+  }
+  LaneProjectorOptions p;
+  p.vicinity_px = -1;
+  CHECK(p.check().find("vicinity_px") != std::string::npos);
+  OverlayRendererOptions r;
+  r.line_thickness = 0;
+  CHECK(r.check().find("line_thickness") != std::string::npos);
+  r = {};
+  r.border_px = -2;
+  CHECK(r.check().find("border_px") != std::string::npos);
+
+  // Through the YAML mapper: the message names file, section and key.
+  auto cfg = ConfigReader::fromText("%YAML:1.0\nlanes:\n  canny_low: 100\n  canny_high: 50\n", "paper.yaml");
+  LaneDetectorOptions o;
+  CHECK_THROWS_WITH_AS(cfg.section("lanes", o), doctest::Contains("paper.yaml: lanes: canny_high"),
+                       ConfigError);
+  auto cfg2 = ConfigReader::fromText("%YAML:1.0\nlanes:\n  white_lo: [1, 2]\n", "paper.yaml");
+  CHECK_THROWS_WITH_AS(cfg2.section("lanes", o), doctest::Contains("lanes.white_lo"), ConfigError);
+  auto cfg3 = ConfigReader::fromText(
+      "%YAML:1.0\nlanes:\n  canny_input: mask\n  white_lo: [170, 170, 180]\nprojector:\n  vicinity_px: 7\n"
+      "overlay:\n  border_px: 2\n",
+      "ok.yaml");
+  LaneDetectorOptions lo;
+  LaneProjectorOptions po;
+  OverlayRendererOptions ro;
+  cfg3.section("lanes", lo);
+  cfg3.section("projector", po);
+  cfg3.section("overlay", ro);
+  CHECK_NOTHROW(cfg3.finish());
+  CHECK(lo.canny_input == "mask");
+  CHECK(lo.white_lo[2] == 180);
+  CHECK(po.vicinity_px == 7);
+  CHECK(ro.border_px == 2);
+}
+
+TEST_CASE("lanes: detect, project and render take a few milliseconds at 640x480") {
+  const cv::Mat big = load("udacity-lanelines/test_images/solidYellowCurve2.jpg");
+  cv::Mat im;
+  cv::resize(big, im, cv::Size(640, 480), 0, 0, cv::INTER_AREA);
+  LaneDetector det{LaneDetectorOptions{}};
+  LaneProjector proj{LaneProjectorOptions{}};
+  OverlayRenderer ren{OverlayRendererOptions{}};
+  const cv::Matx33d H(0.98, 0.02, 6, -0.01, 0.99, 4, 1e-5, 0, 1);
+  auto median_ms = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  std::vector<double> td, tp, tr;
+  LaneDetection d;
+  ProjectedLanes p;
+  for (int i = 0; i < 21; ++i) {
+    auto t0 = std::chrono::steady_clock::now();
+    d = det.detect(im);
+    auto t1 = std::chrono::steady_clock::now();
+    p = proj.project(d, H, im.size());
+    auto t2 = std::chrono::steady_clock::now();
+    const cv::Mat out = ren.render(im, im, H, p);
+    auto t3 = std::chrono::steady_clock::now();
+    td.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+    tp.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
+    tr.push_back(std::chrono::duration<double, std::milli>(t3 - t2).count());
+  }
+  MESSAGE("640x480 median ms: detect " << median_ms(td) << ", project " << median_ms(tp) << ", render "
+                                       << median_ms(tr));
+  CHECK(d.lanes.size() >= 2);
+  // Generous ceilings (the machine is shared); measured medians are a few ms, see the report.
+  CHECK(median_ms(td) < 40.0);
+  CHECK(median_ms(tp) < 40.0);
+  CHECK(median_ms(tr) < 40.0);
+}
