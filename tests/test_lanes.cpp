@@ -4,9 +4,11 @@
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <functional>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 #include <string>
 #include <vector>
 
@@ -85,6 +87,41 @@ TEST_CASE("lanes: every udacity-lanelines test image gives a left and a right la
   }
 }
 
+TEST_CASE("lanes: every frame of the solidWhiteRight video has both lane lines, and they hold still") {
+  const std::string path = test::dataPath("udacity-lanelines/test_videos/solidWhiteRight.mp4");
+  cv::VideoCapture cap(path);
+  REQUIRE_MESSAGE(cap.isOpened(), "cannot open " << path);
+  LaneDetector det{LaneDetectorOptions{}};
+  cv::Mat frame;
+  int frames = 0, both = 0;
+  double prev_left = -1, prev_right = -1, jump_left = 0, jump_right = 0;
+  while (cap.read(frame)) {
+    const LaneDetection d = det.detect(frame);
+    double left = -1, right = -1;  // where each lane line meets the bottom row
+    for (const LanePolyline& l : d.lanes) {
+      const cv::Point2f b = l.points.front(), t = l.points.back();
+      if (t.y > b.y - 0.1f * frame.rows) continue;
+      if (b.x < 0.5f * frame.cols && t.x > b.x) left = b.x;
+      if (b.x > 0.5f * frame.cols && t.x < b.x) right = b.x;
+    }
+    ++frames;
+    both += left >= 0 && right >= 0;
+    if (left >= 0 && prev_left >= 0) jump_left = std::max(jump_left, std::abs(left - prev_left));
+    if (right >= 0 && prev_right >= 0) jump_right = std::max(jump_right, std::abs(right - prev_right));
+    prev_left = left;
+    prev_right = right;
+  }
+  MESSAGE("solidWhiteRight.mp4: " << both << " of " << frames
+                                  << " frames with both lane lines; largest frame-to-frame "
+                                  << "jump at the bottom row: left " << jump_left << " px, right "
+                                  << jump_right << " px");
+  CHECK(frames == 221);
+  CHECK(both >= 218);  // measured 221
+  // At 25 fps the lines move a few pixels between frames; the dashed left line jumps most (measured 15.5 px).
+  CHECK(jump_left < 25);
+  CHECK(jump_right < 25);
+}
+
 TEST_CASE("lanes: yellow and white paint are told apart on udacity-lanelines") {
   LaneDetector det{LaneDetectorOptions{}};
   for (const std::string name : {"solidYellowCurve.jpg", "solidYellowLeft.jpg", "solidWhiteRight.jpg"}) {
@@ -115,6 +152,26 @@ TEST_CASE("lanes: udacity-advanced test images (shadows, concrete, curves)") {
   }
   MESSAGE("advanced images with both lane lines: " << both << " of " << kAdvanced.size());
   CHECK(both >= 7);  // measured 7 of 8: test4's right dashes are faint on concrete
+}
+
+TEST_CASE("lanes: the road region bounds paint and polylines (hood excluded)") {
+  const cv::Mat im = load("udacity-advanced/test_images/test3.jpg");  // 1280x720, hood below ~680
+  LaneDetectorOptions o;
+  o.roi_top_fraction = 0.55;
+  o.roi_bottom_fraction = 0.9;
+  const LaneDetection d = LaneDetector(o).detect(im);
+  const int y0 = 396, y1 = 648;
+  CHECK(cv::countNonZero(d.marker_mask.rowRange(0, y0)) == 0);
+  CHECK(cv::countNonZero(d.marker_mask.rowRange(y1, im.rows)) == 0);
+  CHECK(cv::countNonZero(d.edge_mask.rowRange(y1, im.rows)) == 0);
+  CHECK(cv::countNonZero(d.marker_mask) > 1000);
+  const LaneSides s = sides(d, im.size());
+  CHECK(s.left);
+  CHECK(s.right);
+  for (const LanePolyline& l : d.lanes) {
+    CHECK(l.points.front().y == doctest::Approx(y1 - 1));
+    for (const auto& p : l.points) CHECK((p.y >= y0 && p.y <= y1 - 1));
+  }
 }
 
 TEST_CASE("lanes: the paper's own settings keep every colour pixel of the road region") {
@@ -170,6 +227,7 @@ TEST_CASE("lanes: options check names the key at fault") {
   };
   const std::vector<Bad> bad = {
       {"roi_top_fraction", [](auto& o) { o.roi_top_fraction = 1.0; }},
+      {"roi_bottom_fraction", [](auto& o) { o.roi_bottom_fraction = 0.4; }},
       {"white_lo",
        [](auto& o) {
          o.white_lo = {200, 0, 0}, o.white_hi = {100, 255, 255};
@@ -248,30 +306,45 @@ TEST_CASE("lanes: detect, project and render take a few milliseconds at 640x480"
   LaneProjector proj{LaneProjectorOptions{}};
   OverlayRenderer ren{OverlayRendererOptions{}};
   const cv::Matx33d H(0.98, 0.02, 6, -0.01, 0.99, 4, 1e-5, 0, 1);
+  // Wall time is at the mercy of the shared machine; process CPU time (all of OpenCV's threads) measures the
+  // work.
+  auto cpu_ms = [] {
+    timespec ts{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+  };
   auto median_ms = [](std::vector<double> v) {
     std::sort(v.begin(), v.end());
     return v[v.size() / 2];
   };
-  std::vector<double> td, tp, tr;
+  std::vector<double> td, tp, tr, cd, cp, cr;
   LaneDetection d;
   ProjectedLanes p;
   for (int i = 0; i < 21; ++i) {
+    const double c0 = cpu_ms();
     auto t0 = std::chrono::steady_clock::now();
     d = det.detect(im);
     auto t1 = std::chrono::steady_clock::now();
+    const double c1 = cpu_ms();
     p = proj.project(d, H, im.size());
     auto t2 = std::chrono::steady_clock::now();
+    const double c2 = cpu_ms();
     const cv::Mat out = ren.render(im, im, H, p);
     auto t3 = std::chrono::steady_clock::now();
+    const double c3 = cpu_ms();
+    cd.push_back(c1 - c0);
+    cp.push_back(c2 - c1);
+    cr.push_back(c3 - c2);
     td.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
     tp.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
     tr.push_back(std::chrono::duration<double, std::milli>(t3 - t2).count());
   }
-  MESSAGE("640x480 median ms: detect " << median_ms(td) << ", project " << median_ms(tp) << ", render "
-                                       << median_ms(tr));
+  MESSAGE("640x480 median wall ms: detect " << median_ms(td) << ", project " << median_ms(tp) << ", render "
+                                            << median_ms(tr) << "; median CPU ms: detect " << median_ms(cd)
+                                            << ", project " << median_ms(cp) << ", render " << median_ms(cr));
   CHECK(d.lanes.size() >= 2);
   // Generous ceilings (the machine is shared); measured medians are a few ms, see the report.
-  CHECK(median_ms(td) < 40.0);
-  CHECK(median_ms(tp) < 40.0);
-  CHECK(median_ms(tr) < 40.0);
+  CHECK(median_ms(cd) < 40.0);
+  CHECK(median_ms(cp) < 40.0);
+  CHECK(median_ms(cr) < 40.0);
 }

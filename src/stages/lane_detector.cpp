@@ -148,11 +148,12 @@ double slopeOf(const std::vector<cv::Point3d>& pts) {
   return (sxy / sw - (sx / sw) * (sy / sw)) / vy;
 }
 
-// Samples x = f(y) from the bottom row up, stopping where the line leaves the image sideways.
-LanePolyline sample(const Fitter& f, const Track& t, int w, int h, const LaneDetectorOptions& o) {
+// Samples x = f(y) from the bottom row of the road region up, stopping where the line leaves the image
+// sideways.
+LanePolyline sample(const Fitter& f, const Track& t, int w, int y_end, const LaneDetectorOptions& o) {
   LanePolyline pl;
   pl.color = 2 * t.yellow > t.area ? "yellow" : "white";
-  const double bottom = o.extend_to_bottom ? h - 1 : t.ymax;
+  const double bottom = o.extend_to_bottom ? y_end - 1 : t.ymax;
   std::vector<double> ys;
   for (double y = bottom; y > t.ymin; y -= o.polyline_step_px) ys.push_back(y);
   ys.push_back(t.ymin);
@@ -386,6 +387,8 @@ std::string LaneDetectorOptions::check() const {
   auto num = [](double v) { return std::to_string(v); };
   if (!(roi_top_fraction >= 0 && roi_top_fraction < 1))
     return "roi_top_fraction must be in [0, 1), got " + num(roi_top_fraction);
+  if (!(roi_bottom_fraction > roi_top_fraction && roi_bottom_fraction <= 1))
+    return "roi_bottom_fraction must be in (roi_top_fraction, 1], got " + num(roi_bottom_fraction);
   if (!validBounds(white_lo, white_hi)) return "white_lo/white_hi must be 0..255 with white_lo <= white_hi";
   if (!validBounds(yellow_lo, yellow_hi))
     return "yellow_lo/yellow_hi must be 0..255 with yellow_lo <= yellow_hi";
@@ -438,17 +441,18 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
     out.marker_mask = cv::Mat::zeros(h, w, CV_8U);
     out.edge_mask = cv::Mat::zeros(h, w, CV_8U);
     const int y0 = std::clamp(static_cast<int>(std::lround(opt_.roi_top_fraction * h)), 0, h);
-    if (y0 >= h) return out;
-    const int rh = h - y0;
+    const int y1 = std::clamp(static_cast<int>(std::lround(opt_.roi_bottom_fraction * h)), y0, h);
+    if (y0 >= y1) return out;
+    const int rh = y1 - y0;
 
-    const Paint paint = findPaint(bgr.rowRange(y0, h), opt_);
+    const Paint paint = findPaint(bgr.rowRange(y0, y1), opt_);
     const Blobs blobs = measureBlobs(paint, opt_);
     const Fitter fitter(y0, rh, opt_.poly_degree, w);
     std::vector<Track> tracks;
     if (opt_.max_lanes > 0)
       tracks = groupLanes(fitter, blobs, rowCentres(blobs, y0), rh, static_cast<double>(w) * h, opt_);
     for (const Track& t : tracks) {
-      LanePolyline pl = sample(fitter, t, w, h, opt_);
+      LanePolyline pl = sample(fitter, t, w, y1, opt_);
       if (pl.points.size() >= 2) out.lanes.push_back(std::move(pl));
     }
 
@@ -460,14 +464,14 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
     } else {
       for (size_t i = 1; i < lut.size(); ++i) lut[i] = blobs.blobs[i].keep ? 255 : 0;
     }
-    cv::Mat roi_mask = out.marker_mask.rowRange(y0, h);
+    cv::Mat roi_mask = out.marker_mask.rowRange(y0, y1);
     for (int y = 0; y < rh; ++y) {
       const int* L = blobs.labels.ptr<int>(y);
       uchar* M = roi_mask.ptr<uchar>(y);
       for (int x = 0; x < w; ++x) M[x] = lut[static_cast<size_t>(L[x])];
     }
     const int k = 2 * opt_.support_radius_px + 3;
-    cv::Mat near_mask, roi_edges = out.edge_mask.rowRange(y0, h);
+    cv::Mat near_mask, roi_edges = out.edge_mask.rowRange(y0, y1);
     cv::dilate(roi_mask, near_mask, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(k, k)));
     cv::bitwise_and(paint.edges, near_mask, roi_edges);
   } catch (const cv::Exception&) {

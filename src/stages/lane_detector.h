@@ -10,6 +10,7 @@ namespace sd {
 
 struct LaneDetectorOptions {
   double roi_top_fraction = 0.5;  ///< road region starts at this fraction of the height (paper: bottom half)
+  double roi_bottom_fraction = 1.0;  ///< and ends here (below: the car's own hood, not road; paper: 1)
   std::array<int, 3> white_lo{180, 180, 190};   ///< BGR lower bound of white paint (paper)
   std::array<int, 3> white_hi{255, 255, 255};   ///< BGR upper bound of white paint
   std::array<int, 3> yellow_lo{0, 150, 170};    ///< BGR lower bound of yellow paint (paper)
@@ -40,12 +41,13 @@ struct LaneDetectorOptions {
   double min_lane_area = 0.0002;   ///< and hold this share of the image area in paint
   int max_lanes = 6;               ///< most polylines kept (the ones with the most paint)
   bool mask_lanes_only = true;     ///< marker_mask keeps only paint on a kept lane (false: every paint blob)
-  bool extend_to_bottom = true;    ///< extend each polyline down to the bottom row of the image
+  bool extend_to_bottom = true;    ///< extend each polyline down to the bottom row of the road region
   int polyline_step_px = 10;       ///< vertical spacing of polyline vertices
 
   template <class V>
   void visit(V& v) {
     v("roi_top_fraction", roi_top_fraction);
+    v("roi_bottom_fraction", roi_bottom_fraction);
     v("white_lo", white_lo);
     v("white_hi", white_hi);
     v("yellow_lo", yellow_lo);
