@@ -254,6 +254,7 @@ TEST_CASE("lanes: options check names the key at fault") {
       {"poly_degree", [](auto& o) { o.poly_degree = 3; }},
       {"min_lane_span", [](auto& o) { o.min_lane_span = 2; }},
       {"min_lane_area", [](auto& o) { o.min_lane_area = -0.1; }},
+      {"max_lane_blobs", [](auto& o) { o.max_lane_blobs = 0; }},
       {"max_lanes", [](auto& o) { o.max_lanes = -1; }},
       {"polyline_step_px", [](auto& o) { o.polyline_step_px = 0; }},
   };

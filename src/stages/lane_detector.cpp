@@ -335,6 +335,9 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
   std::stable_sort(order.begin(), order.end(), [&](int a, int c) {
     return rows[static_cast<size_t>(a)].size() > rows[static_cast<size_t>(c)].size();
   });
+  // Bounds the work on frames full of speckle (noise, gravel): grouping is quadratic in the blobs.
+  if (order.size() > static_cast<size_t>(o.max_lane_blobs))
+    order.resize(static_cast<size_t>(o.max_lane_blobs));
   std::vector<Track> tracks;
   for (int l : order) {
     const auto& pts = rows[static_cast<size_t>(l)];
@@ -423,6 +426,7 @@ std::string LaneDetectorOptions::check() const {
     return "min_lane_span must be in [0, 1], got " + num(min_lane_span);
   if (!(min_lane_area >= 0 && min_lane_area <= 1))
     return "min_lane_area must be in [0, 1], got " + num(min_lane_area);
+  if (max_lane_blobs < 1) return "max_lane_blobs must be >= 1, got " + std::to_string(max_lane_blobs);
   if (max_lanes < 0) return "max_lanes must be >= 0, got " + std::to_string(max_lanes);
   if (polyline_step_px < 1) return "polyline_step_px must be >= 1, got " + std::to_string(polyline_step_px);
   return {};

@@ -39,6 +39,7 @@ struct LaneDetectorOptions {
   int poly_degree = 2;             ///< degree of x = f(y) per lane (1 or 2)
   double min_lane_span = 0.15;     ///< lanes must cover this share of the road-region height
   double min_lane_area = 0.0002;   ///< and hold this share of the image area in paint
+  int max_lane_blobs = 100;        ///< only the blobs covering the most rows are grouped (bounds the time)
   int max_lanes = 6;               ///< most polylines kept (the ones with the most paint)
   bool mask_lanes_only = true;     ///< marker_mask keeps only paint on a kept lane (false: every paint blob)
   bool extend_to_bottom = true;    ///< extend each polyline down to the bottom row of the road region
@@ -70,6 +71,7 @@ struct LaneDetectorOptions {
     v("poly_degree", poly_degree);
     v("min_lane_span", min_lane_span);
     v("min_lane_area", min_lane_area);
+    v("max_lane_blobs", max_lane_blobs);
     v("max_lanes", max_lanes);
     v("mask_lanes_only", mask_lanes_only);
     v("extend_to_bottom", extend_to_bottom);
