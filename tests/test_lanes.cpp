@@ -12,8 +12,10 @@
 #include <string>
 #include <vector>
 
+#include "core/camera.h"
 #include "core/config.h"
 #include "core/lane_metrics.h"
+#include "core/rotation.h"
 #include "stages/lane_detector.h"
 #include "stages/lane_projector.h"
 #include "stages/overlay_renderer.h"
@@ -29,6 +31,51 @@ const std::vector<std::string> kLaneLines = {"solidWhiteCurve.jpg",  "solidWhite
 const std::vector<std::string> kAdvanced = {
     "straight_lines1.jpg", "straight_lines2.jpg", "test1.jpg", "test2.jpg",
     "test3.jpg",           "test4.jpg",           "test5.jpg", "test6.jpg"};
+
+// Proposed lanes / projector / overlay sections of config/paper.yaml (reported to the lead verbatim).
+const char* const kPaperYaml = R"(%YAML:1.0
+lanes:                        # paper "Lane Marker Detection"; original-code.md "Lane markers"
+  roi_top_fraction: 0.5       # bottom half of the image
+  roi_bottom_fraction: 1.0
+  white_lo: [180, 180, 190]   # BGR, as in the authors' inRange call
+  white_hi: [255, 255, 255]
+  yellow_lo: [0, 150, 170]
+  yellow_hi: [150, 255, 255]
+  blur_ksize: 3               # GaussianBlur(mask, Size(3,3), 2, 2) of each colour mask
+  blur_sigma: 2.0
+  canny_low: 50               # Canny(mask, 50, 400, 3)
+  canny_high: 400
+  canny_input: mask
+  tophat_width: 0             # the paper has no contrast test and no blob filtering:
+  min_contrast: 20            #   (unused when tophat_width is 0)
+  support_radius_px: 2        #   (unused when min_edge_support is 0)
+  min_edge_support: 0
+  min_component_px: 0
+  max_marker_width: 0
+  min_elongation: 0
+  max_lane_angle_deg: 90
+  # every colour pixel of the road region is marker paint (cv::FileStorage keeps a comment after a word value)
+  mask_lanes_only: false
+  join_tolerance: 0.04        # polylines are not in the paper; these only shape the drawn lines
+  join_angle_deg: 15
+  poly_degree: 2
+  min_lane_span: 0.15
+  min_lane_area: 0.0002
+  max_lane_blobs: 100
+  max_lanes: 6
+  extend_to_bottom: true
+  polyline_step_px: 10
+projector:                    # original-code.md: paste warped pixels within a 10 px blur of the marker edges
+  vicinity_px: 5              # blur(edges, Size(10, 10)) is non-zero up to 5 px from an edge
+  # only the outline vicinity was pasted
+  paste_interior: false
+overlay:                      # paper: "all pixels in the vicinity of the lane marker outline are projected"
+  paste_pixels: true
+  # the paper shows pasted pixels only
+  draw_polylines: false
+  line_thickness: 2
+  border_px: 1
+)";
 
 cv::Mat load(const std::string& relative) {
   const std::string path = test::dataPath(relative);
@@ -175,17 +222,16 @@ TEST_CASE("lanes: the road region bounds paint and polylines (hood excluded)") {
 }
 
 TEST_CASE("lanes: the paper's own settings keep every colour pixel of the road region") {
-  // original-code.md: inRange, a 3x3 Gaussian blur of each mask, Canny(50, 400) on it, no blob filtering.
+  // The lanes/projector/overlay sections proposed for config/paper.yaml: original-code.md "Lane markers" is
+  // inRange, a 3x3 Gaussian blur (sigma 2) of each mask, Canny(50, 400) on it, and no blob filtering.
+  auto cfg = ConfigReader::fromText(kPaperYaml, "paper.yaml");
   LaneDetectorOptions o;
-  o.canny_input = "mask";
-  o.canny_high = 400;
-  o.tophat_width = 0;
-  o.min_edge_support = 0;
-  o.min_component_px = 0;
-  o.max_marker_width = 0;
-  o.min_elongation = 0;
-  o.max_lane_angle_deg = 90;
-  o.mask_lanes_only = false;
+  LaneProjectorOptions po;
+  OverlayRendererOptions ro;
+  cfg.section("lanes", o);
+  cfg.section("projector", po);
+  cfg.section("overlay", ro);
+  CHECK_NOTHROW(cfg.finish());
   const cv::Mat im = load("udacity-lanelines/test_images/solidYellowCurve2.jpg");
   const LaneDetection d = LaneDetector(o).detect(im);
   cv::Mat white, yellow;
@@ -193,12 +239,53 @@ TEST_CASE("lanes: the paper's own settings keep every colour pixel of the road r
   cv::inRange(roi, cv::Scalar(180, 180, 190), cv::Scalar(255, 255, 255), white);
   cv::inRange(roi, cv::Scalar(0, 150, 170), cv::Scalar(150, 255, 255), yellow);
   CHECK(cv::countNonZero((white | yellow) != d.marker_mask.rowRange(im.rows / 2, im.rows)) == 0);
-  // Every paint blob has an outline in this mode: the outlines are the mask's own boundaries.
+  // The outlines are the masks' own boundaries: Canny of the blurred white and yellow masks.
+  cv::Mat bw, by, ew, ey;
+  cv::GaussianBlur(white, bw, cv::Size(3, 3), 2.0);
+  cv::GaussianBlur(yellow, by, cv::Size(3, 3), 2.0);
+  cv::Canny(bw, ew, 50, 400, 3);
+  cv::Canny(by, ey, 50, 400, 3);
+  CHECK(cv::countNonZero((ew | ey) != d.edge_mask.rowRange(im.rows / 2, im.rows)) == 0);
   const LaneDetection ours = LaneDetector(LaneDetectorOptions{}).detect(im);
   MESSAGE("paper-mode paint px " << cv::countNonZero(d.marker_mask) << " vs default "
                                  << cv::countNonZero(ours.marker_mask));
   CHECK(cv::countNonZero(d.marker_mask) >
         4 * cv::countNonZero(ours.marker_mask));  // grass and verges included
+  // The original pasted only around the outlines (a 10x10 box blur reaches 5 px), and drew no lines.
+  const ProjectedLanes p = LaneProjector(po).project(d, cv::Matx33d::eye(), im.size());
+  cv::Mat expect;
+  cv::dilate(d.edge_mask, expect, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(11, 11)));
+  CHECK(cv::countNonZero(p.paste_mask != expect) == 0);
+  CHECK_FALSE(ro.draw_polylines);
+}
+
+TEST_CASE("lanes: paper settings against ours under a known homography (turned view, F1 at 3 px)") {
+  // Detection on the view warped by H against the projection of the detection on the original: how stable
+  // the marker mask is under the alignment the pipeline applies. The paper's mask keeps grass and verges,
+  // whose threshold speckle does not survive resampling.
+  auto cfg = ConfigReader::fromText(kPaperYaml, "paper.yaml");
+  LaneDetectorOptions paper;
+  cfg.section("lanes", paper);
+  LaneProjector proj{LaneProjectorOptions{}};
+  double f1[2] = {0, 0};
+  int n = 0;
+  for (const std::string& name : kLaneLines) {
+    const cv::Mat db = load("udacity-lanelines/test_images/" + name);
+    const CameraIntrinsics K = CameraIntrinsics::fromFov(60.0, db.cols, db.rows);
+    const cv::Matx33d H = rotationHomography(K, 0, 0, 0, K, 2.0, -1.0, 0.5);
+    cv::Mat live;
+    cv::warpPerspective(db, live, cv::Mat(H), db.size());
+    for (int m = 0; m < 2; ++m) {
+      LaneDetector det(m == 0 ? paper : LaneDetectorOptions{});
+      const ProjectedLanes p = proj.project(det.detect(db), H, live.size());
+      f1[m] += scoreLanePixels(p.marker_mask, det.detect(live).marker_mask, 3.0).f1;
+    }
+    ++n;
+  }
+  MESSAGE("mean F1 @3px over " << n << " frames: paper settings " << f1[0] / n << ", ours " << f1[1] / n);
+  CHECK(f1[0] / n >= 0.95);  // measured 0.955
+  CHECK(f1[1] / n >= 0.99);  // measured 0.9988
+  CHECK(f1[1] > f1[0]);
 }
 
 TEST_CASE("lanes: odd inputs give empty detections, never exceptions") {
