@@ -195,8 +195,8 @@ TEST_CASE("paper evaluation 1: lanes come back on a frame whose road was painted
     min_restored = std::min(min_restored, restored.f1);
     min_recall_black = std::min(min_recall_black, black.recall);
     max_recall_black = std::max(max_recall_black, black.recall);
-    CHECK(black.recall < 0.05);
-    CHECK(restored.f1 >= 0.95);
+    CHECK(black.recall < 0.05);  // measured 0 on all six
+    CHECK(restored.f1 >= 0.99);  // measured 1.000 on all six
     // With polylines drawn the frame changes only in the paste mask and along the lines.
     const cv::Mat drawn = full.render(live, db, cv::Matx33d::eye(), p);
     CHECK(drawn.size() == live.size());
@@ -225,6 +225,7 @@ TEST_CASE("projection under a known homography agrees with detection on the warp
       const LaneDetection on_live = det.detect(live);
       const ProjectedLanes p = proj.project(ref, H, live.size());
       const PixelScore s = scoreLanePixels(p.marker_mask, on_live.marker_mask, 3.0);
+      const double f1_1px = scoreLanePixels(p.marker_mask, on_live.marker_mask, 1.0).f1;
       // Each projected polyline lies on a polyline detected on the warped frame.
       double worst_line = 0;
       for (const LanePolyline& pl : p.lanes) {
@@ -233,10 +234,10 @@ TEST_CASE("projection under a known homography agrees with detection on the warp
         worst_line = std::max(worst_line, best);
       }
       MESSAGE(name << " turned (" << v.dh << ", " << v.dp << ", " << v.dr << ") deg: F1 @3px " << s.f1
-                   << " (P " << s.precision << ", R " << s.recall << "), worst polyline distance "
-                   << worst_line << " px");
-      CHECK(s.f1 >= 0.85);
-      CHECK(worst_line < 6.0);
+                   << " (P " << s.precision << ", R " << s.recall << "), F1 @1px " << f1_1px
+                   << ", worst polyline distance " << worst_line << " px");
+      CHECK(s.f1 >= 0.99);      // measured 0.998 at worst
+      CHECK(worst_line < 2.0);  // measured 0.57 px at worst
       sum_f1 += s.f1;
       min_f1 = std::min(min_f1, s.f1);
       max_line_px = std::max(max_line_px, worst_line);
@@ -245,7 +246,7 @@ TEST_CASE("projection under a known homography agrees with detection on the warp
   }
   MESSAGE("known homography over " << n << " pairs: mean F1 @3px " << sum_f1 / n << ", min " << min_f1
                                    << ", worst polyline distance " << max_line_px << " px");
-  CHECK(sum_f1 / n >= 0.9);
+  CHECK(sum_f1 / n >= 0.995);  // measured 0.9994
 }
 
 TEST_CASE("overlay: only the paste mask and the polylines change the live frame") {
