@@ -53,18 +53,41 @@ ecc:
 
 lanes:
   roi_top_fraction: 0.5        # original code: bottom half of the image
+  roi_bottom_fraction: 1.0
   white_lo: [180, 180, 190]    # Sec. "Lane Marker Detection": white (180,180,190)-(255,255,255), BGR in the code
   white_hi: [255, 255, 255]
   yellow_lo: [0, 150, 170]     # Sec. "Lane Marker Detection": yellow (0,150,170)-(150,255,255), BGR in the code
   yellow_hi: [150, 255, 255]
-  blur_ksize: 3                # original code: 3x3 Gaussian blur
-  canny_low: 50.0              # original code: Canny(50, 400)
+  blur_ksize: 3                # original code: GaussianBlur(mask, Size(3,3), 2, 2) of each colour mask
+  blur_sigma: 2.0
+  canny_low: 50.0              # original code: Canny(mask, 50, 400, 3)
   canny_high: 400.0
+  canny_input: mask            # Canny on the colour mask, as the original code
+  tophat_width: 0              # the paper has no contrast test and no blob filtering (the next keys are off)
+  min_contrast: 20
+  support_radius_px: 2
+  min_edge_support: 0
+  min_component_px: 0
+  max_marker_width: 0
+  min_elongation: 0
+  max_lane_angle_deg: 90
+  mask_lanes_only: false       # every colour pixel of the road region is marker paint
+  join_tolerance: 0.04         # polylines are not in the paper; these only shape the drawn lines
+  join_angle_deg: 15
+  poly_degree: 2
+  min_lane_span: 0.15
+  min_lane_area: 0.0002
+  max_lane_blobs: 100
+  max_lanes: 6
+  extend_to_bottom: true
+  polyline_step_px: 10
 
 projector:
-  vicinity_px: 10              # original code: pixels within a 10 px blur of the marker edges are pasted
+  vicinity_px: 5               # original code: blur(edges, Size(10,10)) is non-zero up to 5 px from an edge
+  paste_interior: false        # only the outline vicinity was pasted
 
 overlay:
-  paste_pixels: 1              # Sec. "Lane Marker Detection": "all pixels in the vicinity of the lane marker outline are projected"
-  draw_polylines: 1
+  paste_pixels: true           # Sec. "Lane Marker Detection": "all pixels in the vicinity of the lane marker outline are projected"
+  draw_polylines: false        # the paper shows pasted pixels only
   line_thickness: 2
+  border_px: 1

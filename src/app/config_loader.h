@@ -3,12 +3,17 @@
 #include <string>
 #include <vector>
 
+#include "app/pipeline_options.h"
 #include "io/folder_view_source.h"
 #include "stages/candidate_search.h"
 #include "stages/ecc_refiner.h"
 #include "stages/feature_matcher.h"
 #include "stages/lane_detector.h"
 #include "stages/lane_projector.h"
+#include "stages/motion_tracker.h"
+#include "stages/pose_interpolator.h"
+#include "stages/prefetcher.h"
+#include "stages/visibility_gate.h"
 #include "stages/overlay_renderer.h"
 
 namespace sd {
@@ -36,6 +41,11 @@ struct SafeDriveConfig {
   LaneDetectorOptions lanes;
   LaneProjectorOptions projector;
   OverlayRendererOptions overlay;
+  PoseInterpolatorOptions pose;
+  PrefetcherOptions prefetch;
+  MotionTrackerOptions motion;
+  VisibilityGateOptions visibility;
+  PipelineOptions pipeline;
 
   /// Calls f(section_name, options) for every section, in file order.
   template <class F>
@@ -48,6 +58,11 @@ struct SafeDriveConfig {
     f("lanes", lanes);
     f("projector", projector);
     f("overlay", overlay);
+    f("pose", pose);
+    f("prefetch", prefetch);
+    f("motion", motion);
+    f("visibility", visibility);
+    f("pipeline", pipeline);
   }
 };
 

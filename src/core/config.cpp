@@ -36,6 +36,13 @@ bool parseInt(const std::string& text, int& out) {
   return true;
 }
 
+// cv::FileStorage keeps "word   # comment" as one string: drop a comment that follows white space.
+std::string stripInlineComment(const std::string& text) {
+  for (size_t i = 1; i < text.size(); ++i)
+    if (text[i] == '#' && (text[i - 1] == ' ' || text[i - 1] == '\t')) return trim(text.substr(0, i));
+  return trim(text);
+}
+
 std::vector<std::string> splitList(std::string t) {
   t = trim(t);
   if (!t.empty() && t.front() == '[' && t.back() == ']') t = t.substr(1, t.size() - 2);
@@ -168,7 +175,7 @@ void ConfigReader::readField(const std::string& s, const std::string& k, bool& v
   if (n.isInt()) {
     v = static_cast<int>(n) != 0;
   } else if (n.isString()) {
-    v = fromText(static_cast<std::string>(n));
+    v = fromText(stripInlineComment(static_cast<std::string>(n)));
   } else {
     SD_BAD("must be true or false");
   }
@@ -182,7 +189,7 @@ void ConfigReader::readField(const std::string& s, const std::string& k, std::st
   cv::FileNode n = node(s, k);
   if (n.empty()) return;
   if (!n.isString()) SD_BAD("must be a string");
-  v = static_cast<std::string>(n);
+  v = stripInlineComment(static_cast<std::string>(n));
 }
 
 void ConfigReader::readField(const std::string& s, const std::string& k, std::vector<double>& v) {

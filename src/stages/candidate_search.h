@@ -11,6 +11,7 @@
 #include "core/geo_pose.h"
 #include "io/view_source.h"
 #include "stages/feature_matcher.h"
+#include "stages/lane_detector.h"
 
 namespace sd {
 
@@ -45,6 +46,7 @@ struct CandidateSearchOptions {
 struct PreparedView {
   View view;
   Features features;
+  std::shared_ptr<const LaneDetection> lanes;  ///< lanes on the view, when computed ahead (else null)
 };
 using PreparedViewPtr = std::shared_ptr<const PreparedView>;
 
