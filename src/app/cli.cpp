@@ -2,11 +2,16 @@
 
 #include <CLI/CLI.hpp>
 
+#include "app/cmd_eval.h"
+#include "app/cmd_synth.h"
+
 namespace sd {
 
 int runCli(int argc, char** argv) {
   CLI::App app{"SafeDrive: lane markers from earlier clear imagery when the camera cannot see them"};
   app.require_subcommand(1);
+  addSynthCommand(app);
+  addEvalCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

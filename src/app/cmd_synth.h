@@ -1,0 +1,9 @@
+#pragma once
+namespace CLI {
+class App;
+}
+
+namespace sd {
+/// Registers `safedrive synth`: renders a synthetic street recording with exact ground truth.
+void addSynthCommand(CLI::App& app);
+}  // namespace sd
