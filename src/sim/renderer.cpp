@@ -92,8 +92,9 @@ cv::Vec3f Renderer::groundAlbedo(const Hit& h, const Light& L) const {
       const double lw = road.options().lane_width_m;
       const double ad = std::abs(h.g.d);
       const double in_lane = std::fmod(ad, lw) - lw / 2;
-      const double track = std::exp(-std::pow((std::abs(in_lane) - 0.8) / 0.3, 2));
-      cover *= static_cast<float>(1.0 - 0.65 * track);
+      const double track =
+          ad < road.travelHalfWidth() ? std::exp(-std::pow((std::abs(in_lane) - 0.8) / 0.22, 2)) : 0.0;
+      cover *= static_cast<float>(1.0 - 0.4 * track * valueNoise(L.snow_seed + 3, x / 2.0, y / 2.0) * 1.6);
     }
     const float sv = static_cast<float>(228 + valueNoise(L.snow_seed + 2, x / 0.3, y / 0.3) * 14 - 7);
     col = mix(col, cv::Vec3f(sv, sv - 1, sv - 3), cover);
