@@ -17,6 +17,8 @@ std::vector<TruthLane> truthLanes(const World& world, const GeoPose& pose, const
   const Eigen::Vector3d cam = world.toEnu(pose);
   const GroundInfo gi = road.ground(cam.x(), cam.y());
   std::vector<TruthLane> out;
+  // Beyond this depth a line is thinner than a pixel: the mask breaks up and no detector can be asked for it.
+  const double z_max = road.options().line_width_m * K.fx;
   for (const LaneLine& line : road.laneLines()) {
     TruthLane cur;
     cur.id = line.id;
@@ -30,13 +32,13 @@ std::vector<TruthLane> truthLanes(const World& world, const GeoPose& pose, const
     while (s < gi.s + 160.0) {
       const double ahead = s - gi.s;
       const double step = ahead < 20 ? 0.25 : ahead < 60 ? 0.5 : 1.0;
-      bool ok = road.linesPaintedAt(s);
+      bool ok = road.linesPaintedAt(s) && (!line.dashed || road.dashOn(s));  // dashed: one polyline per dash
       cv::Point2d px;
       double z = 0;
       if (ok) {
         const Eigen::Vector2d p = road.pointAt(s, line.d);
         ok = Renderer::project(world, pose, K, Eigen::Vector3d(p.x(), p.y(), 0.0), px, &z) && z > 0.3 &&
-             px.x >= 0 && px.y >= 0 && px.x <= K.width - 1 && px.y <= K.height - 1;
+             z <= z_max && px.x >= 0 && px.y >= 0 && px.x <= K.width - 1 && px.y <= K.height - 1;
         if (ok && !depth.empty()) {
           const float dz =
               depth.at<float>(static_cast<int>(std::lround(px.y)), static_cast<int>(std::lround(px.x)));

@@ -23,7 +23,7 @@ struct TruthLane {
   std::string id;                   ///< line id ("yellow_left", "divider_right_1", "edge_right", ...)
   std::string color;                ///< "yellow" | "white"
   std::string style;                ///< "solid" | "dashed"
-  std::vector<cv::Point2f> points;  ///< visible part in image pixels, from the bottom of the image upwards
+  std::vector<cv::Point2f> points;  ///< visible part (of a dashed line: one dash) in pixels, bottom upwards
 };
 
 struct TruthFrame {
@@ -41,7 +41,8 @@ struct TruthFrame {
 };
 
 /// The visible parts of the main road's longitudinal lines in a perspective view, from the exact geometry;
-/// `depth` (z-depth of the rendered view) removes the parts hidden behind cars, poles and buildings.
+/// `depth` (z-depth of the rendered view) removes the parts hidden behind cars, poles and buildings; lines
+/// end where they become thinner than one pixel (z-depth > line width * fx).
 std::vector<TruthLane> truthLanes(const World& world, const GeoPose& pose, const CameraIntrinsics& K,
                                   const cv::Mat& depth);
 
