@@ -3,6 +3,9 @@
 #include <CLI/CLI.hpp>
 
 #include "app/cmd_align.h"
+#include "app/cmd_eval.h"
+#include "app/cmd_replay.h"
+#include "app/cmd_synth.h"
 
 namespace sd {
 
@@ -10,6 +13,9 @@ int runCli(int argc, char** argv) {
   CLI::App app{"SafeDrive: lane markers from earlier clear imagery when the camera cannot see them"};
   app.require_subcommand(1);
   addAlignCommand(app);
+  addSynthCommand(app);
+  addEvalCommand(app);
+  addReplayCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }
