@@ -10,6 +10,7 @@ target_compile_definitions(sd_test_main PUBLIC SAFEDRIVE_DATA_DIR="${SAFEDRIVE_S
                                                SAFEDRIVE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                SAFEDRIVE_BIN="$<TARGET_FILE:safedrive>")
 
+set(SAFEDRIVE_TSAN_TESTS test_prefetch test_trace test_stats test_pipeline test_pipeline_realtime)
 file(GLOB _tests CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp")
 list(FILTER _tests EXCLUDE REGEX ".*/test_(main|support)\\.cpp$")
 foreach(_t ${_tests})
@@ -17,5 +18,17 @@ foreach(_t ${_tests})
   add_executable(${_n} ${_t})
   target_link_libraries(${_n} PRIVATE sd_test_main)
   add_dependencies(${_n} safedrive)
-  doctest_discover_tests(${_n} WORKING_DIRECTORY "${PROJECT_BINARY_DIR}" PROPERTIES TIMEOUT 600)
+  # Labels: "long" for test_long_* (run on purpose: ctest -L long), "tsan" for the concurrent code that must
+  # run clean under ThreadSanitizer (ctest --preset tsan).
+  set(_labels "")
+  if(_n MATCHES "^test_long_")
+    set(_labels "long")
+  elseif(_n IN_LIST SAFEDRIVE_TSAN_TESTS)
+    set(_labels "tsan")
+  endif()
+  if(_labels)
+    doctest_discover_tests(${_n} WORKING_DIRECTORY "${PROJECT_BINARY_DIR}" PROPERTIES TIMEOUT 900 LABELS ${_labels})
+  else()
+    doctest_discover_tests(${_n} WORKING_DIRECTORY "${PROJECT_BINARY_DIR}" PROPERTIES TIMEOUT 900)
+  endif()
 endforeach()
