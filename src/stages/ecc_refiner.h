@@ -8,13 +8,13 @@
 namespace sd {
 
 struct EccRefinerOptions {
-  bool enabled = true;             ///< false: H_refined = H_feature
-  int max_iterations = 50;         ///< ECC iterations per pyramid level (paper: 50)
-  double epsilon = 1e-10;          ///< ECC convergence threshold on the correlation increment (paper code: 1e-10)
-  int window_px = 41;              ///< side of the square mask window around each inlier point (paper: 41)
-  int gauss_filt_size = 5;         ///< Gaussian filter ECC applies to both images (odd)
-  double working_scale = 1.0;      ///< ECC runs on images resized by this factor (<= 1), the result is rescaled
-  int pyramid_levels = 1;          ///< coarse-to-fine levels (1 = single level, as the paper)
+  bool enabled = true;         ///< false: H_refined = H_feature
+  int max_iterations = 50;     ///< ECC iterations per pyramid level (paper: 50)
+  double epsilon = 1e-10;      ///< ECC convergence threshold on the correlation increment (paper code: 1e-10)
+  int window_px = 41;          ///< side of the square mask window around each inlier point (paper: 41)
+  int gauss_filt_size = 5;     ///< Gaussian filter ECC applies to both images (odd)
+  double working_scale = 1.0;  ///< ECC runs on images resized by this factor (<= 1), the result is rescaled
+  int pyramid_levels = 1;      ///< coarse-to-fine levels (1 = single level, as the paper)
   double max_corner_shift_px = 0;  ///< > 0: reject a refinement that moves an image corner farther than this
   double min_correlation = 0.0;    ///< a refinement with a lower final correlation is rejected
 

@@ -1,0 +1,592 @@
+#include "stages/feature_matcher.h"
+
+#include <algorithm>
+#include <bit>
+#include <climits>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <numeric>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+
+#include "core/homography.h"
+
+namespace sd {
+
+namespace {
+
+// ORB's descriptor patch; ORB drops every keypoint closer than its edge threshold (= patch size) to the
+// border, so detection skips that band up front and max_corners counts points that get a descriptor.
+constexpr int kPatchSize = 31;
+constexpr int kBorder = kPatchSize + 1;
+constexpr int kDescriptorBytes = 32;
+
+std::string num(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
+/// Grey CV_8U copy of a CV_8UC1/3/4 image; empty for anything else.
+cv::Mat toGrey(const cv::Mat& image) {
+  if (image.empty() || image.depth() != CV_8U) return {};
+  cv::Mat grey;
+  switch (image.channels()) {
+    case 1:
+      grey = image;
+      break;
+    case 3:
+      cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
+      break;
+    case 4:
+      cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
+      break;
+    default:
+      return {};
+  }
+  return grey;
+}
+
+/// Harris response on a 7x7 block, as ORB ranks its FAST corners (cheaper than cornerHarris on the whole
+/// image).
+float harrisAt(const cv::Mat& img, int x, int y) {
+  constexpr int r = 3;
+  constexpr float k = 0.04f;
+  double a = 0, b = 0, c = 0;
+  for (int dy = -r; dy <= r; ++dy) {
+    const uchar* up = img.ptr<uchar>(y + dy - 1);
+    const uchar* row = img.ptr<uchar>(y + dy);
+    const uchar* dn = img.ptr<uchar>(y + dy + 1);
+    for (int dx = -r; dx <= r; ++dx) {
+      const int xx = x + dx;
+      // 3x3 Sobel
+      const int ix = (up[xx + 1] - up[xx - 1]) + 2 * (row[xx + 1] - row[xx - 1]) + (dn[xx + 1] - dn[xx - 1]);
+      const int iy = (dn[xx - 1] + 2 * dn[xx] + dn[xx + 1]) - (up[xx - 1] + 2 * up[xx] + up[xx + 1]);
+      a += double(ix) * ix;
+      b += double(iy) * iy;
+      c += double(ix) * iy;
+    }
+  }
+  return static_cast<float>(a * b - c * c - k * (a + b) * (a + b));
+}
+
+/// ORB's intensity-centroid orientation over a disc of radius kPatchSize/2, in degrees.
+float centroidAngleDeg(const cv::Mat& img, const cv::Point2f& p) {
+  constexpr int r = kPatchSize / 2;
+  const int cx = cvRound(p.x), cy = cvRound(p.y);
+  double m01 = 0, m10 = 0;
+  for (int dy = -r; dy <= r; ++dy) {
+    const int half = static_cast<int>(std::sqrt(double(r * r - dy * dy)));
+    const uchar* row = img.ptr<uchar>(cy + dy);
+    for (int dx = -half; dx <= half; ++dx) {
+      const double v = row[cx + dx];
+      m10 += dx * v;
+      m01 += dy * v;
+    }
+  }
+  return cv::fastAtan2(static_cast<float>(m01), static_cast<float>(m10));
+}
+
+/// Keeps candidates (sorted by decreasing response) that are at least min_dist from every kept one, up to
+/// max_n.
+std::vector<cv::Point2f> spaceOut(const std::vector<std::pair<float, cv::Point2f>>& sorted, double min_dist,
+                                  int max_n, cv::Size size) {
+  std::vector<cv::Point2f> kept;
+  if (min_dist <= 0) {
+    for (const auto& c : sorted) {
+      if (static_cast<int>(kept.size()) >= max_n) break;
+      kept.push_back(c.second);
+    }
+    return kept;
+  }
+  // Grid with cells of side min_dist: a conflicting point can only sit in the 3x3 neighbouring cells.
+  const double cell = min_dist;
+  const int gw = static_cast<int>(size.width / cell) + 1, gh = static_cast<int>(size.height / cell) + 1;
+  std::vector<std::vector<cv::Point2f>> grid(static_cast<size_t>(gw) * gh);
+  const double d2 = min_dist * min_dist;
+  for (const auto& c : sorted) {
+    if (static_cast<int>(kept.size()) >= max_n) break;
+    const cv::Point2f& p = c.second;
+    const int gx = static_cast<int>(p.x / cell), gy = static_cast<int>(p.y / cell);
+    bool ok = true;
+    for (int y = std::max(0, gy - 1); ok && y <= std::min(gh - 1, gy + 1); ++y)
+      for (int x = std::max(0, gx - 1); ok && x <= std::min(gw - 1, gx + 1); ++x)
+        for (const auto& q : grid[static_cast<size_t>(y) * gw + x]) {
+          const double dx = q.x - p.x, dy = q.y - p.y;
+          if (dx * dx + dy * dy < d2) {
+            ok = false;
+            break;
+          }
+        }
+    if (!ok) continue;
+    grid[static_cast<size_t>(gy) * gw + gx].push_back(p);
+    kept.push_back(p);
+  }
+  return kept;
+}
+
+std::vector<cv::Point2f> detectGftt(const cv::Mat& img, const FeatureMatcherOptions& o) {
+  cv::Mat mask = cv::Mat::zeros(img.size(), CV_8U);
+  mask(cv::Rect(kBorder, kBorder, img.cols - 2 * kBorder, img.rows - 2 * kBorder)).setTo(255);
+  std::vector<cv::Point2f> corners;
+  cv::goodFeaturesToTrack(img, corners, o.max_corners, o.quality_level, o.min_distance_px, mask, 3,
+                          o.use_harris, 0.04);
+  return corners;
+}
+
+std::vector<cv::Point2f> detectFast(const cv::Mat& img, const FeatureMatcherOptions& o) {
+  std::vector<cv::KeyPoint> kps;
+  cv::FAST(img, kps, o.fast_threshold, true, cv::FastFeatureDetector::TYPE_9_16);
+  std::vector<std::pair<float, cv::Point2f>> cand;
+  cand.reserve(kps.size());
+  float best = 0;
+  for (const auto& k : kps) {
+    const int x = cvRound(k.pt.x), y = cvRound(k.pt.y);
+    if (x < kBorder || y < kBorder || x >= img.cols - kBorder || y >= img.rows - kBorder) continue;
+    const float r = o.use_harris ? harrisAt(img, x, y) : k.response;
+    best = std::max(best, r);
+    cand.emplace_back(r, k.pt);
+  }
+  // Same relative quality floor as goodFeaturesToTrack, so quality_level means one thing for both detectors.
+  const float floor = static_cast<float>(o.quality_level) * best;
+  cand.erase(std::remove_if(cand.begin(), cand.end(),
+                            [&](const auto& c) { return c.first < floor || c.first <= 0; }),
+             cand.end());
+  std::sort(cand.begin(), cand.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  return spaceOut(cand, o.min_distance_px, o.max_corners, img.size());
+}
+
+/// Why H (database -> live) is unusable, or empty. Checks on the database image's corners catch matrices that
+/// RANSAC accepts on a few collinear or clustered points but that no camera motion produces.
+std::string degenerateReason(const cv::Matx33d& H_raw, cv::Size db_size, double max_scale) {
+  for (double v : H_raw.val)
+    if (!std::isfinite(v)) return "homography has non-finite elements";
+  if (std::abs(H_raw(2, 2)) < 1e-12) return "homography is degenerate (H33 = 0)";
+  const cv::Matx33d H = normalizeH(H_raw);
+  const double det = cv::determinant(H);
+  if (!std::isfinite(det) || std::abs(det) < 1e-8)
+    return "homography is near-singular (det " + num(det) + ")";
+  if (db_size.width < 2 || db_size.height < 2) return {};  // no image extent to test against
+  const double w = db_size.width - 1.0, h = db_size.height - 1.0;
+  const cv::Point2d c[4] = {{0, 0}, {w, 0}, {w, h}, {0, h}};
+  cv::Point2d m[4];
+  for (int i = 0; i < 4; ++i) {
+    const double den = H(2, 0) * c[i].x + H(2, 1) * c[i].y + H(2, 2);
+    if (!(den > 0)) return "homography sends an image corner through the horizon";
+    m[i] = applyH(H, c[i]);
+  }
+  // Image corners run clockwise in pixel coordinates (y down): every turn of the mapped quad must too.
+  double area2 = 0;
+  for (int i = 0; i < 4; ++i) {
+    const cv::Point2d a = m[(i + 1) % 4] - m[i], b = m[(i + 2) % 4] - m[(i + 1) % 4];
+    if (a.x * b.y - a.y * b.x <= 0) return "homography flips or folds the image";
+    area2 += m[i].x * m[(i + 1) % 4].y - m[(i + 1) % 4].x * m[i].y;
+  }
+  const double scale = std::sqrt(std::abs(area2) / 2.0 / (w * h));
+  if (!(scale <= max_scale && scale >= 1.0 / max_scale))
+    return "homography changes the image scale by " + num(scale) + " (limit " + num(max_scale) + ")";
+  return {};
+}
+
+/// The two smallest Hamming distances from one descriptor to a set, and the index of the nearest.
+struct Nearest2 {
+  int best = -1;
+  double d1 = HUGE_VAL, d2 = HUGE_VAL;  // HUGE_VAL: fewer than two descriptors, so no ratio test passes
+};
+
+std::vector<Nearest2> fromKnn(const std::vector<std::vector<cv::DMatch>>& knn) {
+  std::vector<Nearest2> out(knn.size());
+  for (size_t i = 0; i < knn.size(); ++i) {
+    if (knn[i].empty()) continue;
+    out[i].best = knn[i][0].trainIdx;
+    out[i].d1 = knn[i][0].distance;
+    if (knn[i].size() > 1) out[i].d2 = knn[i][1].distance;
+  }
+  return out;
+}
+
+// One pass over the distance matrix yields both directions' two nearest neighbours, so each distance is
+// computed once instead of twice; the result equals BFMatcher's knnMatch(k = 2) in both directions (tested).
+template <class Popcount>
+inline __attribute__((always_inline)) void nearestKernel(const cv::Mat& A, const cv::Mat& B,
+                                                         std::vector<Nearest2>& fa, std::vector<Nearest2>& fb,
+                                                         Popcount pc) {
+  const int na = A.rows, nb = B.rows;
+  std::vector<std::uint64_t> bw(static_cast<size_t>(nb) * 4);
+  for (int j = 0; j < nb; ++j) std::memcpy(&bw[static_cast<size_t>(j) * 4], B.ptr(j), kDescriptorBytes);
+  std::vector<int> b1(static_cast<size_t>(nb), INT_MAX), b2(static_cast<size_t>(nb), INT_MAX),
+      bi(static_cast<size_t>(nb), -1);
+  fa.assign(static_cast<size_t>(na), Nearest2{});
+  for (int i = 0; i < na; ++i) {
+    std::uint64_t a[4];
+    std::memcpy(a, A.ptr(i), kDescriptorBytes);
+    int a1 = INT_MAX, a2 = INT_MAX, ai = -1;
+    const std::uint64_t* b = bw.data();
+    for (int j = 0; j < nb; ++j, b += 4) {
+      const int d = pc(a[0] ^ b[0]) + pc(a[1] ^ b[1]) + pc(a[2] ^ b[2]) + pc(a[3] ^ b[3]);
+      if (d < a1) {
+        a2 = a1;
+        a1 = d;
+        ai = j;
+      } else if (d < a2) {
+        a2 = d;
+      }
+      if (d < b1[static_cast<size_t>(j)]) {
+        b2[static_cast<size_t>(j)] = b1[static_cast<size_t>(j)];
+        b1[static_cast<size_t>(j)] = d;
+        bi[static_cast<size_t>(j)] = i;
+      } else if (d < b2[static_cast<size_t>(j)]) {
+        b2[static_cast<size_t>(j)] = d;
+      }
+    }
+    Nearest2& n = fa[static_cast<size_t>(i)];
+    n.best = ai;
+    n.d1 = ai >= 0 ? a1 : HUGE_VAL;
+    n.d2 = a2 == INT_MAX ? HUGE_VAL : a2;
+  }
+  fb.assign(static_cast<size_t>(nb), Nearest2{});
+  for (int j = 0; j < nb; ++j) {
+    Nearest2& n = fb[static_cast<size_t>(j)];
+    n.best = bi[static_cast<size_t>(j)];
+    n.d1 = n.best >= 0 ? b1[static_cast<size_t>(j)] : HUGE_VAL;
+    n.d2 = b2[static_cast<size_t>(j)] == INT_MAX ? HUGE_VAL : b2[static_cast<size_t>(j)];
+  }
+}
+
+struct PortablePopcount {
+  int operator()(std::uint64_t x) const { return std::popcount(x); }
+};
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+// The build targets baseline x86-64, where std::popcount is a bit-twiddling routine; this copy of the kernel
+// is compiled for the POPCNT instruction and chosen at run time when the CPU has it.
+__attribute__((target("popcnt"))) void nearestPopcnt(const cv::Mat& A, const cv::Mat& B,
+                                                     std::vector<Nearest2>& fa, std::vector<Nearest2>& fb) {
+  nearestKernel(A, B, fa, fb, [](std::uint64_t x) { return __builtin_popcountll(x); });
+}
+#endif
+
+void nearestBothWays(const cv::Mat& A, const cv::Mat& B, std::vector<Nearest2>& fa,
+                     std::vector<Nearest2>& fb) {
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  static const bool has_popcnt = __builtin_cpu_supports("popcnt");
+  if (has_popcnt) {
+    nearestPopcnt(A, B, fa, fb);
+    return;
+  }
+#endif
+  nearestKernel(A, B, fa, fb, PortablePopcount{});
+}
+
+struct Candidate {
+  int db = 0, live = 0;
+  float distance = 0;
+};
+
+int hamming(const uchar* a, const uchar* b) {
+  int d = 0;
+  for (int k = 0; k < kDescriptorBytes; k += 8) {
+    std::uint64_t x, y;
+    std::memcpy(&x, a + k, 8);
+    std::memcpy(&y, b + k, 8);
+    d += std::popcount(x ^ y);
+  }
+  return d;
+}
+
+/// For each database point, the live point within `radius` of H * p with the smallest descriptor distance, if
+/// it beats the runner-up within the radius by `ratio`; a live point claimed twice goes to the closer
+/// descriptor.
+std::vector<Candidate> guidedMatches(const Features& db, const Features& live, const cv::Matx33d& H,
+                                     double radius, double ratio, int max_distance) {
+  const double cell = radius;
+  const int gw = static_cast<int>(live.image_size.width / cell) + 1;
+  const int gh = static_cast<int>(live.image_size.height / cell) + 1;
+  std::vector<std::vector<int>> grid(static_cast<size_t>(gw) * gh);
+  for (int j = 0; j < static_cast<int>(live.points.size()); ++j) {
+    const cv::Point2f& q = live.points[static_cast<size_t>(j)];
+    const int gx = std::clamp(static_cast<int>(q.x / cell), 0, gw - 1);
+    const int gy = std::clamp(static_cast<int>(q.y / cell), 0, gh - 1);
+    grid[static_cast<size_t>(gy) * gw + gx].push_back(j);
+  }
+  std::vector<int> owner(live.points.size(), -1);
+  std::vector<Candidate> best_of_live(live.points.size());
+  const double r2 = radius * radius;
+  for (int i = 0; i < static_cast<int>(db.points.size()); ++i) {
+    const cv::Point2d q = applyH(H, db.points[static_cast<size_t>(i)]);
+    if (!std::isfinite(q.x) || !std::isfinite(q.y)) continue;
+    const int gx = static_cast<int>(std::floor(q.x / cell)), gy = static_cast<int>(std::floor(q.y / cell));
+    int bj = -1, d1 = INT_MAX, d2 = INT_MAX;
+    for (int y = std::max(0, gy - 1); y <= std::min(gh - 1, gy + 1); ++y)
+      for (int x = std::max(0, gx - 1); x <= std::min(gw - 1, gx + 1); ++x)
+        for (int j : grid[static_cast<size_t>(y) * gw + x]) {
+          const cv::Point2f& p = live.points[static_cast<size_t>(j)];
+          if ((p.x - q.x) * (p.x - q.x) + (p.y - q.y) * (p.y - q.y) > r2) continue;
+          const int d = hamming(db.descriptors.ptr(i), live.descriptors.ptr(j));
+          if (d < d1) {
+            d2 = d1;
+            d1 = d;
+            bj = j;
+          } else if (d < d2) {
+            d2 = d;
+          }
+        }
+    // A lone candidate has no runner-up (d2 == INT_MAX) and passes the ratio test, so the absolute distance
+    // limit is what keeps random corners of an unrelated image from joining.
+    if (bj < 0 || d1 > max_distance || !(d1 < ratio * d2)) continue;
+    const size_t uj = static_cast<size_t>(bj);
+    if (owner[uj] < 0 || d1 < best_of_live[uj].distance) {
+      owner[uj] = i;
+      best_of_live[uj] = {i, bj, static_cast<float>(d1)};
+    }
+  }
+  std::vector<Candidate> out;
+  for (size_t j = 0; j < owner.size(); ++j)
+    if (owner[j] >= 0) out.push_back(best_of_live[j]);
+  return out;
+}
+
+}  // namespace
+
+std::string FeatureMatcherOptions::check() const {
+  if (detector != "gftt" && detector != "fast")
+    return "'detector' must be \"gftt\" or \"fast\", got \"" + detector + "\"";
+  if (max_corners < 4 || max_corners > 100000)
+    return "'max_corners' must be in [4, 100000], got " + num(max_corners);
+  if (!(quality_level > 0 && quality_level < 1))
+    return "'quality_level' must be in (0, 1), got " + num(quality_level);
+  if (!(min_distance_px >= 0 && min_distance_px <= 1000))
+    return "'min_distance_px' must be in [0, 1000], got " + num(min_distance_px);
+  if (fast_threshold < 1 || fast_threshold > 254)
+    return "'fast_threshold' must be in [1, 254], got " + num(fast_threshold);
+  if (blur_ksize < 0 || blur_ksize > 31 || (blur_ksize > 1 && blur_ksize % 2 == 0))
+    return "'blur_ksize' must be 0, 1 or an odd size up to 31, got " + num(blur_ksize);
+  if (!(working_scale >= 0.05 && working_scale <= 1.0))
+    return "'working_scale' must be in [0.05, 1], got " + num(working_scale);
+  if (!(ratio > 0 && ratio <= 1)) return "'ratio' must be in (0, 1], got " + num(ratio);
+  if (!(ransac_threshold_px > 0 && ransac_threshold_px <= 100))
+    return "'ransac_threshold_px' must be in (0, 100], got " + num(ransac_threshold_px);
+  if (ransac_max_iters < 1 || ransac_max_iters > 1000000)
+    return "'ransac_max_iters' must be in [1, 1000000], got " + num(ransac_max_iters);
+  if (!(ransac_confidence > 0 && ransac_confidence < 1))
+    return "'ransac_confidence' must be in (0, 1), got " + num(ransac_confidence);
+  if (min_matches < 4)
+    return "'min_matches' must be at least 4 (a homography needs 4 points), got " + num(min_matches);
+  if (grid_cells < 0 || grid_cells > 100) return "'grid_cells' must be in [0, 100], got " + num(grid_cells);
+  if (grid_max_per_cell < 1) return "'grid_max_per_cell' must be at least 1, got " + num(grid_max_per_cell);
+  if (!(guided_radius_px >= 0 && guided_radius_px <= 200))
+    return "'guided_radius_px' must be in [0, 200] (0 = off), got " + num(guided_radius_px);
+  if (guided_max_distance < 0 || guided_max_distance > 256)
+    return "'guided_max_distance' must be in [0, 256] bits, got " + num(guided_max_distance);
+  if (!(max_scale_change >= 1.0))
+    return "'max_scale_change' must be at least 1, got " + num(max_scale_change);
+  return {};
+}
+
+FeatureMatcher::FeatureMatcher(FeatureMatcherOptions options) : opt_(std::move(options)) {
+  if (std::string err = opt_.check(); !err.empty()) throw std::invalid_argument("matcher: " + err);
+}
+
+Features FeatureMatcher::extract(const cv::Mat& image) const {
+  Features f;
+  try {
+    cv::Mat grey = toGrey(image);
+    if (grey.empty()) return f;
+    f.image_size = grey.size();
+    cv::Mat work = grey;
+    if (opt_.working_scale < 1.0)
+      cv::resize(grey, work, cv::Size(), opt_.working_scale, opt_.working_scale, cv::INTER_AREA);
+    if (work.cols <= 2 * kBorder + 2 || work.rows <= 2 * kBorder + 2) return f;
+    cv::Mat blurred = work;
+    if (opt_.blur_ksize > 1) cv::GaussianBlur(work, blurred, cv::Size(opt_.blur_ksize, opt_.blur_ksize), 0);
+
+    std::vector<cv::Point2f> corners =
+        opt_.detector == "fast" ? detectFast(blurred, opt_) : detectGftt(blurred, opt_);
+    if (corners.empty()) return f;
+
+    std::vector<cv::KeyPoint> kps;
+    kps.reserve(corners.size());
+    for (const auto& p : corners)
+      kps.emplace_back(p, static_cast<float>(kPatchSize), opt_.oriented ? centroidAngleDeg(work, p) : -1.f,
+                       0.f, 0);
+    // One level: the points are fixed, ORB only describes them. ORB drops points near the border, so the
+    // points are read back from the keypoints it keeps and stay row-aligned with the descriptors.
+    cv::Ptr<cv::ORB> orb = cv::ORB::create(static_cast<int>(kps.size()), 1.2f, 1, kPatchSize, 0, 2,
+                                           cv::ORB::HARRIS_SCORE, kPatchSize);
+    cv::Mat desc;
+    orb->compute(work, kps, desc);
+    if (desc.empty() || desc.rows != static_cast<int>(kps.size())) return Features{{}, {}, f.image_size};
+
+    const double inv = 1.0 / opt_.working_scale;
+    f.points.reserve(kps.size());
+    for (const auto& k : kps) {
+      // Inverse of OpenCV's resize mapping x' = (x + 0.5) s - 0.5.
+      f.points.emplace_back(static_cast<float>((k.pt.x + 0.5) * inv - 0.5),
+                            static_cast<float>((k.pt.y + 0.5) * inv - 0.5));
+    }
+    f.descriptors = desc;
+  } catch (const cv::Exception&) {
+    return Features{{}, {}, f.image_size};
+  } catch (const std::exception&) {
+    return Features{{}, {}, f.image_size};
+  }
+  return f;
+}
+
+MatchResult FeatureMatcher::match(const Features& db, const Features& live) const {
+  MatchResult r;
+  const int need = std::max(4, opt_.min_matches);
+  auto invalid = [](const Features& f) {
+    return f.descriptors.rows != static_cast<int>(f.points.size()) ||
+           (!f.points.empty() && (f.descriptors.type() != CV_8U || f.descriptors.cols != kDescriptorBytes));
+  };
+  if (invalid(db) || invalid(live)) {
+    r.reason = "features are inconsistent (points and descriptor rows differ, or not ORB descriptors)";
+    return r;
+  }
+  if (static_cast<int>(db.points.size()) < need || static_cast<int>(live.points.size()) < need) {
+    r.reason = std::to_string(db.points.size()) + " database and " + std::to_string(live.points.size()) +
+               " live features, need " + std::to_string(need);
+    return r;
+  }
+  try {
+    std::vector<Nearest2> fwd, bwd;
+    if (opt_.fused_knn) {
+      nearestBothWays(db.descriptors, live.descriptors, fwd, bwd);
+    } else {
+      cv::BFMatcher bf(cv::NORM_HAMMING, false);
+      // Separate output vectors: knnMatch appends to a non-empty one rather than replacing it.
+      std::vector<std::vector<cv::DMatch>> knn_fwd, knn_bwd;
+      bf.knnMatch(db.descriptors, live.descriptors, knn_fwd, 2);
+      fwd = fromKnn(knn_fwd);
+      if (opt_.cross_check) {
+        bf.knnMatch(live.descriptors, db.descriptors, knn_bwd, 2);
+        bwd = fromKnn(knn_bwd);
+      }
+    }
+    // A ratio of 1 keeps every best match that is strictly better than the runner-up.
+    const double ratio = opt_.ratio;
+    auto passes = [ratio](const Nearest2& n) { return n.best >= 0 && n.d1 < ratio * n.d2; };
+    std::vector<Candidate> cand;
+    for (int i = 0; i < static_cast<int>(fwd.size()); ++i) {
+      const Nearest2& f = fwd[static_cast<size_t>(i)];
+      if (!passes(f)) continue;
+      if (opt_.cross_check) {
+        const Nearest2& b = bwd[static_cast<size_t>(f.best)];
+        if (!passes(b) || b.best != i) continue;
+      }
+      cand.push_back({i, f.best, static_cast<float>(f.d1)});
+    }
+    r.matches = static_cast<int>(cand.size());
+    if (r.matches < need) {
+      r.reason = std::to_string(r.matches) + " matches, need " + std::to_string(need);
+      return r;
+    }
+
+    // RANSAC on a candidate set; returns the inlier subset and sets H.
+    auto ransac = [&](const std::vector<Candidate>& set, cv::Matx33d& H) {
+      std::vector<cv::Point2f> src, dst;
+      src.reserve(set.size());
+      dst.reserve(set.size());
+      for (const auto& c : set) {
+        src.push_back(db.points[static_cast<size_t>(c.db)]);
+        dst.push_back(live.points[static_cast<size_t>(c.live)]);
+      }
+      std::vector<uchar> mask;
+      cv::Mat Hm = cv::findHomography(src, dst, cv::RANSAC, opt_.ransac_threshold_px, mask,
+                                      opt_.ransac_max_iters, opt_.ransac_confidence);
+      std::vector<Candidate> in;
+      if (Hm.empty() || Hm.rows != 3 || Hm.cols != 3) return in;
+      Hm.convertTo(Hm, CV_64F);
+      H = cv::Matx33d(Hm.ptr<double>());
+      for (size_t k = 0; k < set.size() && k < mask.size(); ++k)
+        if (mask[k]) in.push_back(set[k]);
+      return in;
+    };
+
+    cv::Matx33d H = cv::Matx33d::eye();
+    std::vector<Candidate> in = ransac(cand, H);
+    if (static_cast<int>(in.size()) < need) {
+      r.inliers = static_cast<int>(in.size());
+      r.reason = in.empty() ? "RANSAC found no homography in " + std::to_string(r.matches) + " matches"
+                            : std::to_string(in.size()) + " inliers, need " + std::to_string(need);
+      return r;
+    }
+
+    if (opt_.guided_radius_px > 0) {
+      // Guided matching: with a first homography known, each database point is matched only against live
+      // points near its predicted position, which recovers correct matches the global ratio test rejected on
+      // repetitive texture. RANSAC then re-estimates on the larger, more even set.
+      std::vector<Candidate> guided =
+          guidedMatches(db, live, H, opt_.guided_radius_px, opt_.ratio, opt_.guided_max_distance);
+      if (guided.size() > in.size()) {
+        cv::Matx33d Hg = cv::Matx33d::eye();
+        std::vector<Candidate> in_g = ransac(guided, Hg);
+        if (in_g.size() > in.size() && degenerateReason(Hg, db.image_size, opt_.max_scale_change).empty()) {
+          H = Hg;
+          in = std::move(in_g);
+        }
+      }
+    }
+
+    if (opt_.grid_cells > 0) {
+      // The original code's second pass: at most grid_max_per_cell best inliers per cell of the database
+      // image, so that a dense textured patch does not dominate the re-estimated homography.
+      const int n = opt_.grid_cells;
+      const double cw = std::max(1, db.image_size.width) / double(n);
+      const double ch = std::max(1, db.image_size.height) / double(n);
+      std::vector<std::vector<Candidate>> cells(static_cast<size_t>(n) * n);
+      for (const auto& c : in) {
+        const cv::Point2f& p = db.points[static_cast<size_t>(c.db)];
+        const int gx = std::clamp(static_cast<int>(p.x / cw), 0, n - 1);
+        const int gy = std::clamp(static_cast<int>(p.y / ch), 0, n - 1);
+        cells[static_cast<size_t>(gy) * n + gx].push_back(c);
+      }
+      std::vector<Candidate> kept;
+      for (auto& cell : cells) {
+        std::stable_sort(cell.begin(), cell.end(),
+                         [](const Candidate& a, const Candidate& b) { return a.distance < b.distance; });
+        const size_t keep = std::min(cell.size(), static_cast<size_t>(opt_.grid_max_per_cell));
+        kept.insert(kept.end(), cell.begin(), cell.begin() + static_cast<std::ptrdiff_t>(keep));
+      }
+      cv::Matx33d H2 = cv::Matx33d::eye();
+      std::vector<Candidate> in2 = ransac(kept, H2);
+      if (static_cast<int>(in2.size()) < need) {
+        r.inliers = static_cast<int>(in2.size());
+        r.reason = "grid pass: " + std::to_string(in2.size()) + " inliers, need " + std::to_string(need);
+        return r;
+      }
+      H = H2;
+      in = std::move(in2);
+    }
+
+    r.inliers = static_cast<int>(in.size());
+    if (std::string why = degenerateReason(H, db.image_size, opt_.max_scale_change); !why.empty()) {
+      r.reason = why;
+      return r;
+    }
+    r.H = normalizeH(H);
+    r.db_points.reserve(in.size());
+    r.live_points.reserve(in.size());
+    for (const auto& c : in) {
+      r.db_points.push_back(db.points[static_cast<size_t>(c.db)]);
+      r.live_points.push_back(live.points[static_cast<size_t>(c.live)]);
+    }
+    r.ok = true;
+  } catch (const cv::Exception& e) {
+    MatchResult fail;
+    fail.reason = std::string("OpenCV error in matching: ") + e.what();
+    return fail;
+  } catch (const std::exception& e) {
+    MatchResult fail;
+    fail.reason = std::string("error in matching: ") + e.what();
+    return fail;
+  }
+  return r;
+}
+
+}  // namespace sd
