@@ -13,7 +13,8 @@ folder:
   cache_mb: 512.0
 
 matcher:
-  detector: gftt               # Sec. "Feature-based Matching": Harris corners, each a minimum distance from the others
+  # Sec. "Feature-based Matching": Harris corners, each a minimum distance from the others
+  detector: gftt
   max_corners: 1000            # original code: goodFeaturesToTrack, up to 1000 corners
   quality_level: 0.01          # original code
   min_distance_px: 5.0         # original code
@@ -32,7 +33,8 @@ matcher:
 search:
   grid_size: 3                 # Sec. "Performance": "The search grid size is 3x3"
   grid_step_deg: 0.0001        # original code: +-0.0001 deg in latitude and longitude
-  angle_search: bisection      # Sec. "Feature-based Matching": binary search for heading, then pitch
+  # Sec. "Feature-based Matching": binary search for heading, then pitch
+  angle_search: bisection
   heading_range_deg: 5.0       # Sec. "Feature-based Matching": 150 deg -> search 145..155
   heading_steps: 5             # Sec. "Performance": 5 iterations for heading
   pitch_range_deg: 5.0         # original code: [p-5, p+5]
@@ -62,7 +64,8 @@ lanes:
   blur_sigma: 2.0
   canny_low: 50.0              # original code: Canny(mask, 50, 400, 3)
   canny_high: 400.0
-  canny_input: mask            # Canny on the colour mask, as the original code
+  # Canny on the colour mask, as the original code
+  canny_input: mask
   tophat_width: 0              # the paper has no contrast test and no blob filtering (the next keys are off)
   min_contrast: 20
   support_radius_px: 2
@@ -71,7 +74,8 @@ lanes:
   max_marker_width: 0
   min_elongation: 0
   max_lane_angle_deg: 90
-  mask_lanes_only: false       # every colour pixel of the road region is marker paint
+  # every colour pixel of the road region is marker paint
+  mask_lanes_only: false
   join_tolerance: 0.04         # polylines are not in the paper; these only shape the drawn lines
   join_angle_deg: 15
   poly_degree: 2
@@ -84,10 +88,13 @@ lanes:
 
 projector:
   vicinity_px: 5               # original code: blur(edges, Size(10,10)) is non-zero up to 5 px from an edge
-  paste_interior: false        # only the outline vicinity was pasted
+  # only the outline vicinity was pasted
+  paste_interior: false
 
 overlay:
-  paste_pixels: true           # Sec. "Lane Marker Detection": "all pixels in the vicinity of the lane marker outline are projected"
-  draw_polylines: false        # the paper shows pasted pixels only
+  # Sec. "Lane Marker Detection": "all pixels in the vicinity of the lane marker outline are projected"
+  paste_pixels: true
+  # the paper shows pasted pixels only
+  draw_polylines: false
   line_thickness: 2
   border_px: 1

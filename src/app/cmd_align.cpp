@@ -57,10 +57,7 @@ int runAlign(const AlignArgs& a) {
   AlignOutput result;
   if (!a.db_image.empty()) {
     const cv::Mat db = loadImageOrThrow(a.db_image);
-    result = reloc.alignDirect(live, db);
-    if (result.db)
-      result.db = std::make_shared<PreparedView>(
-          PreparedView{View{"direct", a.db_image, {}, 0.0, db}, result.db->features});
+    result = reloc.alignDirect(live, db, a.db_image);
   } else {
     const GeoPose guess = parseGuess(a.guess);
     FolderViewSource source(a.db_dir, cfg.folder);

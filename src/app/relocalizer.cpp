@@ -30,7 +30,7 @@ AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& gue
   return finish(live_bgr, std::move(out));
 }
 
-AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr) const {
+AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr, const std::string& name) const {
   AlignOutput out;
   Stopwatch sw;
   const Features live = matcher_.extract(live_bgr);
@@ -39,6 +39,7 @@ AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_
   auto pv = std::make_shared<PreparedView>();
   pv->view.image = db_bgr;
   pv->view.key = "direct";
+  pv->view.source = name;
   pv->features = matcher_.extract(db_bgr);
   out.timings_ms.emplace_back("db_features", sw.ms());
   sw.reset();

@@ -33,8 +33,8 @@ class Relocalizer {
   /// Full search around `guess` in `views`; `shape` carries the fov and size to request (the live camera's).
   AlignOutput alignSearch(const cv::Mat& live_bgr, const GeoPose& guess, const ViewRequest& shape,
                           const PreparedViewProvider& views) const;
-  /// Aligns against one given database image (no search).
-  AlignOutput alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr) const;
+  /// Aligns against one given database image (no search); `name` is reported as the candidate's file.
+  AlignOutput alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr, const std::string& name = "") const;
   /// Overlay image and the paper's difference image of an alignment.
   cv::Mat renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const;
 

@@ -1,0 +1,15 @@
+#include "app/pipeline_options.h"
+
+namespace sd {
+
+std::string PipelineOptions::check() const {
+  if (max_in_flight < 1 || max_in_flight > 64) return "max_in_flight must be in [1, 64]";
+  if (!(max_age_ms > 0)) return "max_age_ms must be > 0";
+  if (relocalize_every < 1) return "relocalize_every must be >= 1";
+  if (!(inject_score_delay_ms >= 0)) return "inject_score_delay_ms must be >= 0";
+  if (lossless_reloc_concurrency < 1 || lossless_reloc_concurrency > 16)
+    return "lossless_reloc_concurrency must be in [1, 16]";
+  return {};
+}
+
+}  // namespace sd
