@@ -1,0 +1,100 @@
+#pragma once
+// Pose of the camera at a frame's media time, from a GPS pose log (and an IMU log for pitch and roll).
+//
+// Between two log samples: position along the geodesic (sd::interpolateGeodesic), heading along the shorter
+// arc (359 -> 1 passes through 0), altitude, pitch, roll and speed linearly. A sample's heading is the logged
+// one when the vehicle moves (speed unknown or >= min_speed_for_heading_mps); otherwise it comes from motion:
+// the bearing from the previous to the next sample when they are close enough in time and far enough apart in
+// space; while (nearly) stationary the last heading from motion is held up to heading_hold_s. Only earlier
+// samples are used for the hold so that replay and live runs agree. Pitch and roll come from the pose log
+// when both bracketing samples have them, else from the IMU log, else from the defaults. After the newest
+// sample the pose is extrapolated along its heading at its speed up to extrapolation_horizon_s. Outside that,
+// before the first sample, or inside a gap longer than max_gap_s there is no pose, with a code and a reason.
+//
+// A plain stage: no threads; add() appends samples as they arrive in a live run (the caller serialises
+// calls).
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/geo_pose.h"
+#include "core/time.h"
+#include "io/pose_log.h"
+
+namespace sd {
+
+struct PoseInterpolatorOptions {
+  double max_gap_s = 1.0;  ///< samples farther apart in time do not bracket a frame (no pose between)
+  double extrapolation_horizon_s = 0.5;  ///< how far past the newest sample the pose is extrapolated
+  double min_speed_for_heading_mps =
+      1.0;                         ///< below this speed neither the logged course nor motion give a heading
+  double heading_hold_s = 30.0;    ///< how long a heading is held while below that speed
+  double max_imu_gap_s = 0.5;      ///< IMU samples farther apart (or older at the ends) give no pitch/roll
+  double default_pitch_deg = 0.0;  ///< pitch when neither the pose log nor the IMU log has one
+  double default_roll_deg = 0.0;   ///< roll when neither the pose log nor the IMU log has one
+
+  template <class V>
+  void visit(V& v) {
+    v("max_gap_s", max_gap_s);
+    v("extrapolation_horizon_s", extrapolation_horizon_s);
+    v("min_speed_for_heading_mps", min_speed_for_heading_mps);
+    v("heading_hold_s", heading_hold_s);
+    v("max_imu_gap_s", max_imu_gap_s);
+    v("default_pitch_deg", default_pitch_deg);
+    v("default_roll_deg", default_roll_deg);
+  }
+  std::string check() const;
+};
+
+enum class AttitudeSource { kPoseLog, kImu, kDefault };
+
+struct PoseLookup {
+  std::optional<GeoPose> pose;
+  std::string code;    ///< no pose: "empty_log", "before_log", "gap", "beyond_horizon", "heading_unknown",
+                       ///< "speed_unknown" (short, for drop counters)
+  std::string reason;  ///< no pose: the same in words with the numbers
+  double speed_mps = 0.0;
+  bool extrapolated = false;         ///< past the newest sample
+  bool heading_from_motion = false;  ///< at least one bracketing heading came from motion or a hold
+  AttitudeSource attitude = AttitudeSource::kDefault;
+  double age_s = 0.0;  ///< time from the nearest pose sample used
+
+  bool ok() const { return pose.has_value(); }
+};
+
+class PoseInterpolator {
+ public:
+  /// Throws std::invalid_argument naming the log when its times do not strictly increase.
+  explicit PoseInterpolator(PoseInterpolatorOptions options, PoseLog poses = {}, ImuLog imu = {});
+
+  /// The pose at media time t_s (seconds on the pose log's clock). Never throws.
+  PoseLookup at(double t_s) const;
+  PoseLookup at(Nanos t_media_ns) const { return at(nsToS(t_media_ns)); }
+
+  /// Appends a sample (live use). Returns what is wrong (empty when accepted): times must increase.
+  std::string add(const PoseSample& s);
+  std::string addImu(const ImuSample& s);
+
+  const PoseLog& poses() const { return poses_; }
+  const ImuLog& imu() const { return imu_; }
+  const PoseInterpolatorOptions& options() const { return opt_; }
+
+  /// The heading the interpolator uses at sample i (logged, from motion, or held); nullopt when unknown.
+  /// `from_motion` tells whether it came from motion or a hold.
+  std::optional<double> sampleHeading(std::size_t i, bool* from_motion = nullptr) const;
+
+ private:
+  std::optional<double> motionHeading(std::size_t i) const;
+  std::optional<double> segmentSpeed(std::size_t a, std::size_t b) const;
+  std::optional<double> sampleSpeed(std::size_t i) const;
+  bool imuAttitude(double t_s, double& pitch_deg, double& roll_deg) const;
+  void attitude(double t_s, const PoseSample& a, const PoseSample* b, double f, GeoPose& out,
+                PoseLookup& r) const;
+
+  PoseInterpolatorOptions opt_;
+  PoseLog poses_;
+  ImuLog imu_;
+};
+
+}  // namespace sd
