@@ -281,7 +281,7 @@ TEST_CASE("prefetch: repeated ahead() calls do not duplicate work") {
   CHECK(src3.total() == 2);
 }
 
-TEST_CASE("prefetch: get() says hit, miss, late or failed; failures by reason; retries") {
+TEST_CASE("prefetch: get() says hit, miss, late or failed, failures by reason, retries") {
   Gate gate;
   FakeSource src;
   src.gate = &gate;

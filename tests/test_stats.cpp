@@ -24,6 +24,12 @@ using namespace sd;
 using nlohmann::json;
 namespace fs = std::filesystem;
 
+#if defined(__SANITIZE_THREAD__)
+// cv::imread registers OpenCV's GDAL decoder, whose start-up takes two GDAL mutexes in both orders on the
+// main thread; ThreadSanitizer reports that as a potential deadlock inside libgdal. Not ours, and one thread.
+extern "C" const char* __tsan_default_suppressions() { return "deadlock:libgdal.so\n"; }
+#endif
+
 namespace {
 
 std::vector<std::string> readLines(const std::string& path) {
@@ -77,7 +83,7 @@ TEST_CASE("latency stats: nearest-rank percentiles on known samples") {
   CHECK(LatencyStats::percentile({3, 1, 2}, 100) == 3.0);
 }
 
-TEST_CASE("latency stats: concurrent records and drops are exact; table and JSON") {
+TEST_CASE("latency stats: concurrent records and drops are exact, table and JSON") {
   LatencyStats st;
   const int kThreads = 4, kN = 5000;
   std::latch start(kThreads);
@@ -197,7 +203,7 @@ TEST_CASE("jsonl writer: every written line survives a kill of the process") {
   for (int i = 0; i < kLines; ++i) CHECK(json::parse(lines[static_cast<std::size_t>(i)])["frame"] == i);
 }
 
-TEST_CASE("jsonl writer: concurrent writers give whole lines; bad UTF-8 and NaN; errors name the file") {
+TEST_CASE("jsonl writer: concurrent writers give whole lines, bad UTF-8 and NaN, errors name the file") {
   const auto dir = test::tempDir("jsonl-mt");
   const std::string path = (dir / "frames.jsonl").string();
   {

@@ -58,7 +58,7 @@ TEST_CASE("trace: disabled records nothing and costs about nothing") {
   CHECK(tr.eventCount() == 20000);
 }
 
-TEST_CASE("trace: threads on their own tracks, nesting, counters, instants; valid Chrome JSON") {
+TEST_CASE("trace: threads on their own tracks, nesting, counters, instants, valid Chrome JSON") {
   Trace tr;
   tr.nameThread("main");  // named before enabling: still written
   tr.enable();

@@ -4,6 +4,11 @@
 #include <opencv2/core.hpp>
 #include <stdexcept>
 
+// GCC cannot instrument the queue's std::atomic_thread_fence under ThreadSanitizer and says so (-Wtsan).
+#pragma GCC diagnostic push
+#if defined(__SANITIZE_THREAD__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wtsan"
+#endif
 #if __has_include(<concurrentqueue/moodycamel/blockingconcurrentqueue.h>)
 #include <concurrentqueue/moodycamel/blockingconcurrentqueue.h>
 #elif __has_include(<concurrentqueue/blockingconcurrentqueue.h>)
@@ -11,6 +16,7 @@
 #else
 #include <blockingconcurrentqueue.h>
 #endif
+#pragma GCC diagnostic pop
 
 #include "core/geodesy.h"
 #include "core/trace.h"
