@@ -4,6 +4,7 @@
 
 #include "app/cmd_align.h"
 #include "app/cmd_eval.h"
+#include "app/cmd_replay.h"
 #include "app/cmd_synth.h"
 
 namespace sd {
@@ -14,6 +15,7 @@ int runCli(int argc, char** argv) {
   addAlignCommand(app);
   addSynthCommand(app);
   addEvalCommand(app);
+  addReplayCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

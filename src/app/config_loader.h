@@ -11,6 +11,8 @@
 #include "stages/lane_detector.h"
 #include "stages/lane_projector.h"
 #include "stages/motion_tracker.h"
+#include "stages/pose_interpolator.h"
+#include "stages/prefetcher.h"
 #include "stages/visibility_gate.h"
 #include "stages/overlay_renderer.h"
 
@@ -39,6 +41,8 @@ struct SafeDriveConfig {
   LaneDetectorOptions lanes;
   LaneProjectorOptions projector;
   OverlayRendererOptions overlay;
+  PoseInterpolatorOptions pose;
+  PrefetcherOptions prefetch;
   MotionTrackerOptions motion;
   VisibilityGateOptions visibility;
   PipelineOptions pipeline;
@@ -54,6 +58,8 @@ struct SafeDriveConfig {
     f("lanes", lanes);
     f("projector", projector);
     f("overlay", overlay);
+    f("pose", pose);
+    f("prefetch", prefetch);
     f("motion", motion);
     f("visibility", visibility);
     f("pipeline", pipeline);

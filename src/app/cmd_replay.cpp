@@ -1,0 +1,113 @@
+#include "app/cmd_replay.h"
+
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+
+#include "app/json_out.h"
+#include "core/camera.h"
+#include "io/folder_view_source.h"
+#include "io/pose_log.h"
+#include "io/video_frame_source.h"
+
+namespace sd {
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+extern "C" void onSigint(int) { g_stop.store(true); }
+
+// SIGINT ends the run cleanly: the capture stops, frames in flight finish, outputs are flushed.
+class SigintScope {
+ public:
+  SigintScope() {
+    g_stop.store(false);
+    struct sigaction sa {};
+    sa.sa_handler = onSigint;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, &old_);
+    sigaction(SIGTERM, &sa, &old_term_);
+  }
+  ~SigintScope() {
+    sigaction(SIGINT, &old_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
+  }
+
+ private:
+  struct sigaction old_ {};
+  struct sigaction old_term_ {};
+};
+
+void printSummary(const RunSummary& s, const Pipeline& p, const std::string& out) {
+  std::printf("\nframes in %lld, out %lld (relocalized %lld, propagated %lld, no overlay %lld); %s\n",
+              static_cast<long long>(s.frames_in), static_cast<long long>(s.frames_out),
+              static_cast<long long>(s.relocalized), static_cast<long long>(s.propagated),
+              static_cast<long long>(s.no_overlay), s.end_reason.c_str());
+  std::printf("%s", const_cast<Pipeline&>(p).stats().table().c_str());
+  const auto& cache = s.json["cache"];
+  std::printf("prefetch cache: %s\n", cache.dump().c_str());
+  std::printf("throughput %.1f frames/s; outputs in %s\n", s.json["throughput_fps"].get<double>(), out.c_str());
+}
+
+}  // namespace
+
+RunSummary runReplay(const ReplayArgs& a) {
+  SafeDriveConfig cfg = loadConfig(a.config, a.sets);
+  VideoFrameSource source(a.video, a.frames_csv);
+  PoseLog poses = readPoseLog(a.poses);
+  ImuLog imu = a.imu.empty() ? ImuLog{} : readImuLog(a.imu);
+  PoseInterpolator interp(cfg.pose, std::move(poses), std::move(imu));
+  auto views = std::make_shared<FolderViewSource>(a.db_dir, cfg.folder);
+  ViewRequest shape;
+  shape.width = source.size().width;
+  shape.height = source.size().height;
+  shape.fov_deg = a.fov_deg > 0 ? a.fov_deg : cfg.camera.hfov_deg;
+  if (a.fov_deg <= 0 && !cfg.camera.calibration.empty())
+    shape.fov_deg = CameraIntrinsics::loadCalibration(cfg.camera.calibration)
+                        .scaled(shape.width, shape.height)
+                        .hfovDeg();
+  Pipeline pipeline(cfg, std::move(interp), views, shape);
+  RunOptions opt;
+  opt.realtime = a.realtime;
+  opt.use_graph = !a.sequential;
+  opt.out_dir = a.out;
+  opt.trace_file = a.trace;
+  opt.progress = a.progress;
+  opt.stop = &g_stop;
+  SigintScope sigint;
+  RunSummary s = runPipeline(pipeline, source, opt);
+  s.json["video"] = a.video;
+  s.json["config"] = a.config.empty() ? "<defaults>" : a.config;
+  writeJsonFile((std::filesystem::path(a.out) / "summary.json").string(), s.json);
+  printSummary(s, pipeline, a.out);
+  return s;
+}
+
+void addReplayCommand(CLI::App& app) {
+  auto a = std::make_shared<ReplayArgs>();
+  CLI::App* cmd = app.add_subcommand("replay", "Run a recorded drive (video + pose log) through the pipeline");
+  cmd->add_option("--video", a->video, "video file of the drive")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--frames-csv", a->frames_csv, "per-frame time stamps (frame_index,pts_time_s)");
+  cmd->add_option("--poses", a->poses, "pose log CSV (t_s,lat,lon[,heading_deg,...])")->required();
+  cmd->add_option("--imu", a->imu, "IMU log CSV (t_s,pitch_deg,roll_deg)");
+  cmd->add_option("--db-dir", a->db_dir, "database folder with poses.csv")->required();
+  cmd->add_option("--out", a->out, "output folder")->required();
+  cmd->add_flag("--realtime", a->realtime, "pace by the time stamps and drop stale frames, as a live camera");
+  cmd->add_option("--trace", a->trace, "write a Chrome trace-event JSON (Perfetto, chrome://tracing)");
+  cmd->add_option("--config", a->config, "YAML config (default: built-in defaults = config/default.yaml)");
+  cmd->add_option("--set", a->sets, "override a config value: section.key=value (repeatable)");
+  cmd->add_option("--fov", a->fov_deg, "horizontal field of view of the camera in degrees");
+  cmd->add_flag("--sequential", a->sequential, "run the stages in order on one thread (deterministic, lossless)");
+  cmd->add_flag("!--progress", a->progress, "no progress bar");
+  cmd->callback([a]() {
+    if (a->sequential && a->realtime) throw std::runtime_error("replay: --sequential cannot be --realtime");
+    const RunSummary s = runReplay(*a);
+    if (s.end_reason != "end of stream" && s.end_reason != "stopped") {
+      std::fprintf(stderr, "safedrive replay: %s\n", s.end_reason.c_str());
+      throw CLI::RuntimeError(1);
+    }
+  });
+}
+
+}  // namespace sd

@@ -1,0 +1,26 @@
+#pragma once
+#include <CLI/CLI.hpp>
+#include <string>
+#include <vector>
+
+#include "app/pipeline.h"
+
+namespace sd {
+
+struct ReplayArgs {
+  std::string video, frames_csv, poses, imu, db_dir, out, trace, config;
+  std::vector<std::string> sets;
+  double fov_deg = 0;
+  bool realtime = false;
+  bool sequential = false;  ///< the sequential runner instead of the flow graph (lossless only)
+  bool progress = true;
+};
+
+/// Runs a recorded drive through the pipeline and writes frames.jsonl, overlay.mp4, masks/, summary.json
+/// (and the trace). Prints the end-of-run table. Throws naming the file at fault on bad inputs.
+RunSummary runReplay(const ReplayArgs& a);
+
+/// `safedrive replay`.
+void addReplayCommand(CLI::App& app);
+
+}  // namespace sd

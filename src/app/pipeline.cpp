@@ -1,0 +1,183 @@
+#include "app/pipeline.h"
+
+#include <chrono>
+#include <cmath>
+#include <thread>
+
+#include "core/homography.h"
+#include "core/trace.h"
+
+namespace sd {
+
+Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses, std::shared_ptr<const ViewSource> views,
+                   const ViewRequest& shape)
+    : cfg_(cfg),
+      reloc_(cfg),
+      poses_(std::move(poses)),
+      views_(std::move(views)),
+      shape_(shape),
+      motion_(cfg.motion),
+      gate_(cfg.visibility),
+      ecc_(cfg.ecc),
+      projector_(cfg.projector),
+      overlay_(cfg.overlay) {
+  if (auto err = cfg.pipeline.check(); !err.empty()) throw std::invalid_argument("pipeline: " + err);
+  const FeatureMatcher& matcher = reloc_.matcher();
+  const LaneDetector& lanes = reloc_.laneDetector();
+  prefetcher_ = std::make_unique<ViewPrefetcher>(
+      cfg.prefetch, *views_, [this](const GeoPose& g) { return reloc_.search().gridRequests(g, shape_); },
+      [&matcher, &lanes](const ViewRequest&, View&& v) { return prepareView(std::move(v), matcher, lanes); });
+  provider_ = std::make_unique<CachedViewProvider>(*prefetcher_, *views_, matcher, lanes);
+}
+
+Pipeline::~Pipeline() = default;
+
+bool Pipeline::tooOld(FrameJob& job, const char* stage) {
+  const double age_ms = nsToMs(steadyNowNs() - job.frame->t_capture_ns);
+  job.age_at_start_ms[stage] = age_ms;
+  if (!realtime || age_ms <= cfg_.pipeline.max_age_ms) return false;
+  stats_.drop(std::string("stale_at_") + stage);
+  return true;
+}
+
+void Pipeline::stepPose(FrameJob& job) {
+  TraceScope t("pose");
+  Stopwatch sw;
+  job.pose = poses_.at(job.frame->t_media_ns);
+  if (job.pose.ok()) {
+    prefetcher_->ahead(*job.pose.pose, job.pose.speed_mps);
+  } else {
+    stats_.drop("no_pose_" + job.pose.code);
+  }
+  job.latency_ms["pose"] = sw.ms();
+  stats_.record("pose", job.latency_ms["pose"]);
+}
+
+void Pipeline::stepAnalyze(FrameJob& job) {
+  TraceScope t("analyze");
+  Stopwatch sw;
+  job.motion = motion_.track(job.frame->image);
+  job.live_lanes = reloc_.laneDetector().detect(job.frame->image);
+  job.latency_ms["analyze"] = sw.ms();
+  stats_.record("analyze", job.latency_ms["analyze"]);
+}
+
+bool Pipeline::wantsRelocalization(const FrameJob& job) const {
+  return job.pose.ok() && job.order % static_cast<std::uint64_t>(cfg_.pipeline.relocalize_every) == 0;
+}
+
+bool Pipeline::stepScore(FrameJob& job) {
+  if (!job.pose.ok()) {
+    job.reloc_skip = "no pose: " + job.pose.reason;
+    return false;
+  }
+  if (tooOld(job, "score")) {
+    job.reloc_skip = "stale before scoring";
+    return false;
+  }
+  TraceScope t("score");
+  Stopwatch sw;
+  if (cfg_.pipeline.inject_score_delay_ms > 0)  // overload testing: a slower scorer, on purpose
+    std::this_thread::sleep_for(std::chrono::duration<double, std::milli>(cfg_.pipeline.inject_score_delay_ms));
+  job.live_features = reloc_.matcher().extract(job.frame->image);
+  SearchResult s = reloc_.search().search(job.live_features, *job.pose.pose, shape_, *provider_);
+  job.latency_ms["score"] = sw.ms();
+  stats_.record("score", job.latency_ms["score"]);
+  if (!s.ok) {
+    job.reloc_skip = s.reason;
+    stats_.drop("no_match");
+    return false;
+  }
+  Alignment a;
+  a.seq = job.frame->seq;
+  a.H = s.match.H;
+  a.db = s.best;
+  a.inliers = s.match.inliers;
+  job.alignment = a;
+  job.score_match = std::move(s.match);
+  return true;
+}
+
+void Pipeline::stepRefine(FrameJob& job) {
+  if (!job.alignment) return;
+  if (tooOld(job, "ecc")) {
+    job.reloc_skip = "stale before ECC";
+    job.alignment.reset();
+    return;
+  }
+  TraceScope t("ecc");
+  Stopwatch sw;
+  Alignment& a = *job.alignment;
+  const EccResult e = ecc_.refine(a.db->view.image, job.frame->image, a.H, job.score_match.db_points);
+  a.H = e.H;
+  a.ecc_refined = e.refined;
+  a.ecc_correlation = e.refined ? e.correlation : 0.0;
+  a.confidence = e.refined ? std::clamp(e.correlation, 0.0, 1.0)
+                           : (job.score_match.matches > 0
+                                  ? static_cast<double>(job.score_match.inliers) / job.score_match.matches
+                                  : 0.0);
+  a.db_lanes = lanesOf(*a.db, reloc_.laneDetector());
+  job.latency_ms["ecc"] = sw.ms();
+  stats_.record("ecc", job.latency_ms["ecc"]);
+}
+
+void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest, bool draw) {
+  TraceScope t("render");
+  Stopwatch sw;
+  const std::uint64_t seq = job.frame->seq;
+  motions_[seq] = job.motion.H;
+  motion_ok_[seq] = job.motion.ok;
+  while (motions_.size() > 512) {
+    motion_ok_.erase(motions_.begin()->first);
+    motions_.erase(motions_.begin());
+  }
+  // Carry the last drawn alignment to this frame.
+  if (current_) {
+    if (job.motion.ok) {
+      current_->H = normalizeH(job.motion.H * current_->H);
+    } else {
+      current_.reset();
+      job.source_reason = "motion lost: " + job.motion.reason;
+    }
+  }
+  // A newer alignment (this frame's own, or one finished since on an earlier frame) replaces it.
+  std::optional<Alignment> fresh = job.alignment ? job.alignment : newest;
+  if (fresh && (!current_ || fresh->seq > current_->seq)) {
+    Alignment a = *fresh;
+    bool carried = true;
+    for (auto it = motions_.upper_bound(a.seq); it != motions_.end() && it->first <= seq; ++it) {
+      if (!motion_ok_[it->first]) {
+        carried = false;
+        break;
+      }
+      a.H = normalizeH(it->second * a.H);
+    }
+    if (carried) current_ = a;
+  }
+  if (current_ && current_->seq == seq) {
+    job.source = "relocalized";
+  } else if (current_) {
+    job.source = "propagated";
+    job.source_reason = "alignment of frame " + std::to_string(current_->seq);
+  } else {
+    job.source = "none";
+    if (job.source_reason.empty())
+      job.source_reason = job.reloc_skip.empty() ? "no alignment yet" : job.reloc_skip;
+  }
+  if (!draw) {
+    job.source = "none";
+    job.source_reason = "dropped: stale before rendering";
+  } else if (current_) {
+    job.used = current_;
+    job.lanes = projector_.project(*current_->db_lanes, current_->H, job.frame->image.size());
+    job.overlay = overlay_.render(job.frame->image, current_->db->view.image, current_->H, job.lanes);
+    job.visibility = gate_.assess(job.live_lanes, job.lanes.lanes, current_->confidence);
+  } else {
+    job.overlay = job.frame->image.clone();
+    job.visibility = gate_.assess(job.live_lanes, {}, 0.0);
+  }
+  job.latency_ms["render"] = sw.ms();
+  stats_.record("render", job.latency_ms["render"]);
+}
+
+}  // namespace sd

@@ -1,0 +1,106 @@
+#include "app/run_sinks.h"
+
+#include <cstdio>
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+
+#include "app/json_out.h"
+
+namespace sd {
+
+namespace fs = std::filesystem;
+
+RunSinks::RunSinks(const std::string& out_dir, double fps, bool write_masks)
+    : dir_(out_dir),
+      fps_(fps > 0 ? fps : 25.0),
+      write_masks_(write_masks),
+      jsonl_([&] {
+        std::error_code ec;
+        fs::create_directories(out_dir, ec);
+        if (ec) throw std::runtime_error(out_dir + ": cannot create output folder: " + ec.message());
+        if (write_masks) fs::create_directories(fs::path(out_dir) / "masks", ec);
+        return (fs::path(out_dir) / "frames.jsonl").string();
+      }()) {}
+
+nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_rel) {
+  const Frame& f = *job.frame;
+  nlohmann::json j;
+  j["frame"] = f.seq;
+  j["t_s"] = nsToS(f.t_media_ns);
+  j["status"] = "processed";
+  if (job.pose.ok()) {
+    j["pose"] = toJson(*job.pose.pose);
+    j["pose"]["extrapolated"] = job.pose.extrapolated;
+  } else {
+    j["pose"] = nullptr;
+    j["pose_reason"] = job.pose.reason;
+  }
+  j["source"] = job.source;
+  if (!job.source_reason.empty()) j["source_reason"] = job.source_reason;
+  j["relocalized_here"] = job.alignment.has_value();
+  if (!job.reloc_skip.empty()) j["relocalization"] = job.reloc_skip;
+  if (job.used) {
+    const Alignment& a = *job.used;
+    nlohmann::json c = toJson(a.db->view.pose);
+    c["file"] = a.db->view.source;
+    c["key"] = a.db->view.key;
+    j["candidate"] = c;
+    j["aligned_on_frame"] = a.seq;
+    j["H"] = toJson(a.H);
+    j["inliers"] = a.inliers;
+    j["ecc_correlation"] = a.ecc_refined ? nlohmann::json(a.ecc_correlation) : nlohmann::json(nullptr);
+  } else {
+    j["candidate"] = nullptr;
+    j["H"] = nullptr;
+  }
+  nlohmann::json lanes = toJson(job.lanes.lanes);
+  for (size_t i = 0; i < lanes.size() && i < job.visibility.lanes.size(); ++i) {
+    lanes[i]["source"] = job.visibility.lanes[i].source;
+    lanes[i]["confidence"] = job.visibility.lanes[i].confidence;
+  }
+  j["lanes"] = lanes;
+  j["live_lanes_visible"] = job.visibility.live_lanes_visible;
+  j["live_marker_px"] = job.visibility.live_marker_px;
+  j["live_lanes"] = toJson(job.live_lanes.lanes);
+  j["lane_mask"] = mask_rel.empty() ? nlohmann::json(nullptr) : nlohmann::json(mask_rel);
+  j["latency_ms"] = job.latency_ms;
+  return j;
+}
+
+void RunSinks::writeFrame(const FrameJob& job) {
+  std::string mask_rel;
+  if (write_masks_ && job.used && !job.lanes.marker_mask.empty()) {
+    char name[32];
+    std::snprintf(name, sizeof name, "masks/%06llu.png", static_cast<unsigned long long>(job.frame->seq));
+    mask_rel = name;
+    try {
+      if (!cv::imwrite((fs::path(dir_) / mask_rel).string(), job.lanes.marker_mask) && error_.empty())
+        error_ = (fs::path(dir_) / mask_rel).string() + ": cannot write";
+    } catch (const cv::Exception& e) {
+      if (error_.empty()) error_ = mask_rel + ": " + e.what();
+    }
+  }
+  if (!jsonl_.write(frameJson(job, mask_rel)) && error_.empty()) error_ = jsonl_.error();
+  if (!job.overlay.empty()) {
+    if (!video_) {
+      try {
+        video_ = std::make_unique<VideoWriter>((fs::path(dir_) / "overlay.mp4").string(), fps_, job.overlay.size());
+      } catch (const std::exception& e) {
+        if (error_.empty()) error_ = e.what();
+      }
+    }
+    if (video_ && !video_->write(job.overlay) && error_.empty()) error_ = video_->error();
+  }
+}
+
+void RunSinks::writeDropped(const Frame& frame, const std::string& reason) {
+  nlohmann::json j = {{"frame", frame.seq}, {"t_s", nsToS(frame.t_media_ns)}, {"status", "dropped"},
+                      {"drop_reason", reason}, {"source", "none"}, {"lane_mask", nullptr}, {"candidate", nullptr}};
+  if (!jsonl_.write(j) && error_.empty()) error_ = jsonl_.error();
+}
+
+void RunSinks::close() {
+  if (video_) video_->close();
+}
+
+}  // namespace sd

@@ -1,0 +1,38 @@
+#pragma once
+// A run's outputs: frames.jsonl (a line per frame, flushed as written), overlay.mp4, masks/NNNNNN.png (the
+// lane pixels drawn, for `safedrive eval`), summary.json.
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "app/pipeline.h"
+#include "io/jsonl_writer.h"
+#include "io/video_writer.h"
+
+namespace sd {
+
+class RunSinks {
+ public:
+  /// Creates out_dir; throws naming the folder or file that cannot be written.
+  RunSinks(const std::string& out_dir, double fps, bool write_masks);
+  /// A rendered frame. Never throws; a write error is kept and reported by error().
+  void writeFrame(const FrameJob& job);
+  /// A frame read but not processed (dropped before rendering).
+  void writeDropped(const Frame& frame, const std::string& reason);
+  void close();
+  const std::string& error() const { return error_; }
+  std::int64_t linesWritten() const { return jsonl_.lines(); }
+
+  /// The JSON line of a frame (also used by tests).
+  static nlohmann::json frameJson(const FrameJob& job, const std::string& mask_rel);
+
+ private:
+  std::string dir_;
+  double fps_;
+  bool write_masks_;
+  JsonlWriter jsonl_;
+  std::unique_ptr<VideoWriter> video_;
+  std::string error_;
+};
+
+}  // namespace sd
