@@ -47,7 +47,8 @@ void printSummary(const RunSummary& s, const Pipeline& p, const std::string& out
   std::printf("%s", const_cast<Pipeline&>(p).stats().table().c_str());
   const auto& cache = s.json["cache"];
   std::printf("prefetch cache: %s\n", cache.dump().c_str());
-  std::printf("throughput %.1f frames/s; outputs in %s\n", s.json["throughput_fps"].get<double>(), out.c_str());
+  std::printf("throughput %.1f frames/s; outputs in %s\n", s.json["throughput_fps"].get<double>(),
+              out.c_str());
 }
 
 }  // namespace
@@ -64,9 +65,8 @@ RunSummary runReplay(const ReplayArgs& a) {
   shape.height = source.size().height;
   shape.fov_deg = a.fov_deg > 0 ? a.fov_deg : cfg.camera.hfov_deg;
   if (a.fov_deg <= 0 && !cfg.camera.calibration.empty())
-    shape.fov_deg = CameraIntrinsics::loadCalibration(cfg.camera.calibration)
-                        .scaled(shape.width, shape.height)
-                        .hfovDeg();
+    shape.fov_deg =
+        CameraIntrinsics::loadCalibration(cfg.camera.calibration).scaled(shape.width, shape.height).hfovDeg();
   Pipeline pipeline(cfg, std::move(interp), views, shape);
   RunOptions opt;
   opt.realtime = a.realtime;
@@ -86,7 +86,8 @@ RunSummary runReplay(const ReplayArgs& a) {
 
 void addReplayCommand(CLI::App& app) {
   auto a = std::make_shared<ReplayArgs>();
-  CLI::App* cmd = app.add_subcommand("replay", "Run a recorded drive (video + pose log) through the pipeline");
+  CLI::App* cmd =
+      app.add_subcommand("replay", "Run a recorded drive (video + pose log) through the pipeline");
   cmd->add_option("--video", a->video, "video file of the drive")->required()->check(CLI::ExistingFile);
   cmd->add_option("--frames-csv", a->frames_csv, "per-frame time stamps (frame_index,pts_time_s)");
   cmd->add_option("--poses", a->poses, "pose log CSV (t_s,lat,lon[,heading_deg,...])")->required();
@@ -98,8 +99,9 @@ void addReplayCommand(CLI::App& app) {
   cmd->add_option("--config", a->config, "YAML config (default: built-in defaults = config/default.yaml)");
   cmd->add_option("--set", a->sets, "override a config value: section.key=value (repeatable)");
   cmd->add_option("--fov", a->fov_deg, "horizontal field of view of the camera in degrees");
-  cmd->add_flag("--sequential", a->sequential, "run the stages in order on one thread (deterministic, lossless)");
-  cmd->add_flag("!--progress", a->progress, "no progress bar");
+  cmd->add_flag("--sequential", a->sequential,
+                "run the stages in order on one thread (deterministic, lossless)");
+  cmd->add_flag("--no-progress{false}", a->progress, "no progress bar");
   cmd->callback([a]() {
     if (a->sequential && a->realtime) throw std::runtime_error("replay: --sequential cannot be --realtime");
     const RunSummary s = runReplay(*a);

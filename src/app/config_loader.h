@@ -11,10 +11,11 @@
 #include "stages/lane_detector.h"
 #include "stages/lane_projector.h"
 #include "stages/motion_tracker.h"
+#include "stages/overlay_renderer.h"
 #include "stages/pose_interpolator.h"
 #include "stages/prefetcher.h"
+#include "stages/shared_content.h"
 #include "stages/visibility_gate.h"
-#include "stages/overlay_renderer.h"
 
 namespace sd {
 
@@ -37,6 +38,7 @@ struct SafeDriveConfig {
   FolderSourceOptions folder;
   FeatureMatcherOptions matcher;
   CandidateSearchOptions search;
+  SharedContentOptions shared;
   EccRefinerOptions ecc;
   LaneDetectorOptions lanes;
   LaneProjectorOptions projector;
@@ -54,6 +56,7 @@ struct SafeDriveConfig {
     f("folder", folder);
     f("matcher", matcher);
     f("search", search);
+    f("shared", shared);
     f("ecc", ecc);
     f("lanes", lanes);
     f("projector", projector);

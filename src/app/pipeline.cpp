@@ -9,8 +9,8 @@
 
 namespace sd {
 
-Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses, std::shared_ptr<const ViewSource> views,
-                   const ViewRequest& shape)
+Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
+                   std::shared_ptr<const ViewSource> views, const ViewRequest& shape)
     : cfg_(cfg),
       reloc_(cfg),
       poses_(std::move(poses)),
@@ -18,7 +18,6 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses, std::shar
       shape_(shape),
       motion_(cfg.motion),
       gate_(cfg.visibility),
-      ecc_(cfg.ecc),
       projector_(cfg.projector),
       overlay_(cfg.overlay) {
   if (auto err = cfg.pipeline.check(); !err.empty()) throw std::invalid_argument("pipeline: " + err);
@@ -78,7 +77,8 @@ bool Pipeline::stepScore(FrameJob& job) {
   TraceScope t("score");
   Stopwatch sw;
   if (cfg_.pipeline.inject_score_delay_ms > 0)  // overload testing: a slower scorer, on purpose
-    std::this_thread::sleep_for(std::chrono::duration<double, std::milli>(cfg_.pipeline.inject_score_delay_ms));
+    std::this_thread::sleep_for(
+        std::chrono::duration<double, std::milli>(cfg_.pipeline.inject_score_delay_ms));
   job.live_features = reloc_.matcher().extract(job.frame->image);
   SearchResult s = reloc_.search().search(job.live_features, *job.pose.pose, shape_, *provider_);
   job.latency_ms["score"] = sw.ms();
@@ -108,7 +108,7 @@ void Pipeline::stepRefine(FrameJob& job) {
   TraceScope t("ecc");
   Stopwatch sw;
   Alignment& a = *job.alignment;
-  const EccResult e = ecc_.refine(a.db->view.image, job.frame->image, a.H, job.score_match.db_points);
+  const EccResult e = reloc_.refine(a.db->view.image, job.frame->image, job.score_match);
   a.H = e.H;
   a.ecc_refined = e.refined;
   a.ecc_correlation = e.refined ? e.correlation : 0.0;

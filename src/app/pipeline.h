@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "app/cached_views.h"
 #include "app/config_loader.h"
 #include "app/relocalizer.h"
 #include "core/frame.h"
@@ -20,46 +21,45 @@
 #include "io/frame_source.h"
 #include "stages/motion_tracker.h"
 #include "stages/pose_interpolator.h"
-#include "app/cached_views.h"
 #include "stages/visibility_gate.h"
 
 namespace sd {
 
 /// The newest alignment of database imagery to a live frame.
 struct Alignment {
-  std::uint64_t seq = 0;                 ///< the live frame it was computed on
-  cv::Matx33d H = cv::Matx33d::eye();    ///< database pixels -> pixels of frame `seq`
-  PreparedViewPtr db;                    ///< the database view
+  std::uint64_t seq = 0;                          ///< the live frame it was computed on
+  cv::Matx33d H = cv::Matx33d::eye();             ///< database pixels -> pixels of frame `seq`
+  PreparedViewPtr db;                             ///< the database view
   std::shared_ptr<const LaneDetection> db_lanes;  ///< lanes on the database view
   int inliers = 0;
-  double ecc_correlation = 0;            ///< 0 when ECC did not refine
+  double ecc_correlation = 0;  ///< 0 when ECC did not refine
   bool ecc_refined = false;
-  double confidence = 0;                 ///< in [0, 1], for the visibility gate
+  double confidence = 0;  ///< in [0, 1], for the visibility gate
 };
 
 /// One frame's work as it moves through the stages. Each stage writes only its own fields.
 struct FrameJob {
   FramePtr frame;
-  std::uint64_t order = 0;           ///< gap-free counter of frames admitted past the gate
+  std::uint64_t order = 0;  ///< gap-free counter of frames admitted past the gate
   // pose stage
   PoseLookup pose;
   // analysis stage
   MotionResult motion;
   LaneDetection live_lanes;
-  Features live_features;            ///< extracted only when the frame is relocalized
-  MatchResult score_match;           ///< the chosen candidate's feature match (inlier points for ECC)
+  Features live_features;   ///< extracted only when the frame is relocalized
+  MatchResult score_match;  ///< the chosen candidate's feature match (inlier points for ECC)
   // relocalization stages
-  bool relocalize = false;           ///< chosen for relocalization
-  std::string reloc_skip;            ///< why it was not (or why relocalization failed)
+  bool relocalize = false;             ///< chosen for relocalization
+  std::string reloc_skip;              ///< why it was not (or why relocalization failed)
   std::optional<Alignment> alignment;  ///< this frame's own alignment, when relocalized successfully
   // render stage (outputs)
-  std::string source = "none";       ///< "relocalized", "propagated" or "none"
-  std::string source_reason;         ///< why "none" (or how old the propagated alignment is)
-  std::optional<Alignment> used;     ///< the alignment drawn, carried to this frame
-  ProjectedLanes lanes;              ///< lanes drawn, in this frame's pixels
+  std::string source = "none";    ///< "relocalized", "propagated" or "none"
+  std::string source_reason;      ///< why "none" (or how old the propagated alignment is)
+  std::optional<Alignment> used;  ///< the alignment drawn, carried to this frame
+  ProjectedLanes lanes;           ///< lanes drawn, in this frame's pixels
   VisibilityResult visibility;
   cv::Mat overlay;
-  std::map<std::string, double> latency_ms;  ///< per stage, plus "end_to_end"
+  std::map<std::string, double> latency_ms;       ///< per stage, plus "end_to_end"
   std::map<std::string, double> age_at_start_ms;  ///< frame age when each costly stage started
 };
 using JobPtr = std::shared_ptr<FrameJob>;
@@ -75,10 +75,10 @@ class Pipeline {
   ~Pipeline();
 
   // The steps, one per stage. Each is a plain call; the drivers decide threads and order.
-  void stepPose(FrameJob& job);                  ///< pose at the frame's time; asks the prefetcher ahead
-  void stepAnalyze(FrameJob& job);               ///< motion from the previous frame, live lanes (serial)
-  bool stepScore(FrameJob& job);                 ///< candidate search; false: nothing to refine
-  void stepRefine(FrameJob& job);                ///< ECC and the database lanes -> job.alignment
+  void stepPose(FrameJob& job);     ///< pose at the frame's time; asks the prefetcher ahead
+  void stepAnalyze(FrameJob& job);  ///< motion from the previous frame, live lanes (serial)
+  bool stepScore(FrameJob& job);    ///< candidate search; false: nothing to refine
+  void stepRefine(FrameJob& job);   ///< ECC and the database lanes -> job.alignment
   /// Serial, in frame order. `newest` is an alignment finished meanwhile on an earlier frame (real-time);
   /// draw=false only carries the motion state forward (a frame dropped as stale at render).
   void stepRender(FrameJob& job, const std::optional<Alignment>& newest, bool draw = true);
@@ -104,12 +104,11 @@ class Pipeline {
   std::unique_ptr<PreparedViewProvider> provider_;
   MotionTracker motion_;
   VisibilityGate gate_;
-  EccRefiner ecc_;
   LaneProjector projector_;
   OverlayRenderer overlay_;
   LatencyStats stats_;
   // render state (touched by stepRender only, which runs serially)
-  std::optional<Alignment> current_;            // carried to the last rendered frame
+  std::optional<Alignment> current_;              // carried to the last rendered frame
   std::map<std::uint64_t, cv::Matx33d> motions_;  // recent frame-to-frame motions by seq, for async results
   std::map<std::uint64_t, bool> motion_ok_;
 };
@@ -124,11 +123,11 @@ struct RunOptions {
 };
 
 struct RunSummary {
-  std::int64_t frames_in = 0;       ///< frames read from the source
-  std::int64_t frames_out = 0;      ///< frames rendered and written
+  std::int64_t frames_in = 0;   ///< frames read from the source
+  std::int64_t frames_out = 0;  ///< frames rendered and written
   std::int64_t relocalized = 0, propagated = 0, no_overlay = 0;
-  std::string end_reason;           ///< "end of stream", "stopped", or the source's error
-  nlohmann::json json;              ///< summary.json contents
+  std::string end_reason;  ///< "end of stream", "stopped", or the source's error
+  nlohmann::json json;     ///< summary.json contents
 };
 
 /// Runs a whole stream through the pipeline and writes the outputs; returns the end-of-run summary.

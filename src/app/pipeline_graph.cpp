@@ -62,9 +62,12 @@ struct Counters {
 
 void account(Counters& c, const FrameJob& job) {
   ++c.out;
-  if (job.source == "relocalized") ++c.relocalized;
-  else if (job.source == "propagated") ++c.propagated;
-  else ++c.none;
+  if (job.source == "relocalized")
+    ++c.relocalized;
+  else if (job.source == "propagated")
+    ++c.propagated;
+  else
+    ++c.none;
 }
 
 void finishLatency(Pipeline& p, FrameJob& job) {
@@ -151,9 +154,8 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
   });
 
   // Real-time relocalization, off the frame path.
-  function_node<JobPtr, JobPtr, rejecting> score(g, serial, [&](JobPtr j) {
-    return p.stepScore(*j) ? j : JobPtr();
-  });
+  function_node<JobPtr, JobPtr, rejecting> score(g, serial,
+                                                 [&](JobPtr j) { return p.stepScore(*j) ? j : JobPtr(); });
   function_node<JobPtr, continue_msg> ecc(g, serial, [&](JobPtr j) {
     if (!j) return continue_msg();
     p.stepRefine(*j);
@@ -250,10 +252,12 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
 nlohmann::json prefetchJson(const ViewPrefetcher& pf) {
   const PrefetchCounters c = pf.counters();
   const CacheCounters k = pf.cacheCounters();
-  return {{"requested", c.requested},     {"fetched", c.fetched},   {"hits", c.hits},
-          {"misses", c.misses},           {"late", c.late},         {"failed_gets", c.failed_gets},
-          {"evictions", k.evictions},     {"entries", k.entries},   {"bytes", k.bytes},
-          {"budget_bytes", k.budget_bytes}, {"failures", c.failures}, {"cancelled", c.cancelled}};
+  return {{"requested", c.requested}, {"fetched", c.fetched},
+          {"hits", c.hits},           {"misses", c.misses},
+          {"late", c.late},           {"failed_gets", c.failed_gets},
+          {"evictions", k.evictions}, {"entries", k.entries},
+          {"bytes", k.bytes},         {"budget_bytes", k.budget_bytes},
+          {"failures", c.failures},   {"cancelled", c.cancelled}};
 }
 
 }  // namespace

@@ -5,12 +5,12 @@
 namespace sd {
 
 struct PipelineOptions {
-  int max_in_flight = 3;            ///< frames admitted past the gate at once
-  double max_age_ms = 250;          ///< real-time: no costly stage starts on a frame older than this
-  int relocalize_every = 1;         ///< lossless: relocalize every n-th frame with a pose (others propagate)
-  double inject_score_delay_ms = 0; ///< testing: extra time spent in the scoring stage, per frame
+  int max_in_flight = 3;             ///< frames admitted past the gate at once
+  double max_age_ms = 250;           ///< real-time: no costly stage starts on a frame older than this
+  int relocalize_every = 1;          ///< lossless: relocalize every n-th frame with a pose (others propagate)
+  double inject_score_delay_ms = 0;  ///< testing: extra time spent in the scoring stage, per frame
   int lossless_reloc_concurrency = 2;  ///< lossless graph: frames relocalized at once
-  bool write_masks = true;          ///< write each frame's drawn lane mask (PNG) for `safedrive eval`
+  bool write_masks = true;             ///< write each frame's drawn lane mask (PNG) for `safedrive eval`
 
   template <class V>
   void visit(V& v) {

@@ -7,6 +7,7 @@ namespace sd {
 Relocalizer::Relocalizer(const SafeDriveConfig& cfg)
     : matcher_(cfg.matcher),
       search_(cfg.search, matcher_),
+      shared_(cfg.shared),
       ecc_(cfg.ecc),
       lanes_(cfg.lanes),
       projector_(cfg.projector),
@@ -30,7 +31,8 @@ AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& gue
   return finish(live_bgr, std::move(out));
 }
 
-AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr, const std::string& name) const {
+AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr,
+                                     const std::string& name) const {
   AlignOutput out;
   Stopwatch sw;
   const Features live = matcher_.extract(live_bgr);
@@ -56,7 +58,7 @@ AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_
 AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out) const {
   Stopwatch sw;
   out.H_feature = out.match.H;
-  out.ecc = ecc_.refine(out.db->view.image, live_bgr, out.match.H, out.match.db_points);
+  out.ecc = refine(out.db->view.image, live_bgr, out.match);
   out.H_refined = out.ecc.H;
   out.timings_ms.emplace_back("ecc", sw.ms());
   sw.reset();
@@ -67,6 +69,11 @@ AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out) const 
   out.timings_ms.emplace_back("project", sw.ms());
   out.ok = true;
   return out;
+}
+
+EccResult Relocalizer::refine(const cv::Mat& db_bgr, const cv::Mat& live_bgr,
+                              const MatchResult& match) const {
+  return ecc_.refine(db_bgr, live_bgr, match.H, shared_.filter(db_bgr, live_bgr, match.H, match.db_points));
 }
 
 cv::Mat Relocalizer::renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const {

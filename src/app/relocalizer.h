@@ -35,6 +35,8 @@ class Relocalizer {
                           const PreparedViewProvider& views) const;
   /// Aligns against one given database image (no search); `name` is reported as the candidate's file.
   AlignOutput alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr, const std::string& name = "") const;
+  /// ECC refinement of a feature match, on the windows the two images share.
+  EccResult refine(const cv::Mat& db_bgr, const cv::Mat& live_bgr, const MatchResult& match) const;
   /// Overlay image and the paper's difference image of an alignment.
   cv::Mat renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const;
 
@@ -47,6 +49,7 @@ class Relocalizer {
 
   FeatureMatcher matcher_;
   CandidateSearch search_;
+  SharedContentFilter shared_;
   EccRefiner ecc_;
   LaneDetector lanes_;
   LaneProjector projector_;

@@ -11,10 +11,7 @@ namespace sd {
 namespace fs = std::filesystem;
 
 RunSinks::RunSinks(const std::string& out_dir, double fps, bool write_masks)
-    : dir_(out_dir),
-      fps_(fps > 0 ? fps : 25.0),
-      write_masks_(write_masks),
-      jsonl_([&] {
+    : dir_(out_dir), fps_(fps > 0 ? fps : 25.0), write_masks_(write_masks), jsonl_([&] {
         std::error_code ec;
         fs::create_directories(out_dir, ec);
         if (ec) throw std::runtime_error(out_dir + ": cannot create output folder: " + ec.message());
@@ -84,7 +81,8 @@ void RunSinks::writeFrame(const FrameJob& job) {
   if (!job.overlay.empty()) {
     if (!video_) {
       try {
-        video_ = std::make_unique<VideoWriter>((fs::path(dir_) / "overlay.mp4").string(), fps_, job.overlay.size());
+        video_ = std::make_unique<VideoWriter>((fs::path(dir_) / "overlay.mp4").string(), fps_,
+                                               job.overlay.size());
       } catch (const std::exception& e) {
         if (error_.empty()) error_ = e.what();
       }
@@ -94,8 +92,9 @@ void RunSinks::writeFrame(const FrameJob& job) {
 }
 
 void RunSinks::writeDropped(const Frame& frame, const std::string& reason) {
-  nlohmann::json j = {{"frame", frame.seq}, {"t_s", nsToS(frame.t_media_ns)}, {"status", "dropped"},
-                      {"drop_reason", reason}, {"source", "none"}, {"lane_mask", nullptr}, {"candidate", nullptr}};
+  nlohmann::json j = {
+      {"frame", frame.seq}, {"t_s", nsToS(frame.t_media_ns)}, {"status", "dropped"}, {"drop_reason", reason},
+      {"source", "none"},   {"lane_mask", nullptr},           {"candidate", nullptr}};
   if (!jsonl_.write(j) && error_.empty()) error_ = jsonl_.error();
 }
 

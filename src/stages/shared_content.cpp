@@ -1,0 +1,63 @@
+#include "stages/shared_content.h"
+
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+
+namespace sd {
+
+std::string SharedContentOptions::check() const {
+  if (!(min_ncc >= 0 && min_ncc <= 1)) return "min_ncc must be in [0, 1]";
+  if (window_px < 3 || window_px % 2 == 0) return "window_px must be an odd number >= 3";
+  return {};
+}
+
+SharedContentFilter::SharedContentFilter(SharedContentOptions options) : opt_(options) {
+  if (auto err = opt_.check(); !err.empty()) throw std::invalid_argument("shared: " + err);
+}
+
+namespace {
+cv::Mat grey(const cv::Mat& m) {
+  cv::Mat g;
+  if (m.channels() == 3) {
+    cv::cvtColor(m, g, cv::COLOR_BGR2GRAY);
+  } else if (m.channels() == 4) {
+    cv::cvtColor(m, g, cv::COLOR_BGRA2GRAY);
+  } else {
+    g = m;
+  }
+  return g;
+}
+}  // namespace
+
+std::vector<cv::Point2f> SharedContentFilter::filter(const cv::Mat& db_bgr, const cv::Mat& live_bgr,
+                                                     const cv::Matx33d& H,
+                                                     const std::vector<cv::Point2f>& db_points) const {
+  if (opt_.min_ncc <= 0 || db_points.empty() || db_bgr.empty() || live_bgr.empty()) return db_points;
+  try {
+    const cv::Mat db = grey(db_bgr);
+    cv::Mat live_in_db, valid;
+    // Live pixels at database coordinates: x_db -> H x_db in the live frame.
+    cv::warpPerspective(grey(live_bgr), live_in_db, cv::Mat(H), db.size(),
+                        cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, cv::Scalar(0));
+    cv::warpPerspective(cv::Mat(live_bgr.size(), CV_8U, cv::Scalar(255)), valid, cv::Mat(H), db.size(),
+                        cv::INTER_NEAREST | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, cv::Scalar(0));
+    const int half = opt_.window_px / 2;
+    const cv::Rect bounds(0, 0, db.cols, db.rows);
+    std::vector<cv::Point2f> kept;
+    for (const auto& p : db_points) {
+      const cv::Rect w =
+          cv::Rect(cvRound(p.x) - half, cvRound(p.y) - half, opt_.window_px, opt_.window_px) & bounds;
+      if (w.width < 3 || w.height < 3) continue;
+      if (cv::countNonZero(valid(w)) < w.area()) continue;  // partly outside the live frame
+      cv::Mat score;
+      cv::matchTemplate(live_in_db(w), db(w), score, cv::TM_CCOEFF_NORMED);
+      const float ncc = score.at<float>(0, 0);
+      if (ncc >= opt_.min_ncc) kept.push_back(p);  // NaN (a flat window) fails this test
+    }
+    return kept;
+  } catch (const cv::Exception&) {
+    return db_points;
+  }
+}
+
+}  // namespace sd
