@@ -52,10 +52,12 @@ Settings fastSettings() {
   s.matcher.max_corners = 500;
   s.matcher.working_scale = 0.5;
   s.matcher.blur_ksize = 3;
+  s.matcher.describe_blurred = true;
   s.matcher.oriented = true;
   s.matcher.ratio = 0.9;
   s.matcher.fused_knn = true;
   s.matcher.ransac_threshold_px = 3.0;
+  s.matcher.ransac_max_iters = 500;
   s.matcher.guided_radius_px = 4.0;
   s.matcher.guided_max_distance = 96;
   s.matcher.min_matches = 10;

@@ -7,16 +7,18 @@
 
 namespace sd {
 
+// Defaults reproduce the paper and its code (original-code.md); config/default.yaml holds the faster
+// settings.
 struct EccRefinerOptions {
   bool enabled = true;         ///< false: H_refined = H_feature
   int max_iterations = 50;     ///< ECC iterations per pyramid level (paper: 50)
-  double epsilon = 1e-10;      ///< ECC convergence threshold on the correlation increment (paper code: 1e-10)
+  double epsilon = 1e-10;      ///< ECC stops when the correlation gains less than this (paper code: 1e-10)
   int window_px = 41;          ///< side of the square mask window around each inlier point (paper: 41)
-  int gauss_filt_size = 5;     ///< Gaussian filter ECC applies to both images (odd)
-  double working_scale = 1.0;  ///< ECC runs on images resized by this factor (<= 1), the result is rescaled
-  int pyramid_levels = 1;      ///< coarse-to-fine levels (1 = single level, as the paper)
+  int gauss_filt_size = 5;     ///< Gaussian filter ECC applies to both images (odd; OpenCV 3's fixed 5)
+  double working_scale = 1.0;  ///< finest ECC level runs on images resized by this factor (<= 1)
+  int pyramid_levels = 1;      ///< coarse-to-fine levels, each half the previous size (1 = the paper's one)
   double max_corner_shift_px = 0;  ///< > 0: reject a refinement that moves an image corner farther than this
-  double min_correlation = 0.0;    ///< a refinement with a lower final correlation is rejected
+  double min_correlation = 0.0;    ///< a refinement with a lower final correlation is rejected (paper: none)
 
   template <class V>
   void visit(V& v) {
@@ -43,7 +45,8 @@ struct EccResult {
 class EccRefiner {
  public:
   explicit EccRefiner(EccRefinerOptions options);
-  /// Refines H_db_to_live. db_points are the inlier feature points in the database image. Never throws.
+  /// Refines H_db_to_live (database pixels -> live pixels) with ECC restricted to windows around db_points,
+  /// the inlier feature points in the database image. Images: 1, 3 or 4 channels. Never throws.
   EccResult refine(const cv::Mat& db_image, const cv::Mat& live_image, const cv::Matx33d& H_db_to_live,
                    const std::vector<cv::Point2f>& db_points) const;
   /// The mask ECC uses: window_px windows around db_points, on the database image (CV_8U, 255 = used).

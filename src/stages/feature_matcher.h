@@ -7,32 +7,41 @@
 
 namespace sd {
 
+// Defaults reproduce the paper and its code (original-code.md); config/default.yaml holds the faster
+// settings.
 struct FeatureMatcherOptions {
-  std::string detector =
-      "gftt";  ///< "gftt" (goodFeaturesToTrack, paper) or "fast" (FAST ranked by Harris, quicker)
+  /// "gftt" (goodFeaturesToTrack, paper) or "fast" (FAST corners ranked by a Harris score, spaced out).
+  std::string detector = "gftt";
   int fast_threshold = 20;       ///< "fast" only: FAST intensity threshold (grey levels)
   int max_corners = 1000;        ///< most corners kept per image
-  double quality_level = 0.01;   ///< GFTT quality relative to the best corner
+  double quality_level = 0.01;   ///< corners weaker than this fraction of the strongest are dropped
   double min_distance_px = 5.0;  ///< minimum spacing between corners, pixels of the working image
-  bool use_harris = true;        ///< GFTT with the Harris response (paper) instead of Shi-Tomasi
+  bool use_harris = true;        ///< rank corners by the Harris response (paper) instead of Shi-Tomasi / FAST
   int blur_ksize = 5;            ///< Gaussian blur before detection (odd; 0 or 1 = none)
   double working_scale = 1.0;    ///< images are resized by this factor before detection (<= 1)
-  bool oriented = false;         ///< ORB intensity-centroid orientation per point (the paper code had none)
+  /// ORB intensity-centroid orientation per point. The paper code described its corners unoriented, which
+  /// cannot match a view rotated by more than ~15 deg (graf img1->img2: 6 matches unoriented, 150 oriented).
+  bool oriented = false;
+  bool describe_blurred = false;  ///< ORB describes the blurred image, not the original (paper code: original)
   double ratio = 0.7;       ///< 2-NN ratio test: best distance < ratio * second best (paper: 30 % reduction)
   bool cross_check = true;  ///< keep a match only if the reverse matching agrees
-  bool fused_knn = false;   ///< both directions' 2-NN in one pass with hardware popcount (same result as
-                            ///< cv::BFMatcher, which the paper used, at a fraction of the time)
+  /// Both directions' 2-NN from one pass over the distance matrix with the CPU's popcount: the same matches
+  /// as cv::BFMatcher (the paper's), in a tenth of the time.
+  bool fused_knn = false;
   double ransac_threshold_px = 3.5;  ///< RANSAC reprojection threshold, pixels of the full-size image
-  int ransac_max_iters = 2000;       ///< RANSAC iterations at most
+  int ransac_max_iters = 2000;       ///< RANSAC iterations at most (what a view that does not match costs)
   double ransac_confidence = 0.995;  ///< RANSAC confidence
-  double guided_radius_px =
-      0;  ///< > 0: after RANSAC, re-match each point near its predicted position (full-size px)
-  int guided_max_distance = 96;  ///< guided matches farther than this (Hamming bits of 256) are dropped
-  int min_matches = 4;           ///< fewer matches than this (or inliers) is "no match"; at least 4
-  int grid_cells = 0;  ///< n > 0: second pass keeps the best grid_max_per_cell inliers in each of n x n cells
+  /// > 0: after the first RANSAC, each database point is matched again among the live points within this
+  /// radius (full-size px) of its predicted position, and RANSAC runs again on that larger set. 0 = off
+  /// (paper).
+  double guided_radius_px = 0;
+  int guided_max_distance = 96;  ///< guided matches with a larger Hamming distance (of 256 bits) are dropped
+  int min_matches = 4;           ///< fewer matches (or inliers) than this is "no match"; at least 4
+  int grid_cells = 0;  ///< n > 0: keep the best grid_max_per_cell inliers per cell of n x n, re-estimate
   int grid_max_per_cell = 40;  ///< matches kept per cell in that second pass
-  double max_scale_change =
-      4.0;  ///< reject a homography that scales the image area by more than this squared
+  /// A homography that scales the image's area by more than max_scale_change^2 (or less than its inverse) is
+  /// rejected as degenerate.
+  double max_scale_change = 4.0;
 
   template <class V>
   void visit(V& v) {
@@ -45,6 +54,7 @@ struct FeatureMatcherOptions {
     v("blur_ksize", blur_ksize);
     v("working_scale", working_scale);
     v("oriented", oriented);
+    v("describe_blurred", describe_blurred);
     v("ratio", ratio);
     v("cross_check", cross_check);
     v("fused_knn", fused_knn);
@@ -73,8 +83,8 @@ struct MatchResult {
   bool ok = false;                       ///< false: "no match", see reason
   std::string reason;                    ///< why there is no homography
   cv::Matx33d H = cv::Matx33d::eye();    ///< maps database-image pixels to live-image pixels (when ok)
-  int matches = 0;                       ///< matches that passed ratio test and cross-check
-  int inliers = 0;                       ///< RANSAC inliers: the score
+  int matches = 0;                       ///< matches that passed ratio test and cross-check (first pass)
+  int inliers = 0;                       ///< RANSAC inliers: the score (after guided matching, when on)
   std::vector<cv::Point2f> db_points;    ///< inlier points in the database image
   std::vector<cv::Point2f> live_points;  ///< the same inliers in the live image
 };
@@ -83,7 +93,8 @@ class FeatureMatcher {
  public:
   /// Throws std::invalid_argument with check()'s message when the options are invalid.
   explicit FeatureMatcher(FeatureMatcherOptions options);
-  /// Corners + descriptors of a BGR or grey image. Empty Features (no throw) for empty/tiny/flat images.
+  /// Corners + descriptors of a CV_8UC1/3/4 image. Empty Features (no throw) for empty, tiny, flat or other
+  /// images.
   Features extract(const cv::Mat& image) const;
   /// Matches database features against live features. Never throws.
   MatchResult match(const Features& db, const Features& live) const;
