@@ -64,6 +64,7 @@ EccRefinerOptions fastEcc() {
   o.max_iterations = 10;
   o.epsilon = 1e-3;
   o.min_correlation = 0.3;
+  o.max_corner_shift_px = 30.0;
   return o;
 }
 

@@ -66,6 +66,7 @@ Settings fastSettings() {
   s.ecc.max_iterations = 10;
   s.ecc.epsilon = 1e-3;
   s.ecc.min_correlation = 0.3;
+  s.ecc.max_corner_shift_px = 30.0;
   return s;
 }
 
@@ -75,8 +76,43 @@ struct Pair {
   std::string name;
 };
 
+// One frame's relocalization: live features once, every candidate view extracted and matched, one ECC on the
+// best-scoring candidate (when any candidate matched).
+void relocalize(const sd::FeatureMatcher& fm, const sd::EccRefiner& ecc, const char* name,
+                const cv::Mat& live, const std::vector<cv::Mat>& candidates, int reps) {
+  std::vector<double> total, t_live, t_cands, t_ecc;
+  int matched = 0;
+  for (int i = 0; i < reps; ++i) {
+    const auto t0 = Clock::now();
+    const sd::Features fl = fm.extract(live);
+    t_live.push_back(msSince(t0));
+    const auto t1 = Clock::now();
+    sd::MatchResult best;
+    const cv::Mat* best_img = nullptr;
+    matched = 0;
+    for (const auto& c : candidates) {
+      sd::MatchResult m = fm.match(fm.extract(c), fl);
+      matched += m.ok;
+      if (m.ok && m.inliers > best.inliers) {
+        best = std::move(m);
+        best_img = &c;
+      }
+    }
+    t_cands.push_back(msSince(t1));
+    const auto t2 = Clock::now();
+    if (best_img) (void)ecc.refine(*best_img, live, best.H, best.db_points);
+    t_ecc.push_back(msSince(t2));
+    total.push_back(msSince(t0));
+  }
+  std::printf(
+      "relocalization (%s) of one %dx%d frame, %zu candidates (%d matched): median %.2f ms, min %.2f ms "
+      "(medians: live extract %.2f, candidates %.2f, ecc %.2f)\n",
+      name, live.cols, live.rows, candidates.size(), matched, median(total),
+      *std::min_element(total.begin(), total.end()), median(t_live), median(t_cands), median(t_ecc));
+}
+
 void runSettings(const Settings& st, const std::vector<Pair>& pairs, const std::vector<cv::Mat>& candidates,
-                 int reps) {
+                 const std::vector<cv::Mat>& dashcam, int reps) {
   const sd::FeatureMatcher fm(st.matcher);
   const sd::EccRefiner ecc(st.ecc);
   std::printf("== %s settings\n", st.name.c_str());
@@ -142,37 +178,10 @@ void runSettings(const Settings& st, const std::vector<Pair>& pairs, const std::
     }
   }
 
-  // One frame's relocalization: live features once, every candidate view extracted and matched, one ECC on
-  // the best-scoring candidate (the candidates include the true database image img1, so there is something to
-  // refine).
-  const Pair& p = pairs.front();
-  std::vector<double> total, t_live, t_cands, t_ecc;
-  for (int i = 0; i < reps; ++i) {
-    const auto t0 = Clock::now();
-    const sd::Features fl = fm.extract(p.live);
-    t_live.push_back(msSince(t0));
-    const auto t1 = Clock::now();
-    sd::MatchResult best;
-    const cv::Mat* best_img = nullptr;
-    for (const auto& c : candidates) {
-      sd::MatchResult m = fm.match(fm.extract(c), fl);
-      if (m.ok && m.inliers > best.inliers) {
-        best = std::move(m);
-        best_img = &c;
-      }
-    }
-    t_cands.push_back(msSince(t1));
-    const auto t2 = Clock::now();
-    if (best_img) (void)ecc.refine(*best_img, p.live, best.H, best.db_points);
-    t_ecc.push_back(msSince(t2));
-    total.push_back(msSince(t0));
-  }
-  std::printf(
-      "relocalization of one %dx%d frame, %zu candidates: median %.2f ms, min %.2f ms (medians: live extract "
-      "%.2f, "
-      "candidates %.2f, ecc %.2f)\n\n",
-      p.live.cols, p.live.rows, candidates.size(), median(total),
-      *std::min_element(total.begin(), total.end()), median(t_live), median(t_cands), median(t_ecc));
+  relocalize(fm, ecc, "graf", pairs.front().live, candidates, reps);
+  if (!dashcam.empty())
+    relocalize(fm, ecc, "dashcam", dashcam.front(), {dashcam.begin() + 1, dashcam.end()}, reps);
+  std::printf("\n");
 }
 
 }  // namespace
@@ -251,7 +260,29 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "%s\n", e.what());
     return 2;
   }
-  runSettings(paper, pairs, cands, reps);
-  runSettings(fast, pairs, cands, reps);
+  // A dashcam frame against the other Udacity test images (different places: views that do not match, the
+  // common case of a search), all resized to 640x480.
+  std::vector<cv::Mat> dashcam;
+  for (const char* f :
+       {"solidWhiteRight", "solidWhiteCurve", "solidYellowCurve", "solidYellowLeft", "whiteCarLaneSwitch"}) {
+    const cv::Mat im = cv::imread(data + "/udacity-lanelines/test_images/" + f + ".jpg", cv::IMREAD_COLOR);
+    if (im.empty()) {
+      std::fprintf(stderr, "%s/udacity-lanelines/test_images/%s.jpg: cannot read, dashcam case skipped\n",
+                   data.c_str(), f);
+      dashcam.clear();
+      break;
+    }
+    cv::Mat r;
+    cv::resize(im, r, cv::Size(640, 480), 0, 0, cv::INTER_AREA);
+    dashcam.push_back(r);
+  }
+  // The paper's settings with the two changes ORB needs to align graf at all (see tests/test_ecc_refiner.cpp):
+  // what the paper's pipeline costs when it works.
+  Settings paper_fixed{"paper+oriented+guided", {}, {}};
+  paper_fixed.matcher.oriented = true;
+  paper_fixed.matcher.guided_radius_px = 4.0;
+  runSettings(paper, pairs, cands, dashcam, reps);
+  runSettings(paper_fixed, pairs, cands, dashcam, reps);
+  runSettings(fast, pairs, cands, dashcam, reps);
   return 0;
 }
