@@ -401,6 +401,11 @@ TEST_CASE("acceptance: the paper code's unoriented features cannot align graf") 
 TEST_CASE(
     "acceptance: graf img1->img2 and img1->img3 within 2 px, paper settings with oriented, guided ORB") {
   checkAcceptance("paper+oriented+guided", paperMatcherFixed(), EccRefinerOptions{}, 1.0);
+  // With the original code's 7x7 / 40 grid pass as well (config/paper.yaml).
+  FeatureMatcherOptions grid = paperMatcherFixed();
+  grid.grid_cells = 7;
+  grid.grid_max_per_cell = 40;
+  checkAcceptance("paper+oriented+guided+grid", grid, EccRefinerOptions{}, 1.0);
 }
 
 TEST_CASE("acceptance: graf img1->img2 and img1->img3 within 2 px, fast settings") {

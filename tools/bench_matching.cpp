@@ -276,8 +276,8 @@ int main(int argc, char** argv) {
     cv::resize(im, r, cv::Size(640, 480), 0, 0, cv::INTER_AREA);
     dashcam.push_back(r);
   }
-  // The paper's settings with the two changes ORB needs to align graf at all (see tests/test_ecc_refiner.cpp):
-  // what the paper's pipeline costs when it works.
+  // The paper's settings with the two changes ORB needs to align graf at all (see
+  // tests/test_ecc_refiner.cpp): what the paper's pipeline costs when it works.
   Settings paper_fixed{"paper+oriented+guided", {}, {}};
   paper_fixed.matcher.oriented = true;
   paper_fixed.matcher.guided_radius_px = 4.0;

@@ -39,11 +39,12 @@ struct EccResult {
   bool refined = false;                ///< false: H is the input homography, see reason
   std::string reason;                  ///< why the refinement was not used
   cv::Matx33d H = cv::Matx33d::eye();  ///< database -> live pixels (refined, or the input when not refined)
-  double correlation = 0.0;            ///< final ECC correlation coefficient (when refined)
+  double correlation = 0.0;            ///< final ECC correlation, also when a check rejected the result
 };
 
 class EccRefiner {
  public:
+  /// Throws std::invalid_argument with check()'s message when the options are invalid.
   explicit EccRefiner(EccRefinerOptions options);
   /// Refines H_db_to_live (database pixels -> live pixels) with ECC restricted to windows around db_points,
   /// the inlier feature points in the database image. Images: 1, 3 or 4 channels. Never throws.

@@ -401,7 +401,7 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
     if (opt_.working_scale < 1.0)
       cv::resize(grey, work, cv::Size(), opt_.working_scale, opt_.working_scale, cv::INTER_AREA);
     if (work.cols <= 2 * kBorder + 2 || work.rows <= 2 * kBorder + 2) return f;
-    // A separate output: `work` may share the caller's pixels, which must stay untouched (and unblurred for ORB).
+    // A separate output: `work` may share the caller's pixels, which must stay untouched.
     cv::Mat blurred;
     if (opt_.blur_ksize > 1)
       cv::GaussianBlur(work, blurred, cv::Size(opt_.blur_ksize, opt_.blur_ksize), 0);
@@ -416,8 +416,8 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
     std::vector<cv::KeyPoint> kps;
     kps.reserve(corners.size());
     for (const auto& p : corners)
-      kps.emplace_back(p, static_cast<float>(kPatchSize), opt_.oriented ? centroidAngleDeg(described, p) : -1.f,
-                       0.f, 0);
+      kps.emplace_back(p, static_cast<float>(kPatchSize),
+                       opt_.oriented ? centroidAngleDeg(described, p) : -1.f, 0.f, 0);
     // One level: the points are fixed, ORB only describes them. ORB drops points near the border, so the
     // points are read back from the keypoints it keeps and stay row-aligned with the descriptors.
     cv::Ptr<cv::ORB> orb = cv::ORB::create(static_cast<int>(kps.size()), 1.2f, 1, kPatchSize, 0, 2,

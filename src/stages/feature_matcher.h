@@ -20,9 +20,10 @@ struct FeatureMatcherOptions {
   int blur_ksize = 5;            ///< Gaussian blur before detection (odd; 0 or 1 = none)
   double working_scale = 1.0;    ///< images are resized by this factor before detection (<= 1)
   /// ORB intensity-centroid orientation per point. The paper code described its corners unoriented, which
-  /// cannot match a view rotated by more than ~15 deg (graf img1->img2: 6 matches unoriented, 150 oriented).
+  /// fails on rotated views (graf img1->img2: 5 matches unoriented, 134 oriented).
   bool oriented = false;
-  bool describe_blurred = false;  ///< ORB describes the blurred image, not the original (paper code: original)
+  /// ORB describes (and orients on) the blurred image instead of the original (paper code: the original).
+  bool describe_blurred = false;
   double ratio = 0.7;       ///< 2-NN ratio test: best distance < ratio * second best (paper: 30 % reduction)
   bool cross_check = true;  ///< keep a match only if the reverse matching agrees
   /// Both directions' 2-NN from one pass over the distance matrix with the CPU's popcount: the same matches
