@@ -1,5 +1,81 @@
 %YAML:1.0
-# SafeDrive's own settings (the built-in defaults): tuned for speed and accuracy. config/paper.yaml is the
-# paper's method for comparison. Sections left out keep the defaults of the stage options structs.
+# SafeDrive's own settings, tuned for speed and accuracy (measured: README "Figures"). config/paper.yaml is the
+# paper's method, parameter for parameter, to measure beside it. Every section and key here maps onto a stage's
+# options struct (src/stages/*.h); an unknown key is an error. Comments stand on their own lines: OpenCV's YAML
+# reader keeps a comment that follows a word value as part of the value.
+
 camera:
+  # horizontal field of view of the live camera (or give a calibration file)
   hfov_deg: 60.0
+  calibration: ""
+
+folder:
+  # database images farther than this from a request are not candidates
+  max_distance_m: 30.0
+  max_heading_diff_deg: 60.0
+  cache_mb: 512.0
+
+matcher:
+  # Harris corners (GFTT) at full size: half size loses the few corners a highway scene has (real pair test)
+  detector: gftt
+  fast_threshold: 20
+  max_corners: 500
+  quality_level: 0.01
+  min_distance_px: 5
+  use_harris: true
+  blur_ksize: 3
+  working_scale: 1.0
+  # ORB orientation: the paper's unoriented descriptors fail on rotated views (graf)
+  oriented: true
+  describe_blurred: true
+  ratio: 0.9
+  cross_check: true
+  # both directions' 2-NN in one pass: the same matches as BFMatcher, about 10x faster
+  fused_knn: true
+  ransac_threshold_px: 3.0
+  ransac_max_iters: 500
+  ransac_confidence: 0.995
+  # guided re-matching near the first homography's prediction
+  guided_radius_px: 4.0
+  guided_max_distance: 96
+  # least-squares refit on the inliers within 1 px: exact correspondences give an exact homography
+  refit_threshold_px: 1.0
+  # 4 lets a random 4-point fit between noise and an image through
+  min_matches: 10
+  grid_cells: 0
+  grid_max_per_cell: 40
+  max_scale_change: 4.0
+
+search:
+  grid_size: 3
+  grid_step_deg: 0.0001
+  # a folder source turns a stored image by a pure rotation, which adds no content the homography cannot
+  # absorb: the angle search only pays where the source renders new content (panoramas, Street View)
+  angle_search: none
+  heading_range_deg: 5.0
+  heading_steps: 5
+  pitch_range_deg: 5.0
+  pitch_steps: 5
+  min_inliers: 10
+  parallel: true
+
+shared:
+  # ECC only on the windows the two images share (NCC after the feature alignment)
+  min_ncc: 0.9
+  window_px: 41
+
+ecc:
+  enabled: true
+  max_iterations: 10
+  epsilon: 1.0e-3
+  window_px: 41
+  gauss_filt_size: 5
+  # coarse to fine: a quarter, then half size
+  working_scale: 0.5
+  pyramid_levels: 2
+  max_corner_shift_px: 30
+  min_correlation: 0.3
+  # keep the refinement only when it agrees better with the live frame at full size than its start
+  verify_full_res: true
+  # ... by a real gain: a smaller one is resampling noise, not a better alignment (evaluation 1)
+  min_gain: 1.0e-3

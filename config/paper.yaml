@@ -13,22 +13,47 @@ folder:
   cache_mb: 512.0
 
 matcher:
-  # Sec. "Feature-based Matching": Harris corners, each a minimum distance from the others
+  # paper "Feature-based Matching": Harris corners a minimum distance apart; original code: goodFeaturesToTrack
   detector: gftt
-  max_corners: 1000            # original code: goodFeaturesToTrack, up to 1000 corners
-  quality_level: 0.01          # original code
-  min_distance_px: 5.0         # original code
-  use_harris: 1                # Sec. "Feature-based Matching": Harris corner detector
-  blur_ksize: 5                # original code: 5x5 Gaussian blur before detection
-  working_scale: 1.0           # full resolution
-  ratio: 0.7                   # Sec. "Feature-based Matching": "a minimum of 30 percent reduction in distance"
-  cross_check: 1               # Sec. "Feature-based Matching": matching run again in the reverse direction
-  ransac_threshold_px: 3.5     # original code, early version (Sec. "Feature-based Matching": RANSAC homography)
-  ransac_max_iters: 2000       # OpenCV's findHomography default
-  ransac_confidence: 0.995     # OpenCV's findHomography default
-  min_matches: 4               # a homography needs 4 points
-  grid_cells: 0                # the later code's 7x7 second pass is not in the paper
+  # unused with detector gftt
+  fast_threshold: 20
+  # original code: up to 1000 corners
+  max_corners: 1000
+  # original code: quality 0.01
+  quality_level: 0.01
+  # original code: minimum distance 5 px
+  min_distance_px: 5
+  # paper "Feature-based Matching": Harris corner detector
+  use_harris: true
+  # original code: 5x5 Gaussian blur before detection
+  blur_ksize: 5
+  # original code: full-size images
+  working_scale: 1.0
+  # original code: ORB descriptors on the GFTT points, no orientation
+  oriented: false
+  # original code: ORB computed on the unblurred image
+  describe_blurred: false
+  # paper "Feature-based Matching": 30 % distance reduction
+  ratio: 0.7
+  # paper "Feature-based Matching": matching run again in reverse; original code: cross-check
+  cross_check: true
+  # original code: BruteForce-Hamming, k=2 both ways (the fused matcher gives the same matches, faster)
+  fused_knn: false
+  # original code: 3.5 px in the early version (7 px later)
+  ransac_threshold_px: 3.5
+  # original code: findHomography RANSAC (OpenCV default)
+  ransac_max_iters: 2000
+  ransac_confidence: 0.995
+  # not in the paper: off
+  guided_radius_px: 0
+  guided_max_distance: 96
+  # original code defect "no guard for fewer than 4 matches": the minimum a homography needs
+  min_matches: 4
+  # original code: second pass over a 7x7 grid keeping the best 40 matches per cell
+  grid_cells: 7
   grid_max_per_cell: 40
+  # original code defect (no sanity check on the homography): reject more than 4x scale
+  max_scale_change: 4.0
 
 search:
   grid_size: 3                 # Sec. "Performance": "The search grid size is 3x3"
@@ -42,16 +67,30 @@ search:
   min_inliers: 4               # the paper takes the maximum, whatever it is; 4 makes a homography
   parallel: 1                  # Sec. "Performance": the grid runs concurrently (OpenMP there, TBB here)
 
+shared:
+  # the paper keeps every window around a matched point
+  min_ncc: 0.0
+  window_px: 41
+
 ecc:
-  enabled: 1                   # Sec. "Pixel-based Matching": ECC refinement after feature matching
-  max_iterations: 50           # Sec. "Performance": "The maximum iteration of the ECC ... is set to 50"
-  epsilon: 1.0e-10             # original code
-  window_px: 41                # Sec. "Evaluation 2": a 41x41 window centred at each matched feature point
-  gauss_filt_size: 1           # OpenCV 3's ECC, which the authors used, had no pre-filter
-  working_scale: 1.0           # full resolution
-  pyramid_levels: 1            # single level
-  max_corner_shift_px: 0       # the paper accepts whatever ECC returns
+  # paper "Pixel-based Matching": ECC refinement
+  enabled: true
+  # paper "Performance": 50 iterations
+  max_iterations: 50
+  # original code: eps 1e-10
+  epsilon: 1.0e-10
+  # paper "Evaluation 2": a 41x41 window at each matched point
+  window_px: 41
+  # original code: OpenCV 3 findTransformECC, whose Gaussian filter was a fixed 5x5
+  gauss_filt_size: 5
+  # original code: full-size images, one findTransformECC call
+  working_scale: 1.0
+  pyramid_levels: 1
+  # original code: no check on the result
+  max_corner_shift_px: 0
   min_correlation: 0.0
+  verify_full_res: false
+  min_gain: 0.0
 
 lanes:
   roi_top_fraction: 0.5        # original code: bottom half of the image

@@ -1,6 +1,6 @@
 // Benchmark: the full relocalization of one 640x480 frame (live features, every candidate, ECC) with
 // config/default.yaml against config/paper.yaml, on one core, with the accuracy of both on the same frames.
-//   bench_align [--data DIR] [--repeat N]
+//   bench_align [--data DIR] [--repeat N] [--set section.key=value (default config only)] [--verbose]
 // Prints per-config medians, the speed ratio and the accuracy checks; exits 1 when a target is missed:
 // default median <= 100 ms, >= 10x faster than paper, accuracy equal or better on graf and Udacity.
 #include <tbb/global_control.h>
@@ -59,9 +59,23 @@ struct Figures {
 int main(int argc, char** argv) {
   std::string data = SAFEDRIVE_DATA_DIR;
   int repeat = 3;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (std::string(argv[i]) == "--data") data = argv[i + 1];
-    if (std::string(argv[i]) == "--repeat") repeat = std::max(1, std::atoi(argv[i + 1]));
+  bool verbose = false;
+  std::vector<std::string> sets;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const bool has_value = i + 1 < argc;
+    if (a == "--verbose") {
+      verbose = true;
+    } else if (a == "--set" && has_value) {
+      sets.push_back(argv[++i]);
+    } else if (a == "--data" && has_value) {
+      data = argv[++i];
+    } else if (a == "--repeat" && has_value) {
+      repeat = std::max(1, std::atoi(argv[++i]));
+    } else {
+      std::fprintf(stderr, "bench_align: unknown argument '%s'\n", a.c_str());
+      return 2;
+    }
   }
   const fs::path root = fs::path(data);
   const fs::path lanes_dir = root / "udacity-lanelines/test_images",
@@ -114,7 +128,7 @@ int main(int argc, char** argv) {
   std::vector<std::pair<std::string, Figures>> results;
   for (const std::string name : {"paper", "default"}) {
     const std::string cfg_path = std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + name + ".yaml";
-    SafeDriveConfig cfg = loadConfig(cfg_path);
+    SafeDriveConfig cfg = loadConfig(cfg_path, name == "default" ? sets : std::vector<std::string>{});
     Relocalizer reloc(cfg);
     FolderViewSource source(tmp.string(), cfg.folder);
     DirectViewProvider provider(source, reloc.matcher());
@@ -137,6 +151,10 @@ int main(int argc, char** argv) {
           continue;
         }
         f.udacity_worst_dev = std::max(f.udacity_worst_dev, maxDeviationFromIdentity(a.H_refined));
+        if (verbose)
+          std::printf("  %s %s: |H_feature-I| %.2e |H_refined-I| %.2e ecc %s\n", name.c_str(),
+                      files[i].filename().c_str(), maxDeviationFromIdentity(a.H_feature),
+                      maxDeviationFromIdentity(a.H_refined), a.ecc.refined ? "refined" : a.ecc.reason.c_str());
         const cv::Mat truth = reloc.laneDetector().detect(clean[i]).marker_mask;
         f.udacity_min_f1 = std::min(f.udacity_min_f1, scoreLanePixels(a.lanes.marker_mask, truth, 1.0).f1);
       }

@@ -86,6 +86,7 @@ std::string EccRefinerOptions::check() const {
     return "'pyramid_levels' must be in [1, 6], got " + num(pyramid_levels);
   if (!(max_corner_shift_px >= 0 && std::isfinite(max_corner_shift_px)))
     return "'max_corner_shift_px' must be >= 0 (0 = no limit), got " + num(max_corner_shift_px);
+  if (!(min_gain >= 0 && min_gain < 1)) return "'min_gain' must be in [0, 1), got " + num(min_gain);
   if (!(min_correlation >= -1 && min_correlation <= 1))
     return "'min_correlation' must be in [-1, 1], got " + num(min_correlation);
   return {};
@@ -108,6 +109,18 @@ cv::Mat EccRefiner::buildMask(cv::Size db_size, const std::vector<cv::Point2f>& 
   }
   return mask;
 }
+
+namespace {
+// The ECC criterion at full size: the database image warped into the live frame by W (live -> db pixels),
+// against the live image, on the mask's pixels.
+double fullResCorrelation(const cv::Mat& live, const cv::Mat& db, const cv::Mat& db_mask, const cv::Matx33d& W) {
+  cv::Mat warped, warped_mask;
+  cv::warpPerspective(db, warped, cv::Mat(W), live.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
+  cv::warpPerspective(db_mask, warped_mask, cv::Mat(W), live.size(), cv::INTER_NEAREST | cv::WARP_INVERSE_MAP);
+  if (cv::countNonZero(warped_mask) < 16) return -1.0;
+  return cv::computeECC(live, warped, warped_mask);
+}
+}  // namespace
 
 EccResult EccRefiner::refine(const cv::Mat& db_image, const cv::Mat& live_image,
                              const cv::Matx33d& H_db_to_live,
@@ -191,6 +204,17 @@ EccResult EccRefiner::refine(const cv::Mat& db_image, const cv::Mat& live_image,
       if (!(shift <= opt_.max_corner_shift_px)) {
         r.reason = "ECC moved an image corner by " + num(shift) + " px (max_corner_shift_px " +
                    num(opt_.max_corner_shift_px) + ")";
+        return r;
+      }
+    }
+    if (opt_.verify_full_res) {
+      // ECC ran on smoothed, resized images; at full size and on the same mask, the refinement must agree
+      // better with the live frame than the feature homography it started from, or it is not used.
+      const double before = fullResCorrelation(live, db, mask, normalizeH(normalizeH(H_db_to_live).inv()));
+      const double after = fullResCorrelation(live, db, mask, W);
+      if (!(after >= before + opt_.min_gain)) {
+        r.reason = "ECC result does not agree better at full size (correlation " + num(after) + " vs " +
+                   num(before) + " for the feature homography, min_gain " + num(opt_.min_gain) + ")";
         return r;
       }
     }

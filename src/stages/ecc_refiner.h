@@ -19,6 +19,8 @@ struct EccRefinerOptions {
   int pyramid_levels = 1;      ///< coarse-to-fine levels, each half the previous size (1 = the paper's one)
   double max_corner_shift_px = 0;  ///< > 0: reject a refinement that moves an image corner farther than this
   double min_correlation = 0.0;    ///< a refinement with a lower final correlation is rejected (paper: none)
+  bool verify_full_res = false;    ///< keep a refinement only if it agrees better at full size than its start
+  double min_gain = 0.0;           ///< with verify_full_res: by at least this much correlation (a real gain)
 
   template <class V>
   void visit(V& v) {
@@ -31,6 +33,8 @@ struct EccRefinerOptions {
     v("pyramid_levels", pyramid_levels);
     v("max_corner_shift_px", max_corner_shift_px);
     v("min_correlation", min_correlation);
+    v("verify_full_res", verify_full_res);
+    v("min_gain", min_gain);
   }
   std::string check() const;
 };

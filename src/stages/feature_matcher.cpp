@@ -370,6 +370,8 @@ std::string FeatureMatcherOptions::check() const {
   if (!(ratio > 0 && ratio <= 1)) return "'ratio' must be in (0, 1], got " + num(ratio);
   if (!(ransac_threshold_px > 0 && ransac_threshold_px <= 100))
     return "'ransac_threshold_px' must be in (0, 100], got " + num(ransac_threshold_px);
+  if (!(refit_threshold_px >= 0 && refit_threshold_px <= 100))
+    return "'refit_threshold_px' must be in [0, 100], got " + num(refit_threshold_px);
   if (ransac_max_iters < 1 || ransac_max_iters > 1000000)
     return "'ransac_max_iters' must be in [1, 1000000], got " + num(ransac_max_iters);
   if (!(ransac_confidence > 0 && ransac_confidence < 1))
@@ -567,6 +569,33 @@ MatchResult FeatureMatcher::match(const Features& db, const Features& live) cons
       }
       H = H2;
       in = std::move(in2);
+    }
+
+    if (opt_.refit_threshold_px > 0) {
+      // RANSAC's final fit weighs every inlier within the threshold equally, so a few points a pixel or two off
+      // (a corner cut by an occluder in one image) bias it. Refit by least squares on the inliers that agree
+      // with the model, three times with a threshold shrinking from refit_threshold_px to a ninth of it:
+      // exact correspondences then give an exact homography.
+      double thr = opt_.refit_threshold_px;
+      for (int round = 0; round < 3; ++round, thr /= 3.0) {
+        std::vector<cv::Point2f> src, dst;
+        for (const auto& c : in) {
+          const cv::Point2f& a = db.points[static_cast<size_t>(c.db)];
+          const cv::Point2f& b = live.points[static_cast<size_t>(c.live)];
+          const cv::Point2d q = applyH(H, a);
+          if (std::hypot(q.x - b.x, q.y - b.y) <= thr) {
+            src.push_back(a);
+            dst.push_back(b);
+          }
+        }
+        if (static_cast<int>(src.size()) < need) break;
+        cv::Mat Hr = cv::findHomography(src, dst, 0);
+        if (Hr.empty()) break;
+        Hr.convertTo(Hr, CV_64F);
+        const cv::Matx33d Hn(Hr.ptr<double>());
+        if (!degenerateReason(Hn, db.image_size, opt_.max_scale_change).empty()) break;
+        H = Hn;
+      }
     }
 
     r.inliers = static_cast<int>(in.size());

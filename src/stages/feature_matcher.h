@@ -37,6 +37,7 @@ struct FeatureMatcherOptions {
   /// (paper).
   double guided_radius_px = 0;
   int guided_max_distance = 96;  ///< guided matches with a larger Hamming distance (of 256 bits) are dropped
+  double refit_threshold_px = 0;  ///< > 0: final least-squares refit on the inliers within this of the model
   int min_matches = 4;           ///< fewer matches (or inliers) than this is "no match"; at least 4
   int grid_cells = 0;  ///< n > 0: keep the best grid_max_per_cell inliers per cell of n x n, re-estimate
   int grid_max_per_cell = 40;  ///< matches kept per cell in that second pass
@@ -64,6 +65,7 @@ struct FeatureMatcherOptions {
     v("ransac_confidence", ransac_confidence);
     v("guided_radius_px", guided_radius_px);
     v("guided_max_distance", guided_max_distance);
+    v("refit_threshold_px", refit_threshold_px);
     v("min_matches", min_matches);
     v("grid_cells", grid_cells);
     v("grid_max_per_cell", grid_max_per_cell);
