@@ -16,6 +16,8 @@
 #include "sim/renderer.h"
 #include "sim/scene.h"
 #include "sim/world.h"
+#include "stages/lane_detector.h"
+#include "stages/lane_projector.h"
 #include "stages/road_plane_refiner.h"
 #include "test_support.h"
 
@@ -104,9 +106,11 @@ cv::Matx33d farH(const Pair& p) {
 
 }  // namespace
 
-TEST_CASE("road plane: a lateral and longitudinal offset is recovered from a far-content start on worn paint") {
+TEST_CASE(
+    "road plane: a lateral and longitudinal offset is recovered from a far-content start on worn paint") {
   const RoadPlaneRefiner rp(enabledOptions());
-  for (const auto& [s, lat, ahead, head] : {std::tuple{40.0, 0.8, 0.6, 0.5}, std::tuple{100.0, -0.6, -0.8, -1.0}}) {
+  for (const auto& [s, lat, ahead, head] : {std::tuple{40.0, 0.8, 0.6, 0.5}, std::tuple{20.0, 0.5, -0.5, 0.8},
+                                            std::tuple{130.0, 1.0, 0.9, 0.0}}) {
     CAPTURE(s);
     CAPTURE(lat);
     const Pair p = renderPair(s, lat, ahead, head);
@@ -116,12 +120,12 @@ TEST_CASE("road plane: a lateral and longitudinal offset is recovered from a far
     const cv::Matx33d H0 = farH(p);
     const RoadPlaneResult r = rp.refine(p.db_img, p.live_img, H0, p.geometry);
     const double before = roadError(H0, H_true, mask), after = roadError(r.H, H_true, mask);
-    MESSAGE("road error " << before << " px -> " << after << " px; ZNCC " << r.ncc_start << " -> " << r.ncc_final
-                          << ", t = (" << r.t_m[0] << ", " << r.t_m[1] << ", " << r.t_m[2] << ") m; "
-                          << r.reason);
+    MESSAGE("road error " << before << " px -> " << after << " px; ZNCC " << r.ncc_start << " -> "
+                          << r.ncc_final << ", t = (" << r.t_m[0] << ", " << r.t_m[1] << ", " << r.t_m[2]
+                          << ") m; " << r.reason);
     CHECK(before > 20.0);
     REQUIRE(r.refined);
-    CHECK(after < 3.0);
+    CHECK(after < 1.0);  // measured 0.38, 0.26, 0.44 px (start 85, 41, 118 px)
     CHECK(r.ncc_final > r.ncc_start);
   }
 }
@@ -169,4 +173,55 @@ TEST_CASE("road plane: options are checked by name, disabled and bad input keep 
   const RoadPlaneResult up = rp.refine(img, img, H0, sky);
   CHECK_FALSE(up.refined);
   CHECK(up.reason.find("road region") != std::string::npos);
+}
+
+namespace {
+std::vector<cv::Mat> solidWhiteRight(int count) {
+  cv::VideoCapture cap(test::dataPath("udacity-lanelines/test_videos/solidWhiteRight.mp4"), cv::CAP_FFMPEG);
+  REQUIRE(cap.isOpened());
+  std::vector<cv::Mat> frames;
+  cv::Mat f;
+  while (static_cast<int>(frames.size()) < count && cap.read(f)) frames.push_back(f.clone());
+  REQUIRE(static_cast<int>(frames.size()) == count);
+  return frames;
+}
+}  // namespace
+
+TEST_CASE("road plane: real solidWhiteRight pairs get closer lanes, a painted-out live road is left alone") {
+  const auto frames = solidWhiteRight(214);
+  const SafeDriveConfig cfg = loadConfig("");
+  const Relocalizer reloc(cfg);
+  const LaneProjector projector(cfg.projector);
+  const LaneDetector det(cfg.lanes);
+  const RoadPlaneRefiner rp(enabledOptions());
+  double before = 0, after = 0;
+  int n = 0;
+  for (int idx : {33, 98, 124, 213}) {
+    CAPTURE(idx);
+    const cv::Mat& db = frames[static_cast<size_t>(idx / 10 * 10)];
+    const cv::Mat& live = frames[static_cast<size_t>(idx)];
+    const AlignOutput out = reloc.alignDirect(live, db, "db");
+    REQUIRE(out.ok);
+    RoadPlaneGeometry g;
+    g.db_camera = CameraIntrinsics::fromFov(54, db.cols, db.rows);
+    g.live_camera = CameraIntrinsics::fromFov(54, live.cols, live.rows);
+    const cv::Mat want = det.detect(live).marker_mask;
+    const RoadPlaneResult r = rp.refine(db, live, out.H_refined, g);
+    const double b = scoreLanePixels(out.lanes.marker_mask, want, 3).f1;
+    const double a =
+        scoreLanePixels(projector.project(out.db_lanes, r.H, live.size()).marker_mask, want, 3).f1;
+    MESSAGE("live " << idx << ": lane F1 @3px " << b << " -> " << a << " ("
+                    << (r.refined ? "accepted" : r.reason) << ")");
+    before += b;
+    after += a;
+    ++n;
+    // The live road painted black: nothing to align on, the start must stay.
+    cv::Mat black = live.clone();
+    black.setTo(cv::Scalar::all(0), rp.roadMask(g));
+    const RoadPlaneResult k = rp.refine(db, black, out.H_refined, g);
+    CHECK_FALSE(k.refined);
+    CHECK(k.H == out.H_refined);
+  }
+  MESSAGE("mean lane F1 @3px " << before / n << " -> " << after / n);
+  CHECK(after / n >= 0.80);  // measured 0.504 -> 0.833
 }

@@ -42,8 +42,8 @@ struct Tally {
   }
   void print(const char* what) const {
     if (n == 0) return;
-    std::printf("%s: %d frames, F1@3 %.3f -> %.3f, F1@5 %.3f -> %.3f, accepted %d, refine %.1f ms/frame\n", what,
-                n, f3_before / n, f3_after / n, f5_before / n, f5_after / n, accepted, ms / n);
+    std::printf("%s: %d frames, F1@3 %.3f -> %.3f, F1@5 %.3f -> %.3f, accepted %d, refine %.1f ms/frame\n",
+                what, n, f3_before / n, f3_after / n, f5_before / n, f5_after / n, accepted, ms / n);
   }
 };
 
@@ -108,10 +108,14 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() { return i + 1 < argc ? std::string(argv[++i]) : std::string(); };
-    if (a == "--synth") synth = next();
-    else if (a == "--config") config = next();
-    else if (a == "--guess") guess_mode = next();
-    else if (a == "--no-real") real = false;
+    if (a == "--synth")
+      synth = next();
+    else if (a == "--config")
+      config = next();
+    else if (a == "--guess")
+      guess_mode = next();
+    else if (a == "--no-real")
+      real = false;
     else if (a == "--frames") {
       std::stringstream ss(next());
       std::string c;
@@ -163,7 +167,8 @@ int main(int argc, char** argv) {
       const ProjectedLanes lanes = projector.project(out.db_lanes, r.H, live.size());
       const sim::LaneScore after = truth.scoreLive(f, lanes.marker_mask);
       std::printf(
-          "frame %3d lateral %+.2f m: F1@3 %.3f -> %.3f, F1@5 %.3f -> %.3f | %s ncc %.3f -> %.3f t=(%+.2f %+.2f "
+          "frame %3d lateral %+.2f m: F1@3 %.3f -> %.3f, F1@5 %.3f -> %.3f | %s ncc %.3f -> %.3f t=(%+.2f "
+          "%+.2f "
           "%+.2f) m, %.1f ms %s\n",
           f, tf.lateral_m, before.at3.f1, after.at3.f1, before.at5.f1, after.at5.f1,
           r.refined ? "accepted" : "kept", r.ncc_start, r.ncc_final, r.t_m[0], r.t_m[1], r.t_m[2], ms,
@@ -174,7 +179,8 @@ int main(int argc, char** argv) {
   }
 
   if (real) {
-    const std::string video = std::string(SAFEDRIVE_DATA_DIR) + "/udacity-lanelines/test_videos/solidWhiteRight.mp4";
+    const std::string video =
+        std::string(SAFEDRIVE_DATA_DIR) + "/udacity-lanelines/test_videos/solidWhiteRight.mp4";
     cv::VideoCapture cap(video, cv::CAP_FFMPEG);
     if (!cap.isOpened()) {
       std::fprintf(stderr, "cannot open %s\n", video.c_str());
@@ -189,7 +195,8 @@ int main(int argc, char** argv) {
       for (int idx : {33, 57, 75, 98, 124, 152, 186, 213}) {
         if (idx >= static_cast<int>(vf.size())) continue;
         const cv::Mat& db = vf[static_cast<size_t>((idx / 10) * 10)];
-        const cv::Mat live = black ? blackOutRoad(vf[static_cast<size_t>(idx)]) : vf[static_cast<size_t>(idx)];
+        const cv::Mat live =
+            black ? blackOutRoad(vf[static_cast<size_t>(idx)]) : vf[static_cast<size_t>(idx)];
         const AlignOutput out = reloc.alignDirect(live, db, "db");
         if (!out.ok) continue;
         const cv::Mat want = det.detect(vf[static_cast<size_t>(idx)]).marker_mask;
@@ -203,12 +210,15 @@ int main(int argc, char** argv) {
         const ProjectedLanes lanes = projector.project(out.db_lanes, r.H, live.size());
         const PixelScore a3 = scoreLanePixels(lanes.marker_mask, want, 3),
                          a5 = scoreLanePixels(lanes.marker_mask, want, 5);
-        std::printf("real %s live %3d db %3d: F1@3 %.3f -> %.3f, F1@5 %.3f -> %.3f | %s ncc %.3f -> %.3f, %.1f ms %s\n",
-                    black ? "road-blacked" : "unmodified", idx, (idx / 10) * 10, b3.f1, a3.f1, b5.f1, a5.f1,
-                    r.refined ? "accepted" : "kept", r.ncc_start, r.ncc_final, ms, r.refined ? "" : r.reason.c_str());
+        std::printf(
+            "real %s live %3d db %3d: F1@3 %.3f -> %.3f, F1@5 %.3f -> %.3f | %s ncc %.3f -> %.3f, %.1f ms "
+            "%s\n",
+            black ? "road-blacked" : "unmodified", idx, (idx / 10) * 10, b3.f1, a3.f1, b5.f1, a5.f1,
+            r.refined ? "accepted" : "kept", r.ncc_start, r.ncc_final, ms, r.refined ? "" : r.reason.c_str());
         tally.add(b3.f1, b5.f1, a3.f1, a5.f1, ms, r.refined);
       }
-      tally.print(black ? "real solidWhiteRight, live road blacked out" : "real solidWhiteRight, unmodified live");
+      tally.print(black ? "real solidWhiteRight, live road blacked out"
+                        : "real solidWhiteRight, unmodified live");
     }
   }
   return 0;

@@ -56,10 +56,10 @@ Eigen::Vector3d roadNormalDown(const RoadPlaneGeometry& g) {
 /// One pyramid level: images at scale s of the full-resolution database image, and the road region.
 struct Level {
   double s = 1.0;
-  cv::Rect roi;       // bounding box of the road region, level pixels of the database image
-  cv::Mat templ;      // database grey inside roi
-  cv::Mat mask;       // road region inside roi (CV_8U)
-  cv::Mat live;       // live grey at this scale
+  cv::Rect roi;   // bounding box of the road region, level pixels of the database image
+  cv::Mat templ;  // database grey inside roi
+  cv::Mat mask;   // road region inside roi (CV_8U)
+  cv::Mat live;   // live grey at this scale
   int mask_count = 0;
 };
 
@@ -382,7 +382,8 @@ RoadPlaneResult RoadPlaneRefiner::refine(const cv::Mat& db_bgr, const cv::Mat& l
         cv::resize(db, db_s, cv::Size(), L.s, L.s, cv::INTER_AREA);
         cv::resize(live, live_s, cv::Size(), L.s, L.s, cv::INTER_AREA);
       }
-      if (db_s.size() != full_mask.size()) cv::resize(full_mask, full_mask, db_s.size(), 0, 0, cv::INTER_NEAREST);
+      if (db_s.size() != full_mask.size())
+        cv::resize(full_mask, full_mask, db_s.size(), 0, 0, cv::INTER_NEAREST);
       L.roi = cv::boundingRect(full_mask);
       L.templ = db_s(L.roi).clone();
       L.mask = full_mask(L.roi).clone();

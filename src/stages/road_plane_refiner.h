@@ -22,12 +22,12 @@
 namespace sd {
 
 struct RoadPlaneOptions {
-  bool enabled = false;             ///< false: keep the start homography (the paper has no such step)
-  double camera_height_m = 1.4;     ///< used when the database pose has no height (alt_m <= 0)
-  double min_range_m = 3.0;         ///< road pixels nearer than this are left out (bonnet, own shadow)
-  double max_range_m = 25.0;        ///< road pixels farther than this are left out (tiny, near the horizon)
-  double half_width_m = 4.5;        ///< lateral band of road used, each side of the camera (skips curbs, cars)
-  double max_lateral_m = 2.0;       ///< lateral offset scanned, each side
+  bool enabled = false;          ///< false: keep the start homography (the paper has no such step)
+  double camera_height_m = 1.4;  ///< used when the database pose has no height (alt_m <= 0)
+  double min_range_m = 3.0;      ///< road pixels nearer than this are left out (bonnet, own shadow)
+  double max_range_m = 25.0;     ///< road pixels farther than this are left out (tiny, near the horizon)
+  double half_width_m = 4.5;     ///< lateral band of road used, each side of the camera (skips curbs, cars)
+  double max_lateral_m = 2.0;    ///< lateral offset scanned, each side
   double max_longitudinal_m = 2.0;  ///< longitudinal offset scanned, each way
   double working_scale = 0.5;       ///< finest level, as a factor of the database image size (<= 1)
   int pyramid_levels = 3;           ///< levels below working_scale, each half the previous; scan on the last
