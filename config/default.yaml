@@ -79,3 +79,22 @@ ecc:
   verify_full_res: true
   # ... by a real gain: a smaller one is resampling noise, not a better alignment (evaluation 1)
   min_gain: 1.0e-3
+
+road_plane:
+  # lanes lie on the road, not on the facades that dominate the feature and ECC homographies: refit the
+  # homography of the road plane (sim worn drive: lane F1 @3px 0.20 -> 0.74; real pairs 0.64 -> 0.81)
+  enabled: true
+  camera_height_m: 1.4
+  min_range_m: 3
+  max_range_m: 25
+  half_width_m: 4.5
+  max_lateral_m: 2
+  max_longitudinal_m: 2
+  working_scale: 0.5
+  pyramid_levels: 3
+  scan_step_px: 1
+  max_iterations: 15
+  min_gain: 0.02
+  min_ncc: 0.2
+  min_road_fraction: 0.05
+  min_live_texture: 0.5

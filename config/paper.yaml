@@ -92,6 +92,10 @@ ecc:
   verify_full_res: false
   min_gain: 0.0
 
+road_plane:
+  # not in the paper: one homography for the whole scene
+  enabled: false
+
 lanes:
   roi_top_fraction: 0.5        # original code: bottom half of the image
   roi_bottom_fraction: 1.0

@@ -117,7 +117,8 @@ struct DemoOptions {
 TEST_CASE("config: sections map onto options, unknown keys and bad values are errors") {
   {
     auto r = ConfigReader::fromText(
-        "%YAML:1.0\ndemo:\n  count: 7  # seven\n  ratio: 0.5\n  flag: true   # on\n  name: abc  # a name\n  bgr: [4, 5, 6]\n",
+        "%YAML:1.0\ndemo:\n  count: 7  # seven\n  ratio: 0.5\n  flag: true   # on\n  name: abc  # a name\n  "
+        "bgr: [4, 5, 6]\n",
         "test.yaml");
     DemoOptions o;
     r.section("demo", o);

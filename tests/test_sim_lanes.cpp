@@ -23,7 +23,8 @@ using namespace sd::sim;
 
 namespace {
 // Mean F1 at 3 px of the detector against truth over `n` live frames spread over the scenario's drive.
-double meanLiveF1(const std::string& scenario, const std::string& config, int n, double& mean_p, double& mean_r) {
+double meanLiveF1(const std::string& scenario, const std::string& config, int n, double& mean_p,
+                  double& mean_r) {
   const SynthConfig cfg =
       loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/" + scenario + ".yaml", {}, 1);
   auto world = std::make_shared<const World>(cfg.world, cfg.seed);
@@ -57,8 +58,8 @@ TEST_CASE("sim lanes: the detector finds the truth paint on clear frames (F1 >= 
   MESSAGE("clear, paper detector vs truth at 3 px: F1 " << f1 << ", precision " << p << ", recall " << r);
   CHECK(f1 >= 0.9);
   const double f1_default = meanLiveF1("clear", "default", 8, p, r);
-  MESSAGE("clear, default detector (lane lines only) vs truth at 3 px: F1 " << f1_default << ", precision " << p
-                                                                           << ", recall " << r);
+  MESSAGE("clear, default detector (lane lines only) vs truth at 3 px: F1 " << f1_default << ", precision "
+                                                                            << p << ", recall " << r);
   CHECK(p >= 0.95);  // what it keeps is paint
 }
 
@@ -66,7 +67,8 @@ TEST_CASE("sim lanes: on worn frames the detector finds almost nothing (F1 < 0.2
   for (const char* config : {"paper", "default"}) {
     double p = 0, r = 0;
     const double f1 = meanLiveF1("worn", config, 8, p, r);
-    MESSAGE("worn, " << config << " detector vs truth at 3 px: F1 " << f1 << ", precision " << p << ", recall " << r);
+    MESSAGE("worn, " << config << " detector vs truth at 3 px: F1 " << f1 << ", precision " << p
+                     << ", recall " << r);
     CHECK(f1 < 0.2);
   }
 }

@@ -154,7 +154,8 @@ int main(int argc, char** argv) {
         if (verbose)
           std::printf("  %s %s: |H_feature-I| %.2e |H_refined-I| %.2e ecc %s\n", name.c_str(),
                       files[i].filename().c_str(), maxDeviationFromIdentity(a.H_feature),
-                      maxDeviationFromIdentity(a.H_refined), a.ecc.refined ? "refined" : a.ecc.reason.c_str());
+                      maxDeviationFromIdentity(a.H_refined),
+                      a.ecc.refined ? "refined" : a.ecc.reason.c_str());
         const cv::Mat truth = reloc.laneDetector().detect(clean[i]).marker_mask;
         f.udacity_min_f1 = std::min(f.udacity_min_f1, scoreLanePixels(a.lanes.marker_mask, truth, 1.0).f1);
       }

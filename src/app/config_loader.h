@@ -14,6 +14,7 @@
 #include "stages/overlay_renderer.h"
 #include "stages/pose_interpolator.h"
 #include "stages/prefetcher.h"
+#include "stages/road_plane_refiner.h"
 #include "stages/shared_content.h"
 #include "stages/visibility_gate.h"
 
@@ -40,6 +41,7 @@ struct SafeDriveConfig {
   CandidateSearchOptions search;
   SharedContentOptions shared;
   EccRefinerOptions ecc;
+  RoadPlaneOptions road_plane;
   LaneDetectorOptions lanes;
   LaneProjectorOptions projector;
   OverlayRendererOptions overlay;
@@ -58,6 +60,7 @@ struct SafeDriveConfig {
     f("search", search);
     f("shared", shared);
     f("ecc", ecc);
+    f("road_plane", road_plane);
     f("lanes", lanes);
     f("projector", projector);
     f("overlay", overlay);

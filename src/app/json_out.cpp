@@ -45,6 +45,10 @@ nlohmann::json alignmentJson(const AlignOutput& a) {
   j["ecc_refined"] = a.ecc.refined;
   j["ecc_correlation"] = a.ecc.refined ? nlohmann::json(a.ecc.correlation) : nlohmann::json(nullptr);
   if (!a.ecc.reason.empty()) j["ecc_reason"] = a.ecc.reason;
+  j["H_road"] = a.ok ? toJson(a.H_road) : nlohmann::json(nullptr);
+  j["road_plane"] = {
+      {"refined", a.road.refined}, {"ncc_start", a.road.ncc_start}, {"ncc_final", a.road.ncc_final}};
+  if (!a.road.reason.empty()) j["road_plane"]["reason"] = a.road.reason;
   j["lanes"] = toJson(a.lanes.lanes);
   nlohmann::json t = nlohmann::json::object();
   double total = 0;

@@ -109,8 +109,9 @@ void Pipeline::stepRefine(FrameJob& job) {
   Stopwatch sw;
   Alignment& a = *job.alignment;
   const EccResult e = reloc_.refine(a.db->view.image, job.frame->image, job.score_match);
-  a.H = e.H;
   a.ecc_refined = e.refined;
+  // Lanes lie on the road: draw them with the road-plane homography refined from the ECC one.
+  a.H = reloc_.refineRoad(a.db->view, job.frame->image, e.H, shape_.fov_deg).H;
   a.ecc_correlation = e.refined ? e.correlation : 0.0;
   a.confidence = e.refined ? std::clamp(e.correlation, 0.0, 1.0)
                            : (job.score_match.matches > 0

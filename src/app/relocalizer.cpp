@@ -1,5 +1,6 @@
 #include "app/relocalizer.h"
 
+#include "core/camera.h"
 #include "core/time.h"
 
 namespace sd {
@@ -9,6 +10,8 @@ Relocalizer::Relocalizer(const SafeDriveConfig& cfg)
       search_(cfg.search, matcher_),
       shared_(cfg.shared),
       ecc_(cfg.ecc),
+      road_(cfg.road_plane),
+      camera_fov_deg_(cfg.camera.hfov_deg),
       lanes_(cfg.lanes),
       projector_(cfg.projector),
       overlay_(cfg.overlay) {}
@@ -28,7 +31,7 @@ AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& gue
   }
   out.db = out.search.best;
   out.match = out.search.match;
-  return finish(live_bgr, std::move(out));
+  return finish(live_bgr, std::move(out), shape.fov_deg);
 }
 
 AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr,
@@ -52,20 +55,24 @@ AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_
     out.reason = "no match: " + out.match.reason;
     return out;
   }
-  return finish(live_bgr, std::move(out));
+  return finish(live_bgr, std::move(out), camera_fov_deg_);
 }
 
-AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out) const {
+AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out, double live_fov_deg) const {
   Stopwatch sw;
   out.H_feature = out.match.H;
   out.ecc = refine(out.db->view.image, live_bgr, out.match);
   out.H_refined = out.ecc.H;
   out.timings_ms.emplace_back("ecc", sw.ms());
   sw.reset();
+  out.road = refineRoad(out.db->view, live_bgr, out.H_refined, live_fov_deg);
+  out.H_road = out.road.H;
+  out.timings_ms.emplace_back("road_plane", sw.ms());
+  sw.reset();
   out.db_lanes = lanes_.detect(out.db->view.image);
   out.timings_ms.emplace_back("lanes", sw.ms());
   sw.reset();
-  out.lanes = projector_.project(out.db_lanes, out.H_refined, live_bgr.size());
+  out.lanes = projector_.project(out.db_lanes, out.H_road, live_bgr.size());
   out.timings_ms.emplace_back("project", sw.ms());
   out.ok = true;
   return out;
@@ -76,9 +83,21 @@ EccResult Relocalizer::refine(const cv::Mat& db_bgr, const cv::Mat& live_bgr,
   return ecc_.refine(db_bgr, live_bgr, match.H, shared_.filter(db_bgr, live_bgr, match.H, match.db_points));
 }
 
+RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr, const cv::Matx33d& H,
+                                        double live_fov_deg) const {
+  RoadPlaneGeometry g;
+  g.db_camera =
+      CameraIntrinsics::fromFov(db.fov_deg > 0 ? db.fov_deg : live_fov_deg, db.image.cols, db.image.rows);
+  g.live_camera = CameraIntrinsics::fromFov(live_fov_deg, live_bgr.cols, live_bgr.rows);
+  g.db_pitch_deg = db.pose.pitch_deg;
+  g.db_roll_deg = db.pose.roll_deg;
+  g.camera_height_m = db.pose.alt_m;
+  return road_.refine(db.image, live_bgr, H, g);
+}
+
 cv::Mat Relocalizer::renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const {
   if (!a.ok) return live_bgr.clone();
-  return overlay_.render(live_bgr, a.db->view.image, a.H_refined, a.lanes);
+  return overlay_.render(live_bgr, a.db->view.image, a.H_road, a.lanes);
 }
 
 }  // namespace sd

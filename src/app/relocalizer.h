@@ -19,9 +19,11 @@ struct AlignOutput {
   MatchResult match;    ///< feature match of the chosen view
   EccResult ecc;        ///< refinement (ecc.H is the final homography)
   cv::Matx33d H_feature = cv::Matx33d::eye();
-  cv::Matx33d H_refined = cv::Matx33d::eye();
-  LaneDetection db_lanes;                                  ///< lanes on the database view
-  ProjectedLanes lanes;                                    ///< lanes in the live frame
+  cv::Matx33d H_refined = cv::Matx33d::eye();  ///< ECC: the whole scene (difference image)
+  RoadPlaneResult road;                        ///< road-plane refinement of H_refined
+  cv::Matx33d H_road = cv::Matx33d::eye();     ///< the road plane: lanes and the overlay are drawn with it
+  LaneDetection db_lanes;                      ///< lanes on the database view
+  ProjectedLanes lanes;                        ///< lanes in the live frame
   std::vector<std::pair<std::string, double>> timings_ms;  ///< per step, in order
 };
 
@@ -37,6 +39,9 @@ class Relocalizer {
   AlignOutput alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_bgr, const std::string& name = "") const;
   /// ECC refinement of a feature match, on the windows the two images share.
   EccResult refine(const cv::Mat& db_bgr, const cv::Mat& live_bgr, const MatchResult& match) const;
+  /// The road-plane homography from the ECC one, for a database view and a live camera of fov live_fov_deg.
+  RoadPlaneResult refineRoad(const View& db, const cv::Mat& live_bgr, const cv::Matx33d& H,
+                             double live_fov_deg) const;
   /// Overlay image and the paper's difference image of an alignment.
   cv::Mat renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const;
 
@@ -45,12 +50,14 @@ class Relocalizer {
   const LaneDetector& laneDetector() const { return lanes_; }
 
  private:
-  AlignOutput finish(const cv::Mat& live_bgr, AlignOutput out) const;
+  AlignOutput finish(const cv::Mat& live_bgr, AlignOutput out, double live_fov_deg) const;
 
   FeatureMatcher matcher_;
   CandidateSearch search_;
   SharedContentFilter shared_;
   EccRefiner ecc_;
+  RoadPlaneRefiner road_;
+  double camera_fov_deg_;
   LaneDetector lanes_;
   LaneProjector projector_;
   OverlayRenderer overlay_;

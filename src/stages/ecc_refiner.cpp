@@ -113,10 +113,12 @@ cv::Mat EccRefiner::buildMask(cv::Size db_size, const std::vector<cv::Point2f>& 
 namespace {
 // The ECC criterion at full size: the database image warped into the live frame by W (live -> db pixels),
 // against the live image, on the mask's pixels.
-double fullResCorrelation(const cv::Mat& live, const cv::Mat& db, const cv::Mat& db_mask, const cv::Matx33d& W) {
+double fullResCorrelation(const cv::Mat& live, const cv::Mat& db, const cv::Mat& db_mask,
+                          const cv::Matx33d& W) {
   cv::Mat warped, warped_mask;
   cv::warpPerspective(db, warped, cv::Mat(W), live.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
-  cv::warpPerspective(db_mask, warped_mask, cv::Mat(W), live.size(), cv::INTER_NEAREST | cv::WARP_INVERSE_MAP);
+  cv::warpPerspective(db_mask, warped_mask, cv::Mat(W), live.size(),
+                      cv::INTER_NEAREST | cv::WARP_INVERSE_MAP);
   if (cv::countNonZero(warped_mask) < 16) return -1.0;
   return cv::computeECC(live, warped, warped_mask);
 }

@@ -572,10 +572,10 @@ MatchResult FeatureMatcher::match(const Features& db, const Features& live) cons
     }
 
     if (opt_.refit_threshold_px > 0) {
-      // RANSAC's final fit weighs every inlier within the threshold equally, so a few points a pixel or two off
-      // (a corner cut by an occluder in one image) bias it. Refit by least squares on the inliers that agree
-      // with the model, three times with a threshold shrinking from refit_threshold_px to a ninth of it:
-      // exact correspondences then give an exact homography.
+      // RANSAC's final fit weighs every inlier within the threshold equally, so a few points a pixel or two
+      // off (a corner cut by an occluder in one image) bias it. Refit by least squares on the inliers that
+      // agree with the model, three times with a threshold shrinking from refit_threshold_px to a ninth of
+      // it: exact correspondences then give an exact homography.
       double thr = opt_.refit_threshold_px;
       for (int round = 0; round < 3; ++round, thr /= 3.0) {
         std::vector<cv::Point2f> src, dst;

@@ -36,9 +36,9 @@ struct FeatureMatcherOptions {
   /// radius (full-size px) of its predicted position, and RANSAC runs again on that larger set. 0 = off
   /// (paper).
   double guided_radius_px = 0;
-  int guided_max_distance = 96;  ///< guided matches with a larger Hamming distance (of 256 bits) are dropped
+  int guided_max_distance = 96;   ///< guided matches with a larger Hamming distance (of 256 bits) are dropped
   double refit_threshold_px = 0;  ///< > 0: final least-squares refit on the inliers within this of the model
-  int min_matches = 4;           ///< fewer matches (or inliers) than this is "no match"; at least 4
+  int min_matches = 4;            ///< fewer matches (or inliers) than this is "no match"; at least 4
   int grid_cells = 0;  ///< n > 0: keep the best grid_max_per_cell inliers per cell of n x n, re-estimate
   int grid_max_per_cell = 40;  ///< matches kept per cell in that second pass
   /// A homography that scales the image's area by more than max_scale_change^2 (or less than its inverse) is
