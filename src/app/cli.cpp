@@ -3,6 +3,7 @@
 #include <CLI/CLI.hpp>
 
 #include "app/cmd_align.h"
+#include "app/cmd_demo.h"
 #include "app/cmd_eval.h"
 #include "app/cmd_replay.h"
 #include "app/cmd_synth.h"
@@ -16,6 +17,7 @@ int runCli(int argc, char** argv) {
   addSynthCommand(app);
   addEvalCommand(app);
   addReplayCommand(app);
+  addDemoCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

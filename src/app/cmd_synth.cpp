@@ -34,7 +34,7 @@ Output folder OUT:
 Scenarios (config/scenarios/NAME.yaml): clear, worn, snow, night, fog, mixed. Sections and keys: world, conditions,
 db_conditions, database, live, gps, imu, panoramas, truth (see OUT/scenario.yaml for every key and its value).)";
 
-void drawBar(const std::string& phase, double f) {
+void drawBarImpl(const std::string& phase, double f) {
   const int width = 40;
   const int filled = static_cast<int>(f * width + 0.5);
   std::string bar(static_cast<std::size_t>(filled), '#');
@@ -71,12 +71,14 @@ void addSynthCommand(CLI::App& app) {
     const sim::SynthConfig cfg = sim::loadScenario(a->scenario, sets, static_cast<std::uint64_t>(a->seed));
     const bool bar = !a->quiet && ::isatty(STDERR_FILENO);
     sim::ProgressFn fn;
-    if (bar) fn = drawBar;
+    if (bar) fn = drawSynthProgress;
     const sim::SynthSummary s = sim::synthesize(cfg, a->out, fn);
     if (bar) std::fprintf(stderr, "\n");
     std::printf("synth: %s -> %s: %d database images, %d panoramas, %d live frames in %.1f s\n",
                 a->scenario.c_str(), a->out.c_str(), s.db_images, s.panoramas, s.live_frames, s.seconds);
   });
 }
+
+void drawSynthProgress(const std::string& phase, double fraction) { drawBarImpl(phase, fraction); }
 
 }  // namespace sd
