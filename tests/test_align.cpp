@@ -10,6 +10,7 @@
 #include "app/config_loader.h"
 #include "core/homography.h"
 #include "core/lane_metrics.h"
+#include "sim/conditions.h"
 #include "stages/lane_detector.h"
 #include "test_support.h"
 
@@ -26,19 +27,6 @@ nlohmann::json readJson(const fs::path& p) {
   std::ifstream in(p);
   REQUIRE_MESSAGE(in.good(), "missing " << p.string());
   return nlohmann::json::parse(in);
-}
-
-// Paints the road area of a dashcam frame black (the paper's evaluation 1: "parts of road is painted black").
-cv::Mat blackOutRoad(const cv::Mat& img) {
-  cv::Mat out = img.clone();
-  const int w = img.cols, h = img.rows;
-  std::vector<cv::Point> road = {{int(0.08 * w), h},
-                                 {w, h},
-                                 {w, int(0.92 * h)},
-                                 {int(0.59 * w), int(0.6 * h)},
-                                 {int(0.44 * w), int(0.6 * h)}};
-  cv::fillPoly(out, std::vector<std::vector<cv::Point>>{road}, cv::Scalar::all(0));
-  return out;
 }
 
 void writePoses(const fs::path& dir, const std::vector<std::tuple<std::string, double, double, double>>& rows,
@@ -76,7 +64,7 @@ TEST_CASE("paper evaluation 1: road painted black, the clean frame in the databa
                         -93.2704977 + (i % 2) * 1e-4, 218.36);
     }
     writePoses(dir / "db", rows, 60.0);
-    cv::imwrite((dir / "live.png").string(), blackOutRoad(clean));
+    cv::imwrite((dir / "live.png").string(), sim::paintRoadBlack(clean));
     const auto run =
         test::runSafedrive("align --live '" + (dir / "live.png").string() + "' --db-dir '" +
                            (dir / "db").string() + "' --guess 44.9745,-93.2704977,218.36,0 --fov 60" +
@@ -145,7 +133,7 @@ TEST_CASE("a real pair from one drive: solidWhiteRight, live frame k frames afte
     int n = 0;
     for (int live_idx : {33, 75, 124, 186}) {
       CAPTURE(live_idx);
-      cv::imwrite((dir / "live.png").string(), blackOutRoad(frames[live_idx]));
+      cv::imwrite((dir / "live.png").string(), sim::paintRoadBlack(frames[live_idx]));
       char guess[128];
       std::snprintf(guess, sizeof guess, "%.9f,%.9f,0,0", lat0 + live_idx * dlat_per_frame, lon0);
       const fs::path out = dir / ("out" + std::to_string(live_idx));

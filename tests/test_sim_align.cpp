@@ -1,5 +1,6 @@
-// Issue 3 acceptance: `safedrive align` on worn-paint live frames of the synthetic street, against its database
-// folder, with the noisy GPS fix as the guess: lane F1 against the exact truth at 5 px, above measured floors.
+// Issue 3 acceptance: `safedrive align` on worn-paint live frames of the synthetic street, against its
+// database folder, with the noisy GPS fix as the guess: lane F1 against the exact truth at 5 px, above
+// measured floors.
 #include <doctest/doctest.h>
 
 #include <cstdio>
@@ -29,15 +30,15 @@ Scores alignWorn(const fs::path& drive, const sim::TruthSet& truth, const std::s
     const PoseLookup p = gps.at(f.t_s);
     REQUIRE_MESSAGE(p.ok(), "no GPS pose at frame " << f.frame << ": " << p.reason);
     char guess[160];
-    std::snprintf(guess, sizeof guess, "%.9f,%.9f,%.4f,%.4f", p.pose->lat_deg, p.pose->lon_deg, p.pose->heading_deg,
-                  p.pose->pitch_deg);
+    std::snprintf(guess, sizeof guess, "%.9f,%.9f,%.4f,%.4f", p.pose->lat_deg, p.pose->lon_deg,
+                  p.pose->heading_deg, p.pose->pitch_deg);
     const fs::path out = drive / ("out_" + std::to_string(f.frame));
     char live[64];
     std::snprintf(live, sizeof live, "live/frames/%06d.png", f.frame);
     const auto run = test::runSafedrive("align --live '" + (drive / live).string() + "' --db-dir '" +
-                                        (drive / "db").string() + "' --guess " + guess + " --fov 75 --config '" +
-                                        std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + config + ".yaml' --out '" +
-                                        out.string() + "'");
+                                        (drive / "db").string() + "' --guess " + guess +
+                                        " --fov 75 --config '" + std::string(SAFEDRIVE_SOURCE_DIR) +
+                                        "/config/" + config + ".yaml' --out '" + out.string() + "'");
     ++s.frames;
     cv::Mat mask = cv::imread((out / "lane_mask.png").string(), cv::IMREAD_GRAYSCALE);
     if (run.exit_code == 0 && !mask.empty()) {
@@ -58,18 +59,18 @@ Scores alignWorn(const fs::path& drive, const sim::TruthSet& truth, const std::s
 
 TEST_CASE("sim: align on worn-paint live frames against the database folder, GPS guess") {
   const fs::path drive = test::tempDir("sim-align");
-  sim::SynthConfig cfg = sim::loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
-                                           {"live.frames=40", "live.video=false", "panoramas.enabled=false",
-                                            "database.end_m=80"},
-                                           1);
+  sim::SynthConfig cfg = sim::loadScenario(
+      std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
+      {"live.frames=40", "live.video=false", "panoramas.enabled=false", "database.end_m=80"}, 1);
   sim::synthesize(cfg, drive.string());
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
   const Scores ours = alignWorn(drive, truth, "default");
   const Scores paper = alignWorn(drive, truth, "paper");
-  MESSAGE("worn, default config: lane F1 @3px " << ours.f1_3 << ", @5px " << ours.f1_5 << " (" << ours.aligned << "/"
-                                                << ours.frames << " frames aligned)");
-  MESSAGE("worn, paper config:   lane F1 @3px " << paper.f1_3 << ", @5px " << paper.f1_5 << " (" << paper.aligned
-                                                << "/" << paper.frames << " frames aligned)");
+  MESSAGE("worn, default config: lane F1 @3px " << ours.f1_3 << ", @5px " << ours.f1_5 << " (" << ours.aligned
+                                                << "/" << ours.frames << " frames aligned)");
+  MESSAGE("worn, paper config:   lane F1 @3px " << paper.f1_3 << ", @5px " << paper.f1_5 << " ("
+                                                << paper.aligned << "/" << paper.frames
+                                                << " frames aligned)");
   CHECK(ours.aligned == ours.frames);
   // Floors just under the figures measured on 2026-12-12: default 0.802, paper 0.193 (README "Figures").
   CHECK(ours.f1_5 >= 0.78);

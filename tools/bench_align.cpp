@@ -22,6 +22,7 @@
 #include "core/lane_metrics.h"
 #include "core/time.h"
 #include "io/folder_view_source.h"
+#include "sim/conditions.h"
 
 namespace fs = std::filesystem;
 using namespace sd;
@@ -32,18 +33,6 @@ double median(std::vector<double> v) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
   return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
-}
-
-cv::Mat blackOutRoad(const cv::Mat& img) {
-  cv::Mat out = img.clone();
-  const int w = img.cols, h = img.rows;
-  std::vector<cv::Point> road = {{int(0.08 * w), h},
-                                 {w, h},
-                                 {w, int(0.92 * h)},
-                                 {int(0.59 * w), int(0.6 * h)},
-                                 {int(0.44 * w), int(0.6 * h)}};
-  cv::fillPoly(out, std::vector<std::vector<cv::Point>>{road}, cv::Scalar::all(0));
-  return out;
 }
 
 struct Figures {
@@ -139,7 +128,7 @@ int main(int argc, char** argv) {
     shape.height = size.height;
     for (int r = 0; r < repeat; ++r)
       for (size_t i = 0; i < clean.size(); ++i) {
-        const cv::Mat live = blackOutRoad(clean[i]);
+        const cv::Mat live = sim::paintRoadBlack(clean[i]);
         GeoPose guess{44.9745 + i * 1.8e-4, -93.2705, 0, 0, 0, 0};
         Stopwatch sw;
         AlignOutput a = reloc.alignSearch(live, guess, shape, provider);

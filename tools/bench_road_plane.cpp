@@ -24,6 +24,7 @@
 #include "core/time.h"
 #include "io/csv.h"
 #include "io/folder_view_source.h"
+#include "sim/conditions.h"
 #include "sim/truth.h"
 #include "stages/road_plane_refiner.h"
 
@@ -55,18 +56,6 @@ RoadPlaneGeometry geometryOf(const View& v, const cv::Mat& live, double live_fov
   g.db_roll_deg = v.pose.roll_deg;
   g.camera_height_m = v.pose.alt_m;
   return g;
-}
-
-cv::Mat blackOutRoad(const cv::Mat& img) {  // as tests/test_align.cpp (the paper's evaluation 1)
-  cv::Mat out = img.clone();
-  const int w = img.cols, h = img.rows;
-  std::vector<cv::Point> road = {{int(0.08 * w), h},
-                                 {w, h},
-                                 {w, int(0.92 * h)},
-                                 {int(0.59 * w), int(0.6 * h)},
-                                 {int(0.44 * w), int(0.6 * h)}};
-  cv::fillPoly(out, std::vector<std::vector<cv::Point>>{road}, cv::Scalar::all(0));
-  return out;
 }
 
 /// The GPS fix nearest in time (gps.csv: t_s,lat,lon,alt_m,heading_deg,...).
@@ -196,7 +185,7 @@ int main(int argc, char** argv) {
         if (idx >= static_cast<int>(vf.size())) continue;
         const cv::Mat& db = vf[static_cast<size_t>((idx / 10) * 10)];
         const cv::Mat live =
-            black ? blackOutRoad(vf[static_cast<size_t>(idx)]) : vf[static_cast<size_t>(idx)];
+            black ? sim::paintRoadBlack(vf[static_cast<size_t>(idx)]) : vf[static_cast<size_t>(idx)];
         const AlignOutput out = reloc.alignDirect(live, db, "db");
         if (!out.ok) continue;
         const cv::Mat want = det.detect(vf[static_cast<size_t>(idx)]).marker_mask;

@@ -2,8 +2,12 @@
 # Sets everything up and runs SafeDrive's main job: `safedrive demo` synthesizes a street drive with worn-out
 # lane paint (cached after the first run), replays it through the real-time pipeline against the clear database
 # drive, scores the projected lanes against the exact truth and prints accuracy and latency.
-# Extra arguments go to `safedrive demo` (e.g. --realtime, --scenario snow, --out DIR).
+# Extra arguments go to `safedrive demo` (e.g. --realtime, --scenario snow). Outputs: out/demo/.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash tools/bootstrap.sh
-exec build/release/safedrive demo "$@"
+out=out/demo
+build/release/safedrive demo --out "$out" "$@"
+# Latency over time and its histogram (Debian's python3 has matplotlib; a pyenv python3 on PATH may not).
+/usr/bin/python3 tools/plot_latency.py "$out/frames.jsonl" --out-dir "$out"
+echo "demo: open $out/overlay.mp4, $out/contact_sheet.png, $out/latency_over_time.png"

@@ -50,7 +50,8 @@ std::string readFile(const fs::path& p) {
 fs::path drive(const DemoArgs& a) {
   const sim::SynthConfig cfg = sim::loadScenario(a.scenario, {}, static_cast<std::uint64_t>(a.seed));
   const std::string settings = cfg.yaml();
-  const fs::path dir = cacheRoot(a.cache) / (fs::path(a.scenario).stem().string() + "-seed" + std::to_string(a.seed));
+  const fs::path dir =
+      cacheRoot(a.cache) / (fs::path(a.scenario).stem().string() + "-seed" + std::to_string(a.seed));
   const fs::path stamp = dir / ".complete";
   if (fs::exists(stamp) && readFile(stamp) == settings) {
     std::printf("demo: using the cached drive %s\n", dir.c_str());
@@ -60,7 +61,8 @@ fs::path drive(const DemoArgs& a) {
               dir.c_str());
   fs::remove_all(dir);
   const bool bar = a.progress && ::isatty(STDERR_FILENO);
-  const sim::SynthSummary s = sim::synthesize(cfg, dir.string(), bar ? sim::ProgressFn(drawSynthProgress) : sim::ProgressFn());
+  const sim::SynthSummary s =
+      sim::synthesize(cfg, dir.string(), bar ? sim::ProgressFn(drawSynthProgress) : sim::ProgressFn());
   if (bar) std::fprintf(stderr, "\n");
   std::printf("demo: %d database images, %d panoramas, %d live frames in %.1f s\n", s.db_images, s.panoramas,
               s.live_frames, s.seconds);
@@ -103,22 +105,30 @@ void addDemoCommand(CLI::App& app) {
     // Score against the truth; the baseline is lane detection on the live frame alone.
     const SafeDriveConfig cfg = loadConfig(a->config);
     const LaneDetector detector(cfg.lanes);
-    const sim::BaselineDetector baseline = [&detector](const cv::Mat& bgr) { return detector.detect(bgr).marker_mask; };
+    const sim::BaselineDetector baseline = [&detector](const cv::Mat& bgr) {
+      return detector.detect(bgr).marker_mask;
+    };
     const nlohmann::json m = sim::evaluateRun(truth, a->out, baseline, a->out);
     const auto& sum = m["summary"];
     auto num = [](const nlohmann::json& j, const char* k) {
       return j.is_object() && j.contains(k) && j[k].is_number() ? j[k].get<double>() : -1.0;
     };
-    const auto& e2e = s.json["stages"].contains("end_to_end") ? s.json["stages"]["end_to_end"] : nlohmann::json();
-    std::printf("\nSafeDrive demo, '%s' drive (%s mode)\n", a->scenario.c_str(), a->realtime ? "real-time" : "lossless");
-    std::printf("  lane F1 vs truth: SafeDrive %.3f @3px, %.3f @5px; live-frame detection alone %.3f @3px, %.3f @5px\n",
-                num(sum["system"], "f1_3px"), num(sum["system"], "f1_5px"), num(sum["baseline"], "f1_3px"),
-                num(sum["baseline"], "f1_5px"));
+    const auto& e2e =
+        s.json["stages"].contains("end_to_end") ? s.json["stages"]["end_to_end"] : nlohmann::json();
+    std::printf("\nSafeDrive demo, '%s' drive (%s mode)\n", a->scenario.c_str(),
+                a->realtime ? "real-time" : "lossless");
+    std::printf(
+        "  lane F1 vs truth: SafeDrive %.3f @3px, %.3f @5px; live-frame detection alone %.3f @3px, %.3f "
+        "@5px\n",
+        num(sum["system"], "f1_3px"), num(sum["system"], "f1_5px"), num(sum["baseline"], "f1_3px"),
+        num(sum["baseline"], "f1_5px"));
     std::printf("  latency end to end: p50 %.1f ms, p95 %.1f ms, p99 %.1f ms; throughput %.1f frames/s\n",
-                num(e2e, "p50_ms"), num(e2e, "p95_ms"), num(e2e, "p99_ms"), s.json["throughput_fps"].get<double>());
-    std::printf("  outputs in %s: overlay.mp4, frames.jsonl, summary.json, metrics.json, f1_per_frame.png, "
-                "contact_sheet.png, trace.json (Perfetto / chrome://tracing)\n",
-                a->out.c_str());
+                num(e2e, "p50_ms"), num(e2e, "p95_ms"), num(e2e, "p99_ms"),
+                s.json["throughput_fps"].get<double>());
+    std::printf(
+        "  outputs in %s: overlay.mp4, frames.jsonl, summary.json, metrics.json, f1_per_frame.png, "
+        "contact_sheet.png, trace.json (Perfetto / chrome://tracing)\n",
+        a->out.c_str());
     if (s.end_reason != "end of stream" && s.end_reason != "stopped") {
       std::fprintf(stderr, "safedrive demo: %s\n", s.end_reason.c_str());
       throw CLI::RuntimeError(1);

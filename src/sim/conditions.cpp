@@ -106,4 +106,16 @@ void applyCameraEffects(cv::Mat& bgr, const ConditionOptions& c, std::uint64_t s
   }
 }
 
+cv::Mat paintRoadBlack(const cv::Mat& dashcam_bgr) {
+  cv::Mat out = dashcam_bgr.clone();
+  const int w = out.cols, h = out.rows;
+  const std::vector<cv::Point> road = {{int(0.08 * w), h},
+                                       {w, h},
+                                       {w, int(0.92 * h)},
+                                       {int(0.59 * w), int(0.6 * h)},
+                                       {int(0.44 * w), int(0.6 * h)}};
+  cv::fillPoly(out, std::vector<std::vector<cv::Point>>{road}, cv::Scalar::all(0));
+  return out;
+}
+
 }  // namespace sd::sim

@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "core/homography.h"
+#include "core/image_util.h"
 
 namespace sd {
 
@@ -16,33 +17,7 @@ namespace {
 // ECC needs some room for its Gaussian filter and gradients; a pyramid level smaller than this is skipped.
 constexpr int kMinLevelSide = 24;
 
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
-
-/// Single-channel CV_32F copy of a 1, 3 or 4 channel image of any depth (8-bit range); empty when unusable.
-cv::Mat toGreyFloat(const cv::Mat& image) {
-  if (image.empty()) return {};
-  cv::Mat grey;
-  switch (image.channels()) {
-    case 1:
-      grey = image;
-      break;
-    case 3:
-      cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
-      break;
-    case 4:
-      cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
-      break;
-    default:
-      return {};
-  }
-  cv::Mat f;
-  grey.convertTo(f, CV_32F);
-  return f;
-}
+std::string num(double v) { return formatNumber(v); }
 
 cv::Mat toMat32(const cv::Matx33d& H) {
   cv::Mat m(3, 3, CV_32F);

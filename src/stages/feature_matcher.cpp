@@ -14,6 +14,7 @@
 #include <stdexcept>
 
 #include "core/homography.h"
+#include "core/image_util.h"
 
 namespace sd {
 
@@ -25,31 +26,10 @@ constexpr int kPatchSize = 31;
 constexpr int kBorder = kPatchSize + 1;
 constexpr int kDescriptorBytes = 32;
 
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
+std::string num(double v) { return formatNumber(v); }
 
 /// Grey CV_8U copy of a CV_8UC1/3/4 image; empty for anything else.
-cv::Mat toGrey(const cv::Mat& image) {
-  if (image.empty() || image.depth() != CV_8U) return {};
-  cv::Mat grey;
-  switch (image.channels()) {
-    case 1:
-      grey = image;
-      break;
-    case 3:
-      cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
-      break;
-    case 4:
-      cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
-      break;
-    default:
-      return {};
-  }
-  return grey;
-}
+cv::Mat grey8(const cv::Mat& image) { return image.depth() == CV_8U ? toGrey(image) : cv::Mat(); }
 
 /// Harris response on a 7x7 block, as ORB ranks its FAST corners (cheaper than cornerHarris on the whole
 /// image).
@@ -396,7 +376,7 @@ FeatureMatcher::FeatureMatcher(FeatureMatcherOptions options) : opt_(std::move(o
 Features FeatureMatcher::extract(const cv::Mat& image) const {
   Features f;
   try {
-    cv::Mat grey = toGrey(image);
+    cv::Mat grey = grey8(image);
     if (grey.empty()) return f;
     f.image_size = grey.size();
     cv::Mat work = grey;

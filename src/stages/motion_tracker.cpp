@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "core/homography.h"
+#include "core/image_util.h"
 
 namespace sd {
 
@@ -40,14 +41,8 @@ MotionResult MotionTracker::track(const cv::Mat& bgr) {
     return r;
   }
   try {
-    cv::Mat grey, small;
-    if (bgr.channels() == 3) {
-      cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
-    } else if (bgr.channels() == 4) {
-      cv::cvtColor(bgr, grey, cv::COLOR_BGRA2GRAY);
-    } else {
-      grey = bgr;
-    }
+    const cv::Mat grey = toGrey(bgr);
+    cv::Mat small;
     cv::resize(grey, small, cv::Size(), opt_.working_scale, opt_.working_scale, cv::INTER_AREA);
     const double sx = static_cast<double>(small.cols) / grey.cols,
                  sy = static_cast<double>(small.rows) / grey.rows;

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "core/homography.h"
+#include "core/image_util.h"
 #include "core/rotation.h"
 
 namespace sd {
@@ -25,27 +26,7 @@ constexpr double kMinValidShare = 0.5;
 // Longest scan per parameter, whatever the step; bounds the time of a pathological geometry.
 constexpr int kMaxScanSteps = 200;
 
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
-
-cv::Mat toGreyFloat(const cv::Mat& image) {
-  if (image.empty()) return {};
-  cv::Mat grey;
-  if (image.channels() == 1)
-    grey = image;
-  else if (image.channels() == 3)
-    cv::cvtColor(image, grey, cv::COLOR_BGR2GRAY);
-  else if (image.channels() == 4)
-    cv::cvtColor(image, grey, cv::COLOR_BGRA2GRAY);
-  else
-    return {};
-  cv::Mat f;
-  grey.convertTo(f, CV_32F);
-  return f;
-}
+std::string num(double v) { return formatNumber(v); }
 
 /// Road normal (pointing down, towards the road) in the database camera's axes.
 Eigen::Vector3d roadNormalDown(const RoadPlaneGeometry& g) {

@@ -3,6 +3,8 @@
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
+#include "core/image_util.h"
+
 namespace sd {
 
 std::string SharedContentOptions::check() const {
@@ -15,29 +17,15 @@ SharedContentFilter::SharedContentFilter(SharedContentOptions options) : opt_(op
   if (auto err = opt_.check(); !err.empty()) throw std::invalid_argument("shared: " + err);
 }
 
-namespace {
-cv::Mat grey(const cv::Mat& m) {
-  cv::Mat g;
-  if (m.channels() == 3) {
-    cv::cvtColor(m, g, cv::COLOR_BGR2GRAY);
-  } else if (m.channels() == 4) {
-    cv::cvtColor(m, g, cv::COLOR_BGRA2GRAY);
-  } else {
-    g = m;
-  }
-  return g;
-}
-}  // namespace
-
 std::vector<cv::Point2f> SharedContentFilter::filter(const cv::Mat& db_bgr, const cv::Mat& live_bgr,
                                                      const cv::Matx33d& H,
                                                      const std::vector<cv::Point2f>& db_points) const {
   if (opt_.min_ncc <= 0 || db_points.empty() || db_bgr.empty() || live_bgr.empty()) return db_points;
   try {
-    const cv::Mat db = grey(db_bgr);
+    const cv::Mat db = toGrey(db_bgr);
     cv::Mat live_in_db, valid;
     // Live pixels at database coordinates: x_db -> H x_db in the live frame.
-    cv::warpPerspective(grey(live_bgr), live_in_db, cv::Mat(H), db.size(),
+    cv::warpPerspective(toGrey(live_bgr), live_in_db, cv::Mat(H), db.size(),
                         cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, cv::Scalar(0));
     cv::warpPerspective(cv::Mat(live_bgr.size(), CV_8U, cv::Scalar(255)), valid, cv::Mat(H), db.size(),
                         cv::INTER_NEAREST | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, cv::Scalar(0));
