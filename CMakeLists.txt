@@ -76,6 +76,11 @@ safedrive_library(sd_sim sim)
 safedrive_link(sd_sim sd_core sd_io)
 safedrive_library(sd_app app)
 safedrive_link(sd_app sd_stages sd_sim sd_io sd_core CLI11::CLI11)
+# config/default.yaml is compiled in: it is what every command uses when no --config is given.
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/config/default.yaml" SAFEDRIVE_DEFAULT_YAML)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/config/default.yaml")
+configure_file(src/app/default_config.cpp.in "${CMAKE_BINARY_DIR}/generated/default_config.cpp" @ONLY)
+target_sources(sd_app PRIVATE "${CMAKE_BINARY_DIR}/generated/default_config.cpp")
 
 add_executable(safedrive src/app/main.cpp)
 target_link_libraries(safedrive PRIVATE sd_app safedrive_warnings)

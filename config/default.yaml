@@ -14,6 +14,9 @@ folder:
   max_distance_m: 30.0
   max_heading_diff_deg: 60.0
   cache_mb: 512.0
+  # a request within 10 deg of a stored view keeps its angles: the homography absorbs the rotation, and the
+  # view's key stays the same from frame to frame, so the prefetch cache hits
+  snap_angle_deg: 10.0
 
 matcher:
   # Harris corners (GFTT) at full size: half size loses the few corners a highway scene has (real pair test)

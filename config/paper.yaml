@@ -11,6 +11,7 @@ folder:
   max_distance_m: 30.0         # not in the paper: database images farther than this are not candidates
   max_heading_diff_deg: 60.0
   cache_mb: 512.0
+  snap_angle_deg: 0.0
 
 matcher:
   # paper "Feature-based Matching": Harris corners a minimum distance apart; original code: goodFeaturesToTrack

@@ -72,7 +72,7 @@ struct SafeDriveConfig {
   }
 };
 
-/// Reads a config file (empty path: defaults) with "section.key=value" overrides on top. Throws ConfigError
+/// Reads a config file (empty path: config/default.yaml as compiled into the program) with "section.key=value" overrides on top. Throws ConfigError
 /// naming the file and key for unknown keys, wrong types and values that a stage's check() rejects.
 SafeDriveConfig loadConfig(const std::string& path, const std::vector<std::string>& overrides = {});
 

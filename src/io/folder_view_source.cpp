@@ -23,6 +23,7 @@ std::string FolderSourceOptions::check() const {
   if (!(max_heading_diff_deg > 0 && max_heading_diff_deg <= 180))
     return "max_heading_diff_deg must be in (0, 180]";
   if (!(cache_mb >= 0)) return "cache_mb must be >= 0";
+  if (!(snap_angle_deg >= 0 && snap_angle_deg <= 45)) return "snap_angle_deg must be in [0, 45]";
   return {};
 }
 
@@ -141,9 +142,21 @@ int FolderViewSource::nearest(const ViewRequest& req, std::string* why) const {
   return best;
 }
 
+bool FolderViewSource::snaps(int i, const ViewRequest& req) const {
+  const StoredImage& s = images_[i];
+  return opt_.snap_angle_deg > 0 &&
+         std::abs(angleDiffDeg(s.pose.heading_deg, req.heading_deg)) <= opt_.snap_angle_deg &&
+         std::abs(s.pose.pitch_deg - req.pitch_deg) <= opt_.snap_angle_deg;
+}
+
 std::string FolderViewSource::viewKey(const ViewRequest& req) const {
   const int i = nearest(req, nullptr);
   if (i < 0) return {};
+  if (snaps(i, req)) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "|stored|f%.2f|%dx%d", req.fov_deg, req.width, req.height);
+    return images_[i].file + buf;
+  }
   char buf[96];
   std::snprintf(buf, sizeof buf, "|h%.2f|p%.2f|f%.2f|%dx%d", wrap360(req.heading_deg), req.pitch_deg,
                 req.fov_deg, req.width, req.height);
@@ -192,16 +205,21 @@ ViewResult FolderViewSource::fetch(const ViewRequest& req) const {
   if (img.empty()) return r;
   const CameraIntrinsics k_stored = CameraIntrinsics::fromFov(s.fov_deg, img.cols, img.rows);
   const CameraIntrinsics k_req = CameraIntrinsics::fromFov(req.fov_deg, req.width, req.height);
+  // A snapped request keeps the stored camera's angles (only the intrinsics change, if at all).
+  const bool snapped = snaps(i, req);
+  const double to_heading = snapped ? s.pose.heading_deg : req.heading_deg;
+  const double to_pitch = snapped ? s.pose.pitch_deg : req.pitch_deg;
+  const double to_roll = snapped ? s.pose.roll_deg : 0.0;
   const cv::Matx33d H = rotationHomography(k_stored, s.pose.heading_deg, s.pose.pitch_deg, s.pose.roll_deg,
-                                           k_req, req.heading_deg, req.pitch_deg, 0.0);
+                                           k_req, to_heading, to_pitch, to_roll);
   View v;
   v.key = viewKey(req);
   v.source = s.file;
   v.pose = s.pose;
-  v.pose.heading_deg = wrap360(req.heading_deg);
-  v.pose.pitch_deg = req.pitch_deg;
-  v.pose.roll_deg = 0.0;
   v.fov_deg = req.fov_deg;
+  v.pose.heading_deg = wrap360(to_heading);
+  v.pose.pitch_deg = to_pitch;
+  v.pose.roll_deg = to_roll;
   if (maxDeviationFromIdentity(H) < 1e-9 && img.cols == req.width && img.rows == req.height) {
     v.image = img;  // the stored view itself: no resampling, so an exact match stays exact
   } else {

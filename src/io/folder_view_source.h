@@ -18,12 +18,17 @@ struct FolderSourceOptions {
   double max_distance_m = 30.0;        ///< no stored image farther than this from the request is used
   double max_heading_diff_deg = 60.0;  ///< only images looking within this of the requested heading qualify
   double cache_mb = 512.0;             ///< decoded images kept in memory (LRU), megabytes
+  double snap_angle_deg = 0.0;  ///< > 0: a request within this of the stored heading and pitch keeps the
+                                ///< stored camera's angles (the image itself at the same fov and size):
+                                ///< the homography absorbs the small rotation, and the view's key stays
+                                ///< the same from frame to frame, so caches and prefetching hit
 
   template <class V>
   void visit(V& v) {
     v("max_distance_m", max_distance_m);
     v("max_heading_diff_deg", max_heading_diff_deg);
     v("cache_mb", cache_mb);
+    v("snap_angle_deg", snap_angle_deg);
   }
   std::string check() const;
 };
@@ -50,6 +55,8 @@ class FolderViewSource : public ViewSource {
 
  private:
   cv::Mat decoded(int index, std::string* why) const;
+  /// True when req is answered by stored image i as it is (see snap_angle_deg).
+  bool snaps(int i, const ViewRequest& req) const;
 
   std::string dir_;
   FolderSourceOptions opt_;
