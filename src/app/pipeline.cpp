@@ -177,6 +177,17 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     job.overlay = job.frame->image.clone();
     job.visibility = gate_.assess(job.live_lanes, {}, 0.0);
   }
+  // Where the camera still sees paint of its own (fog, dusk), its lanes are drawn too: the database lanes
+  // add what it cannot see, they do not replace what it can.
+  if (draw && cfg_.pipeline.merge_live_lanes && job.visibility.live_lanes_visible &&
+      !job.live_lanes.marker_mask.empty()) {
+    if (job.lanes.marker_mask.empty()) {
+      job.lanes.marker_mask = job.live_lanes.marker_mask.clone();
+    } else {
+      cv::bitwise_or(job.lanes.marker_mask, job.live_lanes.marker_mask, job.lanes.marker_mask);
+    }
+    overlay_.drawLines(job.overlay, job.live_lanes.lanes);
+  }
   job.latency_ms["render"] = sw.ms();
   stats_.record("render", job.latency_ms["render"]);
 }

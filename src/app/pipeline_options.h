@@ -10,7 +10,8 @@ struct PipelineOptions {
   int relocalize_every = 1;          ///< lossless: relocalize every n-th frame with a pose (others propagate)
   double inject_score_delay_ms = 0;  ///< testing: extra time spent in the scoring stage, per frame
   int lossless_reloc_concurrency = 2;  ///< lossless graph: frames relocalized at once
-  bool write_masks = true;             ///< write each frame's drawn lane mask (PNG) for `safedrive eval`
+  bool merge_live_lanes = true;  ///< also draw the lanes detected on the live frame where it shows paint
+  bool write_masks = true;       ///< write each frame's drawn lane mask (PNG) for `safedrive eval`
 
   template <class V>
   void visit(V& v) {
@@ -19,6 +20,7 @@ struct PipelineOptions {
     v("relocalize_every", relocalize_every);
     v("inject_score_delay_ms", inject_score_delay_ms);
     v("lossless_reloc_concurrency", lossless_reloc_concurrency);
+    v("merge_live_lanes", merge_live_lanes);
     v("write_masks", write_masks);
   }
   std::string check() const;

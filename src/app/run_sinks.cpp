@@ -66,7 +66,7 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
 
 void RunSinks::writeFrame(const FrameJob& job) {
   std::string mask_rel;
-  if (write_masks_ && job.used && !job.lanes.marker_mask.empty()) {
+  if (write_masks_ && !job.lanes.marker_mask.empty()) {
     char name[32];
     std::snprintf(name, sizeof name, "masks/%06llu.png", static_cast<unsigned long long>(job.frame->seq));
     mask_rel = name;

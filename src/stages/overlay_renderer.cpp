@@ -61,23 +61,30 @@ cv::Mat OverlayRenderer::render(const cv::Mat& live_in, const cv::Mat& db_in, co
       lane_warp::warpRegion(db, Hn, box, warped, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
       if (!box.empty()) warped(box).copyTo(out(box), paste(box));
     }
-    if (opt_.draw_polylines) {
-      const double scale = 1 << kShift;
-      for (const LanePolyline& pl : lanes.lanes) {
-        std::vector<cv::Point> pts;
-        for (const auto& p : pl.points) pts.emplace_back(cvRound(p.x * scale), cvRound(p.y * scale));
-        if (pts.size() < 2) continue;
-        if (opt_.border_px > 0)
-          cv::polylines(out, pts, false, kBorder, opt_.line_thickness + 2 * opt_.border_px, cv::LINE_AA,
-                        kShift);
-        cv::polylines(out, pts, false, pl.color == "yellow" ? kYellow : kWhite, opt_.line_thickness,
-                      cv::LINE_AA, kShift);
-      }
-    }
+    drawLines(out, lanes.lanes);
   } catch (const cv::Exception&) {
     return live.clone();
   }
   return out;
+}
+
+void OverlayRenderer::drawLines(cv::Mat& image, const std::vector<LanePolyline>& lanes) const {
+  if (!opt_.draw_polylines || image.empty() || image.type() != CV_8UC3) return;
+  try {
+    const double scale = 1 << kShift;
+    for (const LanePolyline& pl : lanes) {
+      std::vector<cv::Point> pts;
+      for (const auto& p : pl.points) pts.emplace_back(cvRound(p.x * scale), cvRound(p.y * scale));
+      if (pts.size() < 2) continue;
+      if (opt_.border_px > 0)
+        cv::polylines(image, pts, false, kBorder, opt_.line_thickness + 2 * opt_.border_px, cv::LINE_AA,
+                      kShift);
+      cv::polylines(image, pts, false, pl.color == "yellow" ? kYellow : kWhite, opt_.line_thickness,
+                    cv::LINE_AA, kShift);
+    }
+  } catch (const cv::Exception&) {
+    // a line that cannot be drawn is left out
+  }
 }
 
 cv::Mat OverlayRenderer::differenceImage(const cv::Mat& live_in, const cv::Mat& db_in, const cv::Matx33d& H) {

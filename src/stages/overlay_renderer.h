@@ -31,6 +31,8 @@ class OverlayRenderer {
   /// live frame gives an empty image; an empty database image or an unusable H only skips the pasting.
   cv::Mat render(const cv::Mat& live_bgr, const cv::Mat& db_bgr, const cv::Matx33d& H,
                  const ProjectedLanes& lanes) const;
+  /// Draws lane polylines (yellow or white, with a dark border) onto a BGR image. Never throws.
+  void drawLines(cv::Mat& image, const std::vector<LanePolyline>& lanes) const;
   /// The paper's I_out = (I_projected - I_live) / 2 + 128 on grey levels (CV_8U, live size); outside the
   /// warped area 128. Empty when an image is empty or H is unusable. Never throws.
   static cv::Mat differenceImage(const cv::Mat& live_bgr, const cv::Mat& db_bgr, const cv::Matx33d& H);
