@@ -7,8 +7,12 @@
 // Real-time graph (--realtime; latest frame wins, latency bounded):
 //   capture thread (paced by the time stamps; a frame the gate refuses is dropped) -> gate -> pose -> analyze
 //     -> render (serial) -> gate.decrementer
-//   analyze also offers the frame to score (serial, rejecting: a busy scorer skips the frame) -> ecc (serial)
-//     -> the newest alignment (LatestSlot), which render picks up and carries forward by the tracked motion.
+//   analyze also offers the frame to score + ECC (one serial, rejecting node: a busy relocalizer skips the
+//     frame) -> the newest alignment (LatestSlot), which render picks up and carries forward by the tracked
+//     motion. Score and ECC share one node so that relocalization never holds more than one of the arena's
+//     threads: as two serial nodes on a 2-core machine they held both, and frames waited behind them.
+// The calling thread waits in wait_for_all() while the capture thread runs, so that it works in the arena
+// too (joining the capture thread first left a single worker thread for the whole graph).
 // Every costly stage checks the frame's age first (max_age_ms) and skips it when stale; drops are counted
 // by reason. The gate is an exact credit count kept here rather than a limiter_node, so that the capture
 // thread can wait for a credit (lossless) on a condition variable, with no race between a refused put and
@@ -153,12 +157,10 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
     return continue_msg();
   });
 
-  // Real-time relocalization, off the frame path.
-  function_node<JobPtr, JobPtr, rejecting> score(g, serial,
-                                                 [&](JobPtr j) { return p.stepScore(*j) ? j : JobPtr(); });
-  function_node<JobPtr, continue_msg> ecc(g, serial, [&](JobPtr j) {
-    if (!j) return continue_msg();
-    p.stepRefine(*j);
+  // Real-time relocalization, off the frame path: score and ECC in one serial node, so that relocalization
+  // holds at most one of the arena's threads (two on this machine) and the frame path always has another.
+  function_node<JobPtr, continue_msg, rejecting> score(g, serial, [&](JobPtr j) {
+    if (p.stepScore(*j)) p.stepRefine(*j);
     if (j->alignment) newest.put(*j->alignment);
     return continue_msg();
   });
@@ -186,7 +188,6 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
   make_edge(pose, analyze);
   if (realtime) {
     make_edge(analyze, render);
-    make_edge(score, ecc);
   } else {
     make_edge(analyze, relocalize);
     make_edge(relocalize, order);
@@ -244,8 +245,8 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
     }
     g.release_wait();
   });
-  capture.join();
   g.wait_for_all();
+  capture.join();
   progress.done();
 }
 
