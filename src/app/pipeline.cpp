@@ -32,11 +32,15 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
 Pipeline::~Pipeline() = default;
 
 bool Pipeline::tooOld(FrameJob& job, const char* stage) {
+  if (!realtime) return false;
   const double age_ms = nsToMs(steadyNowNs() - job.frame->t_capture_ns);
+  if (age_ms > cfg_.pipeline.max_age_ms) {
+    stats_.drop(std::string("stale_at_") + stage);
+    return true;
+  }
   job.age_at_start_ms[stage] = age_ms;
-  if (!realtime || age_ms <= cfg_.pipeline.max_age_ms) return false;
-  stats_.drop(std::string("stale_at_") + stage);
-  return true;
+  stats_.record(std::string("start_age_") + stage, age_ms);
+  return false;
 }
 
 void Pipeline::stepPose(FrameJob& job) {
@@ -93,6 +97,7 @@ bool Pipeline::stepScore(FrameJob& job) {
   a.H = s.match.H;
   a.db = s.best;
   a.inliers = s.match.inliers;
+  a.age_at_start_ms = job.age_at_start_ms;
   job.alignment = a;
   job.score_match = std::move(s.match);
   return true;
@@ -108,6 +113,7 @@ void Pipeline::stepRefine(FrameJob& job) {
   TraceScope t("ecc");
   Stopwatch sw;
   Alignment& a = *job.alignment;
+  a.age_at_start_ms = job.age_at_start_ms;
   const EccResult e = reloc_.refine(a.db->view.image, job.frame->image, job.score_match);
   a.H = e.H;
   a.ecc_refined = e.refined;

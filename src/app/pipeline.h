@@ -35,6 +35,8 @@ struct Alignment {
   double ecc_correlation = 0;  ///< 0 when ECC did not refine
   bool ecc_refined = false;
   double confidence = 0;  ///< in [0, 1], for the visibility gate
+  /// Real time: the age of frame `seq` when scoring and ECC started on it (empty in lossless runs).
+  std::map<std::string, double> age_at_start_ms;
 };
 
 /// One frame's work as it moves through the stages. Each stage writes only its own fields.
@@ -60,7 +62,7 @@ struct FrameJob {
   VisibilityResult visibility;
   cv::Mat overlay;
   std::map<std::string, double> latency_ms;       ///< per stage, plus "end_to_end"
-  std::map<std::string, double> age_at_start_ms;  ///< frame age when each costly stage started
+  std::map<std::string, double> age_at_start_ms;  ///< real time: frame age when each costly stage started
 };
 using JobPtr = std::shared_ptr<FrameJob>;
 
@@ -82,7 +84,10 @@ class Pipeline {
   /// Serial, in frame order. `newest` is an alignment finished meanwhile on an earlier frame (real-time);
   /// draw=false only carries the motion state forward (a frame dropped as stale at render).
   void stepRender(FrameJob& job, const std::optional<Alignment>& newest, bool draw = true);
-  /// True (and counted) when the frame is older than max_age_ms in real-time mode.
+  /// Real time only: true (and counted as a drop) when the frame is older than max_age_ms; otherwise the
+  /// stage goes ahead and its start age is kept in job.age_at_start_ms and the statistics
+  /// ("start_age_<stage>"). Lossless runs record no ages: there frames wait for credits by design, and the
+  /// outputs stay the same from run to run.
   bool tooOld(FrameJob& job, const char* stage);
 
   /// Lossless policy: should this frame be relocalized? (deterministic: by order and pose).

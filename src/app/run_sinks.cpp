@@ -46,6 +46,7 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
     j["H"] = toJson(a.H);
     j["inliers"] = a.inliers;
     j["ecc_correlation"] = a.ecc_refined ? nlohmann::json(a.ecc_correlation) : nlohmann::json(nullptr);
+    if (!a.age_at_start_ms.empty()) j["aligned_age_at_start_ms"] = a.age_at_start_ms;
   } else {
     j["candidate"] = nullptr;
     j["H"] = nullptr;
@@ -61,6 +62,7 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
   j["live_lanes"] = toJson(job.live_lanes.lanes);
   j["lane_mask"] = mask_rel.empty() ? nlohmann::json(nullptr) : nlohmann::json(mask_rel);
   j["latency_ms"] = job.latency_ms;
+  if (!job.age_at_start_ms.empty()) j["age_at_start_ms"] = job.age_at_start_ms;
   return j;
 }
 
