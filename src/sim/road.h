@@ -78,10 +78,10 @@ class RoadGeometry {
   struct Segment {
     bool arc = false;
     double s0 = 0, len = 0;
-    Eigen::Vector2d start;  // start point
-    double h0 = 0;          // start heading (radians, compass)
-    double sign = 1;        // arcs: +1 turns right
-    Eigen::Vector2d centre;
+    Eigen::Vector2d start{0, 0};       // start point
+    double h0 = 0;                     // start heading (radians, compass)
+    double sign = 1;                   // arcs: +1 turns right
+    Eigen::Vector2d centre{0, 0};      // arcs only (initialised: straights copy it too)
     Eigen::Vector2d f{0, 1}, r{1, 0};  // unit forward and right at the start (straights: everywhere)
   };
   void roadCoords(double x, double y, double& s, double& d) const;
