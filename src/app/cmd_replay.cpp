@@ -3,6 +3,7 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <opencv2/core/utility.hpp>
 
 #include "app/json_out.h"
 #include "core/camera.h"
@@ -54,6 +55,12 @@ void printSummary(const RunSummary& s, const Pipeline& p, const std::string& out
 }  // namespace
 
 RunSummary runReplay(const ReplayArgs& a) {
+#if defined(__SANITIZE_THREAD__)
+  // OpenCV's parallel loops run TBB templates compiled into the uninstrumented libopencv_core, so
+  // ThreadSanitizer cannot see where they end and reports every buffer they hand back as a race. Under TSan
+  // they run serially in the calling thread; the pipeline's own threads stay concurrent and checked.
+  cv::setNumThreads(0);
+#endif
   SafeDriveConfig cfg = loadConfig(a.config, a.sets);
   VideoFrameSource source(a.video, a.frames_csv);
   PoseLog poses = readPoseLog(a.poses);
