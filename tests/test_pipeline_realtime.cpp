@@ -1,0 +1,205 @@
+// The real-time pipeline (`safedrive replay --realtime`, issue 4): frames paced by their time stamps as a
+// camera delivers them, latest frame wins. Under overload (scoring made 3x slower than the frame interval
+// with pipeline.inject_score_delay_ms) the latency stays bounded and does not grow, drops are counted, and no
+// costly stage starts on a frame older than pipeline.max_age_ms; alignments finished on earlier frames are
+// carried forward without blinking; SIGINT ends a real-time run cleanly.
+// Concurrent: runs under ThreadSanitizer too (label "tsan"; the replays are children of this process).
+#include <doctest/doctest.h>
+
+#include <map>
+#include <set>
+
+#include "app/config_loader.h"
+#include "core/latency_stats.h"
+#include "pipeline_test_util.h"
+
+using namespace sd;
+using namespace sd::test;
+
+namespace {
+
+// The limits the replays run with: config/default.yaml, as `replayArgs` passes it.
+PipelineOptions projectPipelineOptions() {
+  return loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml").pipeline;
+}
+
+double meanOf(const std::vector<double>& v) {
+  double s = 0;
+  for (double x : v) s += x;
+  return v.empty() ? 0.0 : s / static_cast<double>(v.size());
+}
+
+std::uint64_t dropsOf(const json& summary, const std::string& reason) {
+  return summary["drops"].value(reason, std::uint64_t{0});
+}
+
+std::uint64_t dropsStartingWith(const json& summary, const std::string& prefix) {
+  std::uint64_t n = 0;
+  for (const auto& [k, v] : summary["drops"].items())
+    if (k.rfind(prefix, 0) == 0) n += v.get<std::uint64_t>();
+  return n;
+}
+
+// Every line of a real-time frames.jsonl: one per frame read, processed or dropped with the reason.
+void checkOneLinePerFrame(const std::vector<json>& lines, const json& summary) {
+  std::set<int> frames;
+  std::map<std::string, std::uint64_t> dropped;
+  std::int64_t processed = 0;
+  for (const auto& l : lines) {
+    frames.insert(l["frame"].get<int>());
+    if (l["status"] == "processed") {
+      ++processed;
+    } else {
+      CHECK(l["status"] == "dropped");
+      ++dropped[l["drop_reason"].get<std::string>()];
+    }
+  }
+  const auto frames_in = summary["frames_in"].get<std::int64_t>();
+  CHECK(static_cast<std::int64_t>(lines.size()) == frames_in);
+  CHECK(static_cast<std::int64_t>(frames.size()) == frames_in);
+  CHECK((frames.empty() || (*frames.begin() == 0 && *frames.rbegin() == frames_in - 1)));
+  CHECK(processed == summary["frames_out"].get<std::int64_t>());
+  for (const auto& [reason, n] : dropped) {
+    CAPTURE(reason);
+    CHECK(n == dropsOf(summary, reason));
+  }
+}
+
+}  // namespace
+
+TEST_CASE(
+    "realtime: with scoring 3x slower than the frame interval, latency stays below max_age plus a frame "
+    "and does not grow, drops are counted, and no costly stage starts on a stale frame") {
+  const Drive d = makeWornDrive("rt-overload", 60);
+  const PipelineOptions po = projectPipelineOptions();
+  const double interval_ms = d.frameIntervalMs();
+  const double delay_ms = 3 * interval_ms;
+  const fs::path out = d.dir.parent_path() / "run";
+  const RunResult r = runSafedrive(shellJoin(d.replayArgs(
+      out, {"--realtime", "--set", "pipeline.inject_score_delay_ms=" + std::to_string(delay_ms)})));
+  {
+    INFO(r.output);
+    REQUIRE(r.exit_code == 0);
+  }
+  const json s = readJson(out / "summary.json");
+  CHECK(s["mode"] == "realtime");
+  CHECK(s["end_reason"] == "end of stream");
+  CHECK(s["frames_in"] == d.frames);
+  const std::vector<json> lines = readJsonl(out / "frames.jsonl");
+  checkOneLinePerFrame(lines, s);
+
+  // Latency of the frames drawn: bounded, and the same at the end of the run as at its start. (The summary's
+  // end_to_end also counts the frames dropped as stale at render, which have no output.)
+  const std::vector<json> done = processedByFrame(lines);
+  REQUIRE(done.size() >= static_cast<std::size_t>(d.frames) / 2);
+  std::vector<double> e2e;
+  for (const auto& l : done) e2e.push_back(l["latency_ms"]["end_to_end"].get<double>());
+  const double p99 = LatencyStats::percentile(e2e, 99);
+  const std::size_t third = e2e.size() / 3;
+  const std::vector<double> first(e2e.begin(), e2e.begin() + static_cast<std::ptrdiff_t>(third));
+  const std::vector<double> last(e2e.end() - static_cast<std::ptrdiff_t>(third), e2e.end());
+  MESSAGE("overload (score delay " << delay_ms << " ms, frame interval " << interval_ms
+                                   << " ms): " << done.size() << "/" << d.frames
+                                   << " frames drawn, end-to-end p99 " << p99 << " ms (summary "
+                                   << s["stages"]["end_to_end"]["p99_ms"].get<double>()
+                                   << "), mean first third " << meanOf(first) << " ms, last third "
+                                   << meanOf(last) << " ms; drops " << s["drops"].dump());
+  CHECK(p99 < po.max_age_ms + interval_ms);
+  CHECK(meanOf(last) <= meanOf(first) + interval_ms);  // a growing backlog would add a frame per frame
+  CHECK(LatencyStats::percentile(last, 99) < po.max_age_ms + interval_ms);
+
+  // Drops: every frame with a pose that went through analysis was offered to the relocalizer, which took
+  // it, found it stale, or was busy. A scoring run takes at least the injected delay, so the scorer started
+  // at most once per delay of the run's wall time and refused frames meanwhile.
+  const auto admitted = s["frames_in"].get<std::uint64_t>() - dropsOf(s, "gate_full");
+  const std::uint64_t offered = admitted - dropsStartingWith(s, "no_pose_");
+  const std::uint64_t scored = s["stages"].contains("start_age_score")
+                                   ? s["stages"]["start_age_score"]["count"].get<std::uint64_t>()
+                                   : 0;
+  CHECK(scored >= 1);
+  CHECK(scored + dropsOf(s, "stale_at_score") + dropsOf(s, "scorer_busy") == offered);
+  CHECK(static_cast<double>(scored) <= s["wall_s"].get<double>() * 1000.0 / delay_ms + 1);
+  CHECK(dropsOf(s, "scorer_busy") >= scored);
+
+  // No costly stage started on a frame older than max_age: the start ages of every stage that ran (summary)
+  // and of each frame and of the alignment it draws (frames.jsonl).
+  for (const char* stage : {"start_age_score", "start_age_ecc", "start_age_render"}) {
+    CAPTURE(stage);
+    if (s["stages"].contains(stage)) CHECK(s["stages"][stage]["max_ms"].get<double>() <= po.max_age_ms);
+  }
+  CHECK(s["stages"]["start_age_render"]["count"] == s["frames_out"]);
+  for (const auto& l : done) {
+    CAPTURE(l["frame"].get<int>());
+    REQUIRE(l.contains("age_at_start_ms"));
+    CHECK(l["age_at_start_ms"]["render"].get<double>() <= po.max_age_ms);
+    if (l.contains("aligned_age_at_start_ms"))
+      for (const auto& [stage, age] : l["aligned_age_at_start_ms"].items())
+        CHECK(age.get<double>() <= po.max_age_ms);
+  }
+  checkOverlayContinuity(lines);
+  fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
+}
+
+TEST_CASE(
+    "realtime: alignments finished beside the frame path are drawn on the frames after, carried by the "
+    "tracked motion, and the overlay never blinks") {
+  const Drive d = makeWornDrive("rt-carry", 90);
+  // The grid search alone (no heading/pitch bisection) and a generous age limit, so that alignments land
+  // within this short drive even under ThreadSanitizer (there a relocalization takes about 3 s); the
+  // overload case above holds the default age limit.
+  const double max_age_ms = 5000;
+  const fs::path out = d.dir.parent_path() / "run";
+  const RunResult r =
+      runSafedrive(shellJoin(d.replayArgs(out, {"--realtime", "--set", "search.angle_search=none", "--set",
+                                                "pipeline.max_age_ms=" + std::to_string(max_age_ms)})));
+  {
+    INFO(r.output);
+    REQUIRE(r.exit_code == 0);
+  }
+  const json s = readJson(out / "summary.json");
+  const std::vector<json> lines = readJsonl(out / "frames.jsonl");
+  checkOneLinePerFrame(lines, s);
+  const int drawn = checkOverlayContinuity(lines);
+  int carried = 0, first_drawn = -1;
+  std::set<int> alignments;
+  for (const auto& l : processedByFrame(lines)) {
+    if (l["source"] == "none") continue;
+    if (first_drawn < 0) first_drawn = l["frame"].get<int>();
+    alignments.insert(l["aligned_on_frame"].get<int>());
+    carried += l["aligned_on_frame"].get<int>() < l["frame"].get<int>();
+    REQUIRE(l.contains("aligned_age_at_start_ms"));
+    for (const auto& [stage, age] : l["aligned_age_at_start_ms"].items()) {
+      CAPTURE(stage);
+      CHECK(age.get<double>() <= max_age_ms);
+    }
+  }
+  MESSAGE("real time, grid search: " << drawn << " of " << s["frames_out"].get<int>()
+                                     << " frames drawn, from frame " << first_drawn << ", with "
+                                     << alignments.size() << " alignments; drops " << s["drops"].dump());
+  CHECK(drawn >= 1);
+  CHECK(carried >= 1);
+  fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
+}
+
+TEST_CASE("realtime: SIGINT ends a real-time run cleanly, with its outputs flushed and the summary printed") {
+  const Drive d = makeWornDrive("rt-sigint", 60);
+  const fs::path out = d.dir.parent_path() / "run";
+  Child child(d.replayArgs(out, {"--realtime"}), d.dir.parent_path() / "replay.log");
+  const bool started = child.waitForLines(out / "frames.jsonl", 5, 300);
+  INFO(child.output());
+  REQUIRE(started);
+  child.signal(SIGINT);
+  const int code = child.wait();
+  const std::string log = child.output();
+  INFO(log);
+  CHECK(code == 0);
+  CHECK(log.find("frames in ") != std::string::npos);
+  CHECK(log.find("stopped") != std::string::npos);
+  const json s = readJson(out / "summary.json");
+  CHECK(s["end_reason"] == "stopped");
+  CHECK(s["frames_in"].get<int>() < d.frames);  // stopped early, not at the end of the file
+  const std::vector<json> lines = readJsonl(out / "frames.jsonl");
+  CHECK(lines.size() >= 5);
+  checkOneLinePerFrame(lines, s);
+  fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
+}
