@@ -189,7 +189,9 @@ std::vector<cv::Mat> solidWhiteRight(int count) {
 
 TEST_CASE("road plane: real solidWhiteRight pairs get closer lanes, a painted-out live road is left alone") {
   const auto frames = solidWhiteRight(214);
-  const SafeDriveConfig cfg = loadConfig("");
+  // The start: the paper's method (config/paper.yaml, which has no road-plane step), as measured.
+  const SafeDriveConfig cfg = loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/paper.yaml");
+
   const Relocalizer reloc(cfg);
   const LaneProjector projector(cfg.projector);
   const LaneDetector det(cfg.lanes);
