@@ -1,7 +1,9 @@
 #include <doctest/doctest.h>
+#include <unistd.h>
 
 #include <Eigen/Core>
 #include <cmath>
+#include <filesystem>
 
 #include "core/camera.h"
 #include "core/config.h"
@@ -164,4 +166,33 @@ TEST_CASE("config: sections map onto options, unknown keys and bad values are er
     r.addOverride("demo.nope=1");
     CHECK_THROWS_WITH_AS(r.finish(), doctest::Contains("unknown key 'demo.nope'"), ConfigError);
   }
+}
+
+TEST_CASE("camera: intrinsics from a calibration YAML with distortion, errors name the file and key") {
+  const auto dir = std::filesystem::temp_directory_path() / ("safedrive-calib-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string good = (dir / "cam.yaml").string();
+  {
+    cv::FileStorage fs(good, cv::FileStorage::WRITE);
+    fs << "image_width" << 1280 << "image_height" << 720;
+    fs << "camera_matrix" << cv::Mat(cv::Matx33d(1150.0, 0, 640.5, 0, 1152.0, 360.2, 0, 0, 1));
+    fs << "distortion_coefficients" << cv::Mat(cv::Matx<double, 1, 5>(-0.24, 0.05, 0.001, -0.0005, 0.0));
+  }
+  const CameraIntrinsics c = CameraIntrinsics::loadCalibration(good);
+  CHECK(c.width == 1280);
+  CHECK(c.fx == doctest::Approx(1150.0));
+  CHECK(c.cy == doctest::Approx(360.2));
+  REQUIRE(c.dist.size() == 5);
+  CHECK(c.dist[0] == doctest::Approx(-0.24));
+  CHECK(c.scaled(640, 360).fx == doctest::Approx(575.0));
+  const std::string bad = (dir / "bad.yaml").string();
+  {
+    cv::FileStorage fs(bad, cv::FileStorage::WRITE);
+    fs << "image_width" << 1280 << "image_height" << 720;
+  }
+  CHECK_THROWS_WITH(CameraIntrinsics::loadCalibration(bad),
+                    doctest::Contains("bad.yaml: missing key 'camera_matrix'"));
+  CHECK_THROWS_WITH(CameraIntrinsics::loadCalibration((dir / "none.yaml").string()),
+                    doctest::Contains("none.yaml"));
+  std::filesystem::remove_all(dir);
 }
