@@ -36,5 +36,9 @@ fi
 [ "${1:-}" = "--deps" ] && exit 0
 
 preset="${SAFEDRIVE_PRESET:-release}"
-cmake --preset "$preset" -DSAFEDRIVE_WERROR="${SAFEDRIVE_WERROR:-OFF}"
+# Only pass SAFEDRIVE_WERROR when it is set, so that the demo after the tests does not flip the compile flags
+# (and rebuild everything); a new build tree starts with it OFF.
+werror=()
+[ -n "${SAFEDRIVE_WERROR:-}" ] && werror=(-DSAFEDRIVE_WERROR="$SAFEDRIVE_WERROR")
+cmake --preset "$preset" "${werror[@]}"
 cmake --build --preset "$preset" -j"$(nproc)"
