@@ -101,3 +101,15 @@ road_plane:
   min_ncc: 0.2
   min_road_fraction: 0.05
   min_live_texture: 0.5
+
+fusion:
+  # check the projected lanes against the lanes the live frame still shows (fog, dusk, headlights): fit them
+  # to the live paint (lateral offset, yaw, pitch), or reject an alignment that contradicts it, so the result
+  # is never worse than live-only detection
+  enabled: true
+
+relative_pose:
+  # metric pose of the live camera: the chosen database view and a neighbour 4 m along the road triangulate
+  # the facades; PnP places the live camera; the road plane at the camera height then gives the lanes, also
+  # where the road shows no texture (snow) and when the database view is far ahead or behind
+  enabled: true

@@ -93,6 +93,10 @@ ecc:
   verify_full_res: false
   min_gain: 0.0
 
+relative_pose:
+  # the paper has no metric pose: the feature/ECC homography draws the lanes
+  enabled: false
+
 road_plane:
   # not in the paper: one homography for the whole scene
   enabled: false
@@ -129,6 +133,10 @@ lanes:
   max_lanes: 6
   extend_to_bottom: true
   polyline_step_px: 10
+
+fusion:
+  # the paper draws the projected lanes as they are (no check against the live frame)
+  enabled: false
 
 projector:
   vicinity_px: 5               # original code: blur(edges, Size(10,10)) is non-zero up to 5 px from an edge

@@ -88,3 +88,34 @@ TEST_CASE("folder source: bad poses.csv rows name the file and line") {
   expectError("a.png,44.9745,-93.2705,0,0\n", "poses.csv:2: 5 cells, header has 6");
   expectError("", "lists no image");
 }
+
+TEST_CASE("folder source: the camera height is its own column, never the GPS altitude") {
+  const fs::path dir = test::tempDir("views-height");
+  cv::Mat img(240, 320, CV_8UC3, cv::Scalar(90, 90, 90));
+  for (const char* name : {"a.png", "b.png"}) cv::imwrite((dir / name).string(), img);
+  {
+    std::ofstream(dir / "poses.csv") << "file,lat,lon,heading,pitch,fov,alt,camera_height_m\n"
+                                     << "a.png,44.9745,-93.2705,0,0,60,251.5,1.55\n"
+                                     << "b.png,44.97455,-93.2705,0,0,60,252.0,\n";
+  }
+  FolderViewSource src(dir.string());
+  const ViewResult a = src.fetch(req(44.9745, -93.2705, 0));
+  REQUIRE(a.view);
+  CHECK(a.view->camera_height_m == doctest::Approx(1.55));
+  CHECK(a.view->pose.alt_m == doctest::Approx(251.5));  // altitude stays altitude
+  const ViewResult b = src.fetch(req(44.97455, -93.2705, 0));
+  REQUIRE(b.view);
+  CHECK(b.view->camera_height_m == 0.0);  // not given: unknown, the configured height is used
+  {
+    std::ofstream(dir / "poses.csv") << "file,lat,lon,heading,pitch,fov,alt,camera_height_m\n"
+                                     << "a.png,44.9745,-93.2705,0,0,60,251.5,251.5\n";
+  }
+  try {
+    FolderViewSource bad(dir.string());
+    FAIL("a camera height of 251.5 m was accepted");
+  } catch (const std::runtime_error& e) {
+    const std::string msg = e.what();
+    CHECK(msg.find("poses.csv:2") != std::string::npos);
+    CHECK(msg.find("camera_height_m") != std::string::npos);
+  }
+}

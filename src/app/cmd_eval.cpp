@@ -5,6 +5,7 @@
 #include <memory>
 #include <string>
 
+#include "app/config_loader.h"
 #include "sim/evaluation.h"
 #include "sim/truth.h"
 #include "stages/lane_detector.h"
@@ -17,8 +18,10 @@ const char* kEvalHelp =
 candidate per live frame, as `safedrive replay` writes it). Writes into OUT (default: RUN):
   metrics.json        per frame and summary: lane-pixel precision/recall/F1 at 3 and 5 px, mean distance from the truth
                       polylines to the nearest predicted lane pixel, candidate position (m) and heading (deg) error;
-                      the baseline "visual detection on the live frame only" (LaneDetector on the live frame, paper
-                      thresholds) scored the same way; the GPS log's position error as the pose baseline.
+                      the lateral lane error in metres 10 m ahead, the share of frames with an alignment;
+                      the baseline "visual detection on the live frame only" (the config's LaneDetector, the same
+                      detector the run used, on the live frame alone) scored the same way; the GPS log's position
+                      error as the pose baseline.
   f1_per_frame.png    F1 at 3 px per frame, run and baseline
   contact_sheet.png   live frame | truth | result | baseline for a few frames)";
 }  // namespace
@@ -27,7 +30,8 @@ void addEvalCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand("eval", "Score a run against a synthetic recording's ground truth");
   cmd->footer(kEvalHelp);
   struct Args {
-    std::string truth, run, out;
+    std::string truth, run, out, config;
+    std::vector<std::string> sets;
     int contact = 4;
   };
   auto a = std::make_shared<Args>();
@@ -35,9 +39,14 @@ void addEvalCommand(CLI::App& app) {
   cmd->add_option("--run", a->run, "run folder (with frames.jsonl)")->required();
   cmd->add_option("--out", a->out, "where to write metrics.json and the plots (default: the run folder)");
   cmd->add_option("--contact-frames", a->contact, "rows of the contact sheet")->capture_default_str();
+  cmd->add_option("--config", a->config,
+                  "config YAML whose lanes section is the live-only baseline's detector "
+                  "(default: the built-in config/default.yaml)");
+  cmd->add_option("--set", a->sets, "override a config key: section.key=value (repeatable)");
   cmd->callback([a]() {
     const sim::TruthSet truth = sim::TruthSet::load(a->truth);
-    const LaneDetector detector{LaneDetectorOptions{}};
+    const SafeDriveConfig cfg = loadConfig(a->config, a->sets);
+    const LaneDetector detector{cfg.lanes};
     const sim::BaselineDetector baseline = [&detector](const cv::Mat& bgr) {
       return detector.detect(bgr).marker_mask;
     };

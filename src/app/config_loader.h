@@ -16,6 +16,8 @@
 #include "stages/prefetcher.h"
 #include "stages/road_plane_refiner.h"
 #include "stages/shared_content.h"
+#include "stages/lane_fusion.h"
+#include "stages/relative_pose.h"
 #include "stages/visibility_gate.h"
 
 namespace sd {
@@ -41,8 +43,10 @@ struct SafeDriveConfig {
   CandidateSearchOptions search;
   SharedContentOptions shared;
   EccRefinerOptions ecc;
+  RelativePoseOptions relative_pose;
   RoadPlaneOptions road_plane;
   LaneDetectorOptions lanes;
+  LaneFusionOptions fusion;
   LaneProjectorOptions projector;
   OverlayRendererOptions overlay;
   PoseInterpolatorOptions pose;
@@ -60,8 +64,10 @@ struct SafeDriveConfig {
     f("search", search);
     f("shared", shared);
     f("ecc", ecc);
+    f("relative_pose", relative_pose);
     f("road_plane", road_plane);
     f("lanes", lanes);
+    f("fusion", fusion);
     f("projector", projector);
     f("overlay", overlay);
     f("pose", pose);

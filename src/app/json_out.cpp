@@ -46,6 +46,27 @@ nlohmann::json alignmentJson(const AlignOutput& a) {
   j["ecc_correlation"] = a.ecc.refined ? nlohmann::json(a.ecc.correlation) : nlohmann::json(nullptr);
   if (!a.ecc.reason.empty()) j["ecc_reason"] = a.ecc.reason;
   j["H_road"] = a.ok ? toJson(a.H_road) : nlohmann::json(nullptr);
+  j["H_drawn"] = a.ok ? toJson(a.H_draw) : nlohmann::json(nullptr);
+  if (a.pose.ok || !a.pose.reason.empty())
+    j["relative_pose"] = {{"ok", a.pose.ok},
+                          {"reason", a.pose.reason},
+                          {"lateral_m", a.pose.lateral_m},
+                          {"forward_m", a.pose.forward_m},
+                          {"inliers", a.pose.inliers},
+                          {"correspondences", a.pose.correspondences},
+                          {"structure_points", a.pose.structure_points},
+                          {"baseline_m", a.pose.baseline_m},
+                          {"time_ms", a.pose.time_ms}};
+  if (a.ok && a.fusion.decision != FusionDecision::kDisabled)
+    j["fusion"] = {{"decision", toString(a.fusion.decision)},
+                   {"corrected", a.fusion.corrected},
+                   {"agreement_before", a.fusion.agreement_before},
+                   {"agreement_after", a.fusion.agreement_after},
+                   {"lateral_m", a.fusion.lateral_m},
+                   {"yaw_deg", a.fusion.yaw_deg},
+                   {"pitch_deg", a.fusion.pitch_deg},
+                   {"live_lane_px", a.fusion.live_lane_px},
+                   {"time_ms", a.fusion.time_ms}};
   j["road_plane"] = {
       {"refined", a.road.refined}, {"ncc_start", a.road.ncc_start}, {"ncc_final", a.road.ncc_final}};
   if (!a.road.reason.empty()) j["road_plane"]["reason"] = a.road.reason;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <thread>
 
+#include "core/camera.h"
 #include "core/homography.h"
 #include "core/trace.h"
 
@@ -18,6 +19,7 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
       shape_(shape),
       motion_(cfg.motion),
       gate_(cfg.visibility),
+      fusion_(cfg.fusion),
       projector_(cfg.projector),
       overlay_(cfg.overlay) {
   if (auto err = cfg.pipeline.check(); !err.empty()) throw std::invalid_argument("pipeline: " + err);
@@ -116,8 +118,14 @@ void Pipeline::stepRefine(FrameJob& job) {
   a.age_at_start_ms = job.age_at_start_ms;
   const EccResult e = reloc_.refine(a.db->view.image, job.frame->image, job.score_match);
   a.ecc_refined = e.refined;
-  // Lanes lie on the road: draw them with the road-plane homography refined from the ECC one.
-  a.H = reloc_.refineRoad(a.db->view, job.frame->image, e.H, shape_.fov_deg).H;
+  // Lanes lie on the road: draw them with the road-plane homography, from the metric pose against the
+  // database view and a neighbour when there is one, else refined from the ECC one.
+  if (cfg_.relative_pose.enabled) {
+    a.pose =
+        reloc_.relativePose(*a.db, job.live_features, job.frame->image.size(), shape_.fov_deg, *provider_);
+    job.latency_ms["relative_pose"] = a.pose.time_ms;
+  }
+  a.H = reloc_.refineRoad(a.db->view, job.frame->image, e.H, shape_.fov_deg, &a.pose).H;
   a.ecc_correlation = e.refined ? e.correlation : 0.0;
   a.confidence = e.refined ? std::clamp(e.correlation, 0.0, 1.0)
                            : (job.score_match.matches > 0
@@ -175,10 +183,29 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     job.source = "none";
     job.source_reason = "dropped: stale before rendering";
   } else if (current_) {
-    job.used = current_;
-    job.lanes = projector_.project(*current_->db_lanes, current_->H, job.frame->image.size());
-    job.overlay = overlay_.render(job.frame->image, current_->db->view.image, current_->H, job.lanes);
-    job.visibility = gate_.assess(job.live_lanes, job.lanes.lanes, current_->confidence);
+    // Checked against the lanes the live frame still shows: corrected to fit them, or rejected when it
+    // contradicts them (then only the live lanes are drawn, below).
+    const double pitch = job.pose.ok() ? job.pose.pose->pitch_deg : 0.0;
+    const double roll = job.pose.ok() ? job.pose.pose->roll_deg : 0.0;
+    const cv::Size size = job.frame->image.size();
+    job.fusion =
+        fusion_.fuse(*current_->db_lanes, current_->H, job.live_lanes,
+                     CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height), pitch, roll);
+    if (job.fusion.decision == FusionDecision::kRejected) {
+      job.source = "none";
+      job.source_reason = "alignment contradicts the live lanes (agreement " +
+                          std::to_string(job.fusion.agreement_after) + ")";
+      current_.reset();
+      job.overlay = job.frame->image.clone();
+      job.visibility = gate_.assess(job.live_lanes, {}, 0.0);
+    } else {
+      if (job.fusion.corrected && job.fusion.decision == FusionDecision::kConfirmed)
+        current_->H = job.fusion.H;  // measured on this frame: carried on from here
+      job.used = current_;
+      job.lanes = projector_.project(*current_->db_lanes, job.fusion.H, size);
+      job.overlay = overlay_.render(job.frame->image, current_->db->view.image, job.fusion.H, job.lanes);
+      job.visibility = gate_.assess(job.live_lanes, job.lanes.lanes, current_->confidence);
+    }
   } else {
     job.overlay = job.frame->image.clone();
     job.visibility = gate_.assess(job.live_lanes, {}, 0.0);

@@ -35,6 +35,7 @@ struct Alignment {
   double ecc_correlation = 0;  ///< 0 when ECC did not refine
   bool ecc_refined = false;
   double confidence = 0;  ///< in [0, 1], for the visibility gate
+  RelativePoseResult pose;  ///< metric pose of frame `seq` against the view (ok = false when none)
   /// Real time: the age of frame `seq` when scoring and ECC started on it (empty in lossless runs).
   std::map<std::string, double> age_at_start_ms;
 };
@@ -60,6 +61,7 @@ struct FrameJob {
   std::optional<Alignment> used;  ///< the alignment drawn, carried to this frame
   ProjectedLanes lanes;           ///< lanes drawn, in this frame's pixels
   VisibilityResult visibility;
+  LaneFusionResult fusion;  ///< the projection checked against (and fitted to) the live lanes
   cv::Mat overlay;
   std::map<std::string, double> latency_ms;       ///< per stage, plus "end_to_end"
   std::map<std::string, double> age_at_start_ms;  ///< real time: frame age when each costly stage started
@@ -109,6 +111,7 @@ class Pipeline {
   std::unique_ptr<PreparedViewProvider> provider_;
   MotionTracker motion_;
   VisibilityGate gate_;
+  LaneFusion fusion_;
   LaneProjector projector_;
   OverlayRenderer overlay_;
   LatencyStats stats_;

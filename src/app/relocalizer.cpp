@@ -1,6 +1,7 @@
 #include "app/relocalizer.h"
 
 #include "core/camera.h"
+#include "core/geodesy.h"
 #include "core/time.h"
 
 namespace sd {
@@ -11,9 +12,20 @@ Relocalizer::Relocalizer(const SafeDriveConfig& cfg)
       shared_(cfg.shared),
       ecc_(cfg.ecc),
       road_(cfg.road_plane),
+      road_near_pose_([&cfg] {
+        RoadPlaneOptions o = cfg.road_plane;
+        o.max_lateral_m = std::min(o.max_lateral_m, cfg.relative_pose.refine_lateral_m);
+        o.max_longitudinal_m = std::min(o.max_longitudinal_m, cfg.relative_pose.refine_longitudinal_m);
+        // Starting next to the optimum, any real gain is a better alignment; min_ncc still demands road
+        // texture to judge by (snow gives none, and the pose is kept).
+        o.min_gain = std::min(o.min_gain, cfg.relative_pose.refine_min_gain);
+        return o;
+      }()),
+      pose_(cfg.relative_pose),
       camera_fov_deg_(cfg.camera.hfov_deg),
       lanes_(cfg.lanes),
       projector_(cfg.projector),
+      fusion_(cfg.fusion),
       overlay_(cfg.overlay) {}
 
 AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& guess, const ViewRequest& shape,
@@ -31,6 +43,10 @@ AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& gue
   }
   out.db = out.search.best;
   out.match = out.search.match;
+  if (pose_.options().enabled) {
+    out.pose = relativePose(*out.db, live, live_bgr.size(), shape.fov_deg, views);
+    out.timings_ms.emplace_back("relative_pose", out.pose.time_ms);
+  }
   return finish(live_bgr, std::move(out), shape.fov_deg);
 }
 
@@ -65,14 +81,35 @@ AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out, double
   out.H_refined = out.ecc.H;
   out.timings_ms.emplace_back("ecc", sw.ms());
   sw.reset();
-  out.road = refineRoad(out.db->view, live_bgr, out.H_refined, live_fov_deg);
+  out.road = refineRoad(out.db->view, live_bgr, out.H_refined, live_fov_deg, &out.pose);
   out.H_road = out.road.H;
   out.timings_ms.emplace_back("road_plane", sw.ms());
   sw.reset();
   out.db_lanes = lanes_.detect(out.db->view.image);
   out.timings_ms.emplace_back("lanes", sw.ms());
   sw.reset();
-  out.lanes = projector_.project(out.db_lanes, out.H_road, live_bgr.size());
+  cv::Matx33d H_draw = out.H_road;
+  if (fusion_.options().enabled) {
+    out.live_lanes = lanes_.detect(live_bgr);
+    out.fusion = fusion_.fuse(out.db_lanes, out.H_road, out.live_lanes,
+                              CameraIntrinsics::fromFov(live_fov_deg, live_bgr.cols, live_bgr.rows));
+    out.timings_ms.emplace_back("fusion", sw.ms());
+    sw.reset();
+    H_draw = out.fusion.H;
+  }
+  if (out.fusion.decision == FusionDecision::kRejected) {
+    // The alignment contradicts the paint the live frame shows: only the live lanes are given.
+    out.lanes.marker_mask = out.live_lanes.marker_mask.clone();
+    out.lanes.paste_mask = cv::Mat::zeros(live_bgr.size(), CV_8U);
+    out.lanes.lanes = out.live_lanes.lanes;
+  } else {
+    out.lanes = projector_.project(out.db_lanes, H_draw, live_bgr.size());
+    if ((out.fusion.decision == FusionDecision::kConfirmed ||
+         out.fusion.decision == FusionDecision::kUnchecked) &&
+        !out.live_lanes.marker_mask.empty())
+      cv::bitwise_or(out.lanes.marker_mask, out.live_lanes.marker_mask, out.lanes.marker_mask);
+  }
+  out.H_draw = H_draw;
   out.timings_ms.emplace_back("project", sw.ms());
   out.ok = true;
   return out;
@@ -83,21 +120,71 @@ EccResult Relocalizer::refine(const cv::Mat& db_bgr, const cv::Mat& live_bgr,
   return ecc_.refine(db_bgr, live_bgr, match.H, shared_.filter(db_bgr, live_bgr, match.H, match.db_points));
 }
 
-RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr, const cv::Matx33d& H,
-                                        double live_fov_deg) const {
+RoadPlaneGeometry Relocalizer::roadGeometry(const View& db, cv::Size live_size, double live_fov_deg) const {
   RoadPlaneGeometry g;
   g.db_camera =
       CameraIntrinsics::fromFov(db.fov_deg > 0 ? db.fov_deg : live_fov_deg, db.image.cols, db.image.rows);
-  g.live_camera = CameraIntrinsics::fromFov(live_fov_deg, live_bgr.cols, live_bgr.rows);
+  g.live_camera = CameraIntrinsics::fromFov(live_fov_deg, live_size.width, live_size.height);
   g.db_pitch_deg = db.pose.pitch_deg;
   g.db_roll_deg = db.pose.roll_deg;
-  g.camera_height_m = db.pose.alt_m;
-  return road_.refine(db.image, live_bgr, H, g);
+  g.camera_height_m = db.camera_height_m;  // 0 = unknown: the configured height (never the GPS altitude)
+  return g;
+}
+
+RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr, const cv::Matx33d& H,
+                                        double live_fov_deg, const RelativePoseResult* pose) const {
+  const RoadPlaneGeometry g = roadGeometry(db, live_bgr.size(), live_fov_deg);
+  RoadPlaneResult photometric = road_.refine(db.image, live_bgr, H, g);
+  if (!pose || !pose->ok) return photometric;
+  // The metric pose gives the road plane wherever the road is hidden; the photometric fit refines it only
+  // nearby, so repeated texture (snow tracks) cannot pull the lanes a lane width sideways.
+  RoadPlaneResult near_pose = road_near_pose_.refine(db.image, live_bgr, pose->H_road, g);
+  const double near_ncc = near_pose.refined ? near_pose.ncc_final : near_pose.ncc_start;
+  // Where the road shows texture, the photometric fit from the feature homography is the sharper
+  // measurement: the better road correlation of the two wins. Where it could not fit (snow, a road the
+  // live camera does not show), the pose decides.
+  if (photometric.refined && photometric.ncc_final >= near_ncc) return photometric;
+  if (!near_pose.refined)
+    near_pose.reason = "metric pose's road homography (photometric refit: " + near_pose.reason + ")";
+  return near_pose;
+}
+
+RelativePoseResult Relocalizer::relativePose(const PreparedView& db, const Features& live, cv::Size live_size,
+                                             double live_fov_deg, const PreparedViewProvider& views) const {
+  const RelativePoseOptions& o = pose_.options();
+  RelativePoseResult best;
+  best.reason = "no neighbour database view";
+  const View& v0 = db.view;
+  const LocalEnu enu(v0.pose.lat_deg, v0.pose.lon_deg);
+  const double hd = v0.pose.heading_deg * 3.14159265358979323846 / 180.0;
+  // A neighbour ahead along the view's heading, else behind, looking the same way (a pure baseline).
+  for (double along : {o.baseline_m, -o.baseline_m}) {
+    const LatLon p = enu.toGeo(Eigen::Vector3d(along * std::sin(hd), along * std::cos(hd), 0.0));
+    ViewRequest req;
+    req.lat_deg = p.lat_deg;
+    req.lon_deg = p.lon_deg;
+    req.heading_deg = v0.pose.heading_deg;
+    req.pitch_deg = v0.pose.pitch_deg;
+    req.fov_deg = v0.fov_deg;
+    req.width = v0.image.cols;
+    req.height = v0.image.rows;
+    const std::string key = views.key(req);
+    if (key.empty() || key == v0.key) continue;
+    std::string why;
+    const PreparedViewPtr v1 = views.get(req, &why);
+    if (!v1) continue;
+    RelativePoseResult r =
+        pose_.estimate(v0, db.features, v1->view, v1->features, live,
+                       CameraIntrinsics::fromFov(live_fov_deg, live_size.width, live_size.height));
+    if (r.ok) return r;
+    if (best.reason == "no neighbour database view" || r.structure_points > best.structure_points) best = r;
+  }
+  return best;
 }
 
 cv::Mat Relocalizer::renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const {
   if (!a.ok) return live_bgr.clone();
-  return overlay_.render(live_bgr, a.db->view.image, a.H_road, a.lanes);
+  return overlay_.render(live_bgr, a.db->view.image, a.H_draw, a.lanes);
 }
 
 }  // namespace sd

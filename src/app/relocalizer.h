@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "app/config_loader.h"
+#include "stages/relative_pose.h"
 
 namespace sd {
 
@@ -20,10 +21,14 @@ struct AlignOutput {
   EccResult ecc;        ///< refinement (ecc.H is the final homography)
   cv::Matx33d H_feature = cv::Matx33d::eye();
   cv::Matx33d H_refined = cv::Matx33d::eye();  ///< ECC: the whole scene (difference image)
-  RoadPlaneResult road;                        ///< road-plane refinement of H_refined
+  RelativePoseResult pose;                     ///< metric live pose against the view (and a neighbour)
+  RoadPlaneResult road;                        ///< road-plane refinement (of the pose's H, else H_refined)
   cv::Matx33d H_road = cv::Matx33d::eye();     ///< the road plane: lanes and the overlay are drawn with it
   LaneDetection db_lanes;                      ///< lanes on the database view
-  ProjectedLanes lanes;                        ///< lanes in the live frame
+  ProjectedLanes lanes;                        ///< lanes in the live frame (after fusion)
+  LaneDetection live_lanes;                    ///< lanes the live frame shows itself (when fusion is on)
+  LaneFusionResult fusion;                     ///< the projection checked against the live lanes
+  cv::Matx33d H_draw = cv::Matx33d::eye();     ///< the homography the lanes are drawn with (H_road, fused)
   std::vector<std::pair<std::string, double>> timings_ms;  ///< per step, in order
 };
 
@@ -40,8 +45,12 @@ class Relocalizer {
   /// ECC refinement of a feature match, on the windows the two images share.
   EccResult refine(const cv::Mat& db_bgr, const cv::Mat& live_bgr, const MatchResult& match) const;
   /// The road-plane homography from the ECC one, for a database view and a live camera of fov live_fov_deg.
+  /// With a metric pose (pose.ok) it starts from the pose's road homography and only refines it nearby.
   RoadPlaneResult refineRoad(const View& db, const cv::Mat& live_bgr, const cv::Matx33d& H,
-                             double live_fov_deg) const;
+                             double live_fov_deg, const RelativePoseResult* pose = nullptr) const;
+  /// Metric pose of the live camera against `db`, triangulating with a neighbour view fetched from `views`.
+  RelativePoseResult relativePose(const PreparedView& db, const Features& live, cv::Size live_size,
+                                  double live_fov_deg, const PreparedViewProvider& views) const;
   /// Overlay image and the paper's difference image of an alignment.
   cv::Mat renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const;
 
@@ -51,15 +60,19 @@ class Relocalizer {
 
  private:
   AlignOutput finish(const cv::Mat& live_bgr, AlignOutput out, double live_fov_deg) const;
+  RoadPlaneGeometry roadGeometry(const View& db, cv::Size live_size, double live_fov_deg) const;
 
   FeatureMatcher matcher_;
   CandidateSearch search_;
   SharedContentFilter shared_;
   EccRefiner ecc_;
   RoadPlaneRefiner road_;
+  RoadPlaneRefiner road_near_pose_;  ///< the same, scanning only near a metric pose
+  RelativePoseEstimator pose_;
   double camera_fov_deg_;
   LaneDetector lanes_;
   LaneProjector projector_;
+  LaneFusion fusion_;
   OverlayRenderer overlay_;
 };
 

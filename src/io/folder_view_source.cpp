@@ -72,7 +72,7 @@ FolderViewSource::FolderViewSource(const std::string& dir, FolderSourceOptions o
   };
   const int c_file = col("file", true), c_lat = col("lat", true), c_lon = col("lon", true),
             c_head = col("heading", true), c_pitch = col("pitch", true), c_fov = col("fov", true),
-            c_alt = col("alt", false), c_roll = col("roll", false);
+            c_alt = col("alt", false), c_roll = col("roll", false), c_height = col("camera_height_m", false);
   int lineno = 1;
   while (std::getline(in, line)) {
     ++lineno;
@@ -93,6 +93,12 @@ FolderViewSource::FolderViewSource(const std::string& dir, FolderSourceOptions o
     s.fov_deg = parseNumber(cells[c_fov], where, "fov");
     if (c_alt >= 0 && !cells[c_alt].empty()) s.pose.alt_m = parseNumber(cells[c_alt], where, "alt");
     if (c_roll >= 0 && !cells[c_roll].empty()) s.pose.roll_deg = parseNumber(cells[c_roll], where, "roll");
+    if (c_height >= 0 && !cells[c_height].empty()) {
+      s.camera_height_m = parseNumber(cells[c_height], where, "camera_height_m");
+      if (!(s.camera_height_m > 0.1 && s.camera_height_m < 10))
+        throw std::runtime_error(where +
+                                 ": camera_height_m must be in (0.1, 10) m (the camera above the road)");
+    }
     if (std::abs(s.pose.lat_deg) > 90 || std::abs(s.pose.lon_deg) > 180)
       throw std::runtime_error(where + ": latitude/longitude out of range");
     if (!(s.fov_deg > 1 && s.fov_deg < 179))
@@ -217,6 +223,7 @@ ViewResult FolderViewSource::fetch(const ViewRequest& req) const {
   v.source = s.file;
   v.pose = s.pose;
   v.fov_deg = req.fov_deg;
+  v.camera_height_m = s.camera_height_m;
   v.pose.heading_deg = wrap360(to_heading);
   v.pose.pitch_deg = to_pitch;
   v.pose.roll_deg = to_roll;

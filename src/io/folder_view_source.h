@@ -37,6 +37,7 @@ struct StoredImage {
   std::string file;  ///< absolute path
   GeoPose pose;      ///< where it was taken and where it looked
   double fov_deg = 0;
+  double camera_height_m = 0;  ///< above the road (column camera_height_m); 0 = not given
 };
 
 class FolderViewSource : public ViewSource {

@@ -26,7 +26,10 @@ struct View {
   std::string source;  ///< where the pixels came from (file path, panorama id)
   GeoPose pose;        ///< the pose the view was really taken at, with the requested heading/pitch applied
   double fov_deg = 0;  ///< horizontal field of view of `image`
-  cv::Mat image;       ///< BGR8 at the requested size
+  /// Height of the camera above the road in metres, its own field: never the GPS altitude (pose.alt_m is
+  /// height above the ellipsoid). 0 = unknown: the road-plane step uses its configured height.
+  double camera_height_m = 0;
+  cv::Mat image;  ///< BGR8 at the requested size
 };
 
 struct ViewResult {

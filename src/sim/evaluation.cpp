@@ -186,6 +186,82 @@ struct LaneStats {
   }
 };
 
+// Lateral lane error at a distance ahead on the road, in metres: for every truth lane polyline that crosses
+// the image row where the road is `ahead_m` in front of the (exact) live camera, the nearest predicted pixel
+// on that row (+-1 row) within `search_m` sideways; its offset in pixels times depth / fx. Lines with no
+// predicted pixel within search_m are counted as missed.
+struct LateralResult {
+  std::vector<double> errors_m;  // one per matched truth line
+  int lines = 0, missed = 0;
+};
+
+LateralResult lateralErrorAhead(const cv::Mat& pred, const TruthFrame& tf, double ahead_m, double search_m) {
+  LateralResult r;
+  if (tf.width <= 0 || tf.height <= 0 || tf.fov_deg <= 0) return r;
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(tf.fov_deg, tf.width, tf.height);
+  const double h = tf.pose.alt_m > 0 ? tf.pose.alt_m : 1.4;
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  // Angle below the optical axis of the road point ahead_m in front (pitch positive up).
+  const double below = std::atan2(h, ahead_m) + tf.pose.pitch_deg * kDeg;
+  const double y = K.cy + K.fy * std::tan(below);
+  const double depth = std::hypot(ahead_m, h) * std::cos(below);
+  const int row = static_cast<int>(std::lround(y));
+  if (row < 1 || row >= tf.height - 1 || depth <= 0) return r;
+  const double px_per_m = K.fx / depth;
+  const int win = std::max(1, static_cast<int>(std::lround(search_m * px_per_m)));
+  for (const TruthLane& lane : tf.lanes) {
+    // x of the polyline at row y (points run from the bottom upwards).
+    double xt = -1;
+    for (std::size_t i = 1; i < lane.points.size(); ++i) {
+      const cv::Point2f a = lane.points[i - 1], b = lane.points[i];
+      if ((a.y - y) * (b.y - y) > 0 || a.y == b.y) continue;
+      xt = a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x);
+      break;
+    }
+    if (xt < 0 || xt > tf.width - 1) continue;
+    ++r.lines;
+    double best = 1e18;
+    if (!pred.empty()) {
+      for (int yy = row - 1; yy <= row + 1; ++yy) {
+        const uchar* P = pred.ptr<uchar>(yy);
+        const int x0 = std::max(0, static_cast<int>(xt) - win),
+                  x1 = std::min(pred.cols - 1, static_cast<int>(xt) + win);
+        for (int x = x0; x <= x1; ++x)
+          if (P[x]) best = std::min(best, std::abs(x - xt));
+      }
+    }
+    if (best > win) {
+      ++r.missed;
+    } else {
+      r.errors_m.push_back(best / px_per_m);
+    }
+  }
+  return r;
+}
+
+struct LateralStats {
+  Stats err;
+  long lines = 0, missed = 0;
+  void add(const LateralResult& r) {
+    for (double e : r.errors_m) err.add(e);
+    lines += r.lines;
+    missed += r.missed;
+  }
+  nlohmann::json json(double ahead_m) const {
+    nlohmann::json j = err.json();
+    if (j.is_null()) j = nlohmann::json::object();
+    j["ahead_m"] = ahead_m;
+    j["lines"] = lines;
+    j["missed"] = missed;
+    j["missed_fraction"] =
+        lines > 0 ? nlohmann::json(static_cast<double>(missed) / lines) : nlohmann::json(nullptr);
+    return j;
+  }
+};
+
+constexpr double kLateralAheadM = 10.0;  // where the lateral lane error is measured
+constexpr double kLateralSearchM = 1.0;  // a predicted pixel farther than this sideways is a missed line
+
 cv::Mat overlay(const cv::Mat& frame, const cv::Mat& mask, const cv::Scalar& colour) {
   cv::Mat out = frame.clone();
   if (!mask.empty()) out.setTo(colour, mask);
@@ -262,6 +338,8 @@ nlohmann::json evaluateRun(const TruthSet& truth, const std::string& run_dir,
   const std::vector<GpsRow> gps = readGps(truth.path("live/gps.csv"));
   const auto& live = truth.live();
   LaneStats sys, base;
+  LateralStats lat_sys, lat_base;
+  long aligned = 0;
   Stats pos_err, head_err, gps_err;
   std::map<std::string, long> sources;
   long unknown_frames = 0;
@@ -296,7 +374,11 @@ nlohmann::json evaluateRun(const TruthSet& truth, const std::string& run_dir,
     nlohmann::json fj = {
         {"frame", rf.frame}, {"t_s", rf.t_s}, {"source", rf.source}, {"truth_px", ss.at3.truth}};
     fj["system"] = laneJson(ss, !pred.empty());
+    const LateralResult ls = lateralErrorAhead(pred, tf, kLateralAheadM, kLateralSearchM);
+    lat_sys.add(ls);
+    fj["system"]["lateral_error_m"] = ls.errors_m;
     ++sources[rf.source];
+    if (rf.source != "none") ++aligned;
     if (rf.candidate) {
       const double pe =
           distanceM(tf.pose.lat_deg, tf.pose.lon_deg, rf.candidate->lat_deg, rf.candidate->lon_deg);
@@ -318,6 +400,9 @@ nlohmann::json evaluateRun(const TruthSet& truth, const std::string& run_dir,
       const LaneScore bs = scoreLaneMask(bmask, tmask, tf.lanes);
       base.add(bs, true);
       fj["baseline"] = laneJson(bs, true);
+      const LateralResult lb = lateralErrorAhead(bmask, tf, kLateralAheadM, kLateralSearchM);
+      lat_base.add(lb);
+      fj["baseline"]["lateral_error_m"] = lb.errors_m;
       f1_base[fi] = bs.at3.f1;
     }
     double glat = 0, glon = 0;
@@ -334,15 +419,21 @@ nlohmann::json evaluateRun(const TruthSet& truth, const std::string& run_dir,
   }
   long missing = 0;
   for (bool s : seen) missing += !s;
-  nlohmann::json summary = {{"system", sys.json()},
-                            {"system_position_error_m", pos_err.json()},
-                            {"system_heading_error_deg", head_err.json()},
-                            {"baseline", baseline ? base.json() : nlohmann::json(nullptr)},
-                            {"gps_position_error_m", gps_err.json()},
-                            {"sources", sources},
-                            {"frames_scored", scored.size()},
-                            {"truth_frames_missing_in_run", missing},
-                            {"run_frames_without_truth", unknown_frames}};
+  nlohmann::json summary = {
+      {"system", sys.json()},
+      {"system_position_error_m", pos_err.json()},
+      {"system_heading_error_deg", head_err.json()},
+      {"baseline", baseline ? base.json() : nlohmann::json(nullptr)},
+      {"gps_position_error_m", gps_err.json()},
+      {"sources", sources},
+      {"aligned_fraction",
+       scored.empty() ? nlohmann::json(nullptr)
+                      : nlohmann::json(static_cast<double>(aligned) / static_cast<double>(scored.size()))},
+      {"system_lateral_error", lat_sys.json(kLateralAheadM)},
+      {"baseline_lateral_error", baseline ? lat_base.json(kLateralAheadM) : nlohmann::json(nullptr)},
+      {"frames_scored", scored.size()},
+      {"truth_frames_missing_in_run", missing},
+      {"run_frames_without_truth", unknown_frames}};
   nlohmann::json metrics = {
       {"truth", truth.path("")}, {"run", run_dir}, {"summary", summary}, {"frames", frames}};
 

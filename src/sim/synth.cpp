@@ -261,12 +261,14 @@ SynthSummary synthesize(const SynthConfig& cfg, const std::string& out_dir, cons
     progress.add("database", db_units);
   });
   {
-    std::string csv = "file,lat,lon,heading,pitch,fov,alt,roll\n";
+    // alt is the GPS-style altitude; the camera's height above the road is its own column.
+    std::string csv = "file,lat,lon,heading,pitch,fov,alt,roll,camera_height_m\n";
     for (const TruthFrame& t : db_truth)
       csv += frameName(t.frame) + "." + dbo.format + "," + num("%.9f", t.pose.lat_deg) + "," +
              num("%.9f", t.pose.lon_deg) + "," + num("%.6f", t.pose.heading_deg) + "," +
              num("%.6f", t.pose.pitch_deg) + "," + num("%.6f", dbo.fov_deg) + "," +
-             num("%.3f", t.pose.alt_m) + "," + num("%.6f", t.pose.roll_deg) + "\n";
+             num("%.3f", t.pose.alt_m) + "," + num("%.6f", t.pose.roll_deg) + "," +
+             num("%.3f", dbo.camera_height_m) + "\n";
     writeText(out / "db" / "poses.csv", csv);
     writeJsonl(out / "truth" / "db.jsonl", db_truth);
   }

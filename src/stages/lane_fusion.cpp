@@ -1,0 +1,272 @@
+#include "stages/lane_fusion.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+#include <vector>
+
+#include "core/homography.h"
+#include "core/image_util.h"
+#include "core/rotation.h"
+#include "core/time.h"
+
+namespace sd {
+
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+std::string num(double v) { return formatNumber(v); }
+
+/// Road normal (pointing down, towards the road) in the live camera's axes.
+Eigen::Vector3d normalDown(double pitch_deg, double roll_deg) {
+  return cameraToEnu(0.0, pitch_deg, roll_deg).transpose() * Eigen::Vector3d(0, 0, -1);
+}
+
+/// The correction of a road homography in the live camera: K R (I + t n^T / h) K^-1.
+struct Correction {
+  Eigen::Matrix3d K, K_inv;
+  Eigen::Vector3d n, right, x_axis{1, 0, 0};
+  double h = 1.4;
+
+  cv::Matx33d operator()(double lateral_m, double yaw_deg, double pitch_deg) const {
+    const Eigen::Matrix3d R =
+        (Eigen::AngleAxisd(yaw_deg * kDeg, n) * Eigen::AngleAxisd(pitch_deg * kDeg, x_axis))
+            .toRotationMatrix();
+    const Eigen::Vector3d t = lateral_m * right;
+    const Eigen::Matrix3d C = K * R * (Eigen::Matrix3d::Identity() + t * n.transpose() / h) * K_inv;
+    cv::Matx33d out;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) out(r, c) = C(r, c);
+    return out;
+  }
+};
+
+/// Evenly spread non-zero pixels of a mask, at most `max_n`.
+std::vector<cv::Point2d> samplePixels(const cv::Mat& mask, int max_n) {
+  std::vector<cv::Point> all;
+  if (!mask.empty()) cv::findNonZero(mask, all);
+  std::vector<cv::Point2d> out;
+  if (all.empty()) return out;
+  const double stride = std::max(1.0, static_cast<double>(all.size()) / std::max(1, max_n));
+  for (double i = 0; i < static_cast<double>(all.size()); i += stride) {
+    const cv::Point& p = all[static_cast<std::size_t>(i)];
+    out.emplace_back(p.x, p.y);
+  }
+  return out;
+}
+
+/// Mean truncated distance of the samples, mapped by H, to the nearest live lane pixel.
+double chamfer(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, const cv::Mat& dist, double trunc) {
+  double sum = 0;
+  for (const auto& p : pts) {
+    const double X = H(0, 0) * p.x + H(0, 1) * p.y + H(0, 2);
+    const double Y = H(1, 0) * p.x + H(1, 1) * p.y + H(1, 2);
+    const double Z = H(2, 0) * p.x + H(2, 1) * p.y + H(2, 2);
+    double d = trunc;
+    if (Z > 1e-9) {
+      const int x = static_cast<int>(std::lround(X / Z)), y = static_cast<int>(std::lround(Y / Z));
+      if (x >= 0 && y >= 0 && x < dist.cols && y < dist.rows)
+        d = std::min<double>(trunc, dist.at<float>(y, x));
+    }
+    sum += d;
+  }
+  return pts.empty() ? trunc : sum / static_cast<double>(pts.size());
+}
+
+/// How well the database lanes projected by H agree with the live lane pixels: the F1 of (share of live lane
+/// pixels within radius of the projection) and (share of projected lane pixels within radius of live paint,
+/// counted only on the rows where the live frame shows paint: what it cannot see is not evidence).
+double agreement(const cv::Mat& db_mask, const cv::Matx33d& H, const cv::Mat& live_mask,
+                 const cv::Mat& live_dist, const std::vector<cv::Point2d>& live_pts, double radius) {
+  if (live_pts.empty()) return 0.0;
+  cv::Mat warped;
+  cv::warpPerspective(db_mask, warped, cv::Mat(H), live_mask.size(), cv::INTER_NEAREST, cv::BORDER_CONSTANT,
+                      0);
+  if (cv::countNonZero(warped) == 0) return 0.0;
+  cv::Mat dist;
+  cv::distanceTransform(warped == 0, dist, cv::DIST_L2, 3);
+  long ok = 0;
+  int y_min = live_mask.rows, y_max = -1;
+  for (const auto& p : live_pts) {
+    const int x = static_cast<int>(p.x), y = static_cast<int>(p.y);
+    if (dist.at<float>(y, x) <= radius) ++ok;
+    y_min = std::min(y_min, y);
+    y_max = std::max(y_max, y);
+  }
+  const double recall = static_cast<double>(ok) / static_cast<double>(live_pts.size());
+  long proj = 0, proj_ok = 0;
+  for (int y = std::max(0, y_min); y <= y_max; ++y) {
+    const uchar* W = warped.ptr<uchar>(y);
+    const float* D = live_dist.ptr<float>(y);
+    for (int x = 0; x < warped.cols; ++x)
+      if (W[x]) {
+        ++proj;
+        proj_ok += D[x] <= radius;
+      }
+  }
+  const double precision = proj ? static_cast<double>(proj_ok) / static_cast<double>(proj) : 0.0;
+  return precision + recall > 0 ? 2 * precision * recall / (precision + recall) : 0.0;
+}
+
+}  // namespace
+
+const char* toString(FusionDecision d) {
+  switch (d) {
+    case FusionDecision::kDisabled:
+      return "disabled";
+    case FusionDecision::kNoLiveLanes:
+      return "no_live_lanes";
+    case FusionDecision::kConfirmed:
+      return "confirmed";
+    case FusionDecision::kUnchecked:
+      return "unchecked";
+    case FusionDecision::kRejected:
+      return "rejected";
+  }
+  return "unknown";
+}
+
+std::string LaneFusionOptions::check() const {
+  if (min_live_lane_px < 1) return "'min_live_lane_px' must be >= 1, got " + num(min_live_lane_px);
+  if (!(max_lateral_m >= 0 && max_lateral_m <= 3))
+    return "'max_lateral_m' must be in [0, 3] m, got " + num(max_lateral_m);
+  if (!(lateral_step_m > 0 && lateral_step_m <= 1))
+    return "'lateral_step_m' must be in (0, 1] m, got " + num(lateral_step_m);
+  if (!(max_yaw_deg >= 0 && max_yaw_deg <= 10))
+    return "'max_yaw_deg' must be in [0, 10], got " + num(max_yaw_deg);
+  if (!(yaw_step_deg > 0 && yaw_step_deg <= 5))
+    return "'yaw_step_deg' must be in (0, 5], got " + num(yaw_step_deg);
+  if (!(max_pitch_deg >= 0 && max_pitch_deg <= 10))
+    return "'max_pitch_deg' must be in [0, 10], got " + num(max_pitch_deg);
+  if (!(pitch_step_deg > 0 && pitch_step_deg <= 5))
+    return "'pitch_step_deg' must be in (0, 5], got " + num(pitch_step_deg);
+  if (!(truncate_px > 0 && truncate_px <= 100))
+    return "'truncate_px' must be in (0, 100], got " + num(truncate_px);
+  if (!(agree_radius_px > 0 && agree_radius_px <= 50))
+    return "'agree_radius_px' must be in (0, 50], got " + num(agree_radius_px);
+  if (!(min_agreement > 0 && min_agreement <= 1))
+    return "'min_agreement' must be in (0, 1], got " + num(min_agreement);
+  if (!(reject_agreement >= 0 && reject_agreement <= min_agreement))
+    return "'reject_agreement' must be in [0, min_agreement], got " + num(reject_agreement);
+  if (!(min_gain >= 0 && min_gain < 1)) return "'min_gain' must be in [0, 1), got " + num(min_gain);
+  if (reject_min_live_lane_px < min_live_lane_px)
+    return "'reject_min_live_lane_px' must be >= min_live_lane_px, got " + num(reject_min_live_lane_px);
+  if (max_samples < 10) return "'max_samples' must be >= 10, got " + num(max_samples);
+  if (!(camera_height_m > 0.1 && camera_height_m < 10))
+    return "'camera_height_m' must be in (0.1, 10) m, got " + num(camera_height_m);
+  return {};
+}
+
+LaneFusion::LaneFusion(LaneFusionOptions options) : opt_(std::move(options)) {
+  if (std::string err = opt_.check(); !err.empty()) throw std::invalid_argument("fusion: " + err);
+}
+
+LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx33d& H,
+                                  const LaneDetection& live_lanes, const CameraIntrinsics& live_camera,
+                                  double live_pitch_deg, double live_roll_deg) const {
+  LaneFusionResult r;
+  r.H = H;
+  if (!opt_.enabled) return r;
+  Stopwatch sw;
+  try {
+    r.decision = FusionDecision::kNoLiveLanes;
+    if (live_lanes.marker_mask.empty() || db_lanes.marker_mask.empty() || !isUsableH(H) ||
+        !live_camera.check().empty())
+      return r;
+    r.live_lane_px = cv::countNonZero(live_lanes.marker_mask);
+    if (r.live_lane_px < opt_.min_live_lane_px) return r;
+
+    // The fit: database lane pixels against the distance to the nearest live lane pixel.
+    cv::Mat dist;
+    cv::distanceTransform(live_lanes.marker_mask == 0, dist, cv::DIST_L2, 3);
+    const std::vector<cv::Point2d> live_pts = samplePixels(live_lanes.marker_mask, 4 * opt_.max_samples);
+    auto agree = [&](const cv::Matx33d& Hx) {
+      return agreement(db_lanes.marker_mask, Hx, live_lanes.marker_mask, dist, live_pts,
+                       opt_.agree_radius_px);
+    };
+    r.agreement_before = agree(H);
+    r.agreement_after = r.agreement_before;
+    const std::vector<cv::Point2d> db_pts = samplePixels(db_lanes.marker_mask, opt_.max_samples);
+    Correction C;
+    const cv::Matx33d K = live_camera.K();
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) C.K(i, j) = K(i, j);
+    C.K_inv = C.K.inverse();
+    C.n = normalDown(live_pitch_deg, live_roll_deg);
+    C.right = Eigen::Vector3d(1, 0, 0) - C.n * C.n.x();
+    C.right.normalize();
+    C.h = opt_.camera_height_m;
+    auto cost = [&](double lat, double yaw, double pitch) {
+      return chamfer(db_pts, normalizeH(C(lat, yaw, pitch) * H), dist, opt_.truncate_px);
+    };
+    double best_lat = 0, best_yaw = 0, best_pitch = 0, best = cost(0, 0, 0);
+    for (double lat = -opt_.max_lateral_m; lat <= opt_.max_lateral_m + 1e-9; lat += opt_.lateral_step_m)
+      for (double yaw = -opt_.max_yaw_deg; yaw <= opt_.max_yaw_deg + 1e-9; yaw += opt_.yaw_step_deg) {
+        const double c = cost(lat, yaw, 0);
+        if (c < best - 1e-9) {
+          best = c;
+          best_lat = lat;
+          best_yaw = yaw;
+        }
+      }
+    for (double p = -opt_.max_pitch_deg; p <= opt_.max_pitch_deg + 1e-9; p += opt_.pitch_step_deg) {
+      const double c = cost(best_lat, best_yaw, p);
+      if (c < best - 1e-9) {
+        best = c;
+        best_pitch = p;
+      }
+    }
+    // Local refinement, one parameter at a time, at a quarter of the scan steps.
+    for (int round = 0; round < 3; ++round) {
+      const double steps[3] = {opt_.lateral_step_m / 4, opt_.yaw_step_deg / 4, opt_.pitch_step_deg / 4};
+      for (int k = 0; k < 3; ++k)
+        for (int a = -3; a <= 3; ++a) {
+          if (a == 0) continue;
+          double v[3] = {best_lat, best_yaw, best_pitch};
+          v[k] += a * steps[k];
+          if (std::abs(v[0]) > opt_.max_lateral_m || std::abs(v[1]) > opt_.max_yaw_deg ||
+              std::abs(v[2]) > opt_.max_pitch_deg)
+            continue;  // the scanned range bounds the correction
+          const double c = cost(v[0], v[1], v[2]);
+          if (c < best - 1e-9) {
+            best = c;
+            best_lat = v[0];
+            best_yaw = v[1];
+            best_pitch = v[2];
+          }
+        }
+    }
+    const cv::Matx33d H_fit = normalizeH(C(best_lat, best_yaw, best_pitch) * H);
+    const double after = isUsableH(H_fit) ? agree(H_fit) : -1.0;
+    // The correction is used only when it makes the projection agree with the live lanes: a fit to a few
+    // stray live pixels (snow, reflections) must not pull the lanes away.
+    if (after >= opt_.min_agreement && after >= r.agreement_before + opt_.min_gain) {
+      r.H = H_fit;
+      r.corrected = true;
+      r.agreement_after = after;
+      r.lateral_m = best_lat;
+      r.yaw_deg = best_yaw;
+      r.pitch_deg = best_pitch;
+    }
+    const double best_agreement = std::max(r.agreement_before, after);
+    if (r.agreement_after >= opt_.min_agreement) {
+      r.decision = FusionDecision::kConfirmed;
+    } else if (best_agreement < opt_.reject_agreement && r.live_lane_px >= opt_.reject_min_live_lane_px) {
+      r.decision = FusionDecision::kRejected;
+    } else {
+      r.decision = FusionDecision::kUnchecked;
+    }
+  } catch (const std::exception&) {
+    // cv::Exception included: the projection stays as it was, unchecked.
+    r.H = H;
+    r.corrected = false;
+    r.decision = FusionDecision::kUnchecked;
+  }
+  r.time_ms = sw.ms();
+  return r;
+}
+
+}  // namespace sd

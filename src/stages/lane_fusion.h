@@ -1,0 +1,103 @@
+#pragma once
+// Fuses the lanes projected from the database view with the lanes the live frame still shows (issue 7,
+// "fusion with what the live frame still shows").
+//
+// Where the live camera detects lane paint of its own (fog and dusk show the near field, headlights show the
+// road in front), that paint is the truth about where the lanes are. The projection is checked against it:
+//   1. The projected database lanes are fitted to the live lane pixels by a small correction of the road
+//      plane's homography in the live camera, H' = K (R_yaw,pitch (I + tau n^T / h)) K^-1 * H with tau the
+//      lateral offset (the error mode of a facade-dominated homography) and a yaw/pitch turn, minimising the
+//      truncated distance from the projected database lane pixels to the nearest live lane pixel (chamfer).
+//   2. Consistency: the share of live lane pixels that lie on a projected lane ("agreement"). Agreement after
+//      the fit >= min_agreement: the corrected alignment is used. Agreement below reject_agreement while the
+//      live frame shows plenty of paint: the alignment contradicts what the camera sees and is rejected; only
+//      the live lanes are drawn, so the result is never worse than live-only detection.
+// A live frame that shows too little paint leaves the projection as it is (that is what SafeDrive is for).
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "core/camera.h"
+#include "stages/lane_detector.h"
+
+namespace sd {
+
+struct LaneFusionOptions {
+  bool enabled = false;           ///< false: the projection is drawn as it is (the paper has no such step)
+  int min_live_lane_px = 250;     ///< live lane pixels needed to check or correct the projection
+  double max_lateral_m = 1.2;     ///< lateral correction scanned, each side (less than half a lane width)
+  double lateral_step_m = 0.1;    ///< scan step of the lateral correction
+  double max_yaw_deg = 1.5;       ///< yaw correction scanned, each side
+  double yaw_step_deg = 0.5;      ///< scan step of the yaw correction
+  double max_pitch_deg = 1.0;     ///< pitch correction scanned, each side (after lateral and yaw)
+  double pitch_step_deg = 0.5;    ///< scan step of the pitch correction
+  double truncate_px = 12.0;      ///< chamfer distances are truncated here (outliers, paint not seen live)
+  double agree_radius_px = 4.0;   ///< a live lane pixel agrees with the projection within this distance
+  double min_agreement = 0.5;     ///< corrected alignment used when at least this share of live lane px agree
+  double reject_agreement = 0.2;  ///< alignment rejected when fewer agree, even after the correction
+  /// ... and only when the live frame shows at least this much lane paint: a few stray pixels (snow, wheel
+  /// tracks, reflections) are not evidence against an alignment.
+  int reject_min_live_lane_px = 1500;
+  double min_gain = 0.05;        ///< the correction is kept only when it raises the agreement this much
+  int max_samples = 800;         ///< database lane pixels used by the fit (evenly spread)
+  double camera_height_m = 1.4;  ///< live camera height above the road (the lateral model's scale)
+
+  template <class V>
+  void visit(V& v) {
+    v("enabled", enabled);
+    v("min_live_lane_px", min_live_lane_px);
+    v("max_lateral_m", max_lateral_m);
+    v("lateral_step_m", lateral_step_m);
+    v("max_yaw_deg", max_yaw_deg);
+    v("yaw_step_deg", yaw_step_deg);
+    v("max_pitch_deg", max_pitch_deg);
+    v("pitch_step_deg", pitch_step_deg);
+    v("truncate_px", truncate_px);
+    v("agree_radius_px", agree_radius_px);
+    v("min_agreement", min_agreement);
+    v("reject_agreement", reject_agreement);
+    v("reject_min_live_lane_px", reject_min_live_lane_px);
+    v("min_gain", min_gain);
+    v("max_samples", max_samples);
+    v("camera_height_m", camera_height_m);
+  }
+  /// Empty when valid, else what is wrong, naming the key.
+  std::string check() const;
+};
+
+enum class FusionDecision {
+  kDisabled,     ///< fusion is off: projection as it is
+  kNoLiveLanes,  ///< the live frame shows too little paint to check anything: projection as it is
+  kConfirmed,    ///< the projection agrees with the live lanes (maybe after the correction)
+  kUnchecked,    ///< agreement between the two thresholds: projection kept, not confirmed
+  kRejected,     ///< the projection contradicts the live lanes: only live lanes drawn
+};
+const char* toString(FusionDecision d);
+
+struct LaneFusionResult {
+  FusionDecision decision = FusionDecision::kDisabled;
+  bool corrected = false;              ///< H differs from the input (the correction raised the agreement)
+  cv::Matx33d H = cv::Matx33d::eye();  ///< database -> live homography to draw with
+  double agreement_before = -1;        ///< share of live lane px on the projection (-1: not measured)
+  double agreement_after = -1;         ///< the same with H
+  double lateral_m = 0, yaw_deg = 0, pitch_deg = 0;  ///< the correction applied
+  int live_lane_px = 0;                              ///< live lane pixels seen
+  double time_ms = 0;
+};
+
+class LaneFusion {
+ public:
+  /// Throws std::invalid_argument with check()'s message for invalid options.
+  explicit LaneFusion(LaneFusionOptions options);
+  /// db_lanes: detection on the database view; H: database -> live pixels of the road; live_lanes: detection
+  /// on the live frame; live_camera: its intrinsics (its size is the live frame's); live_pitch_deg/roll_deg:
+  /// the live camera's attitude (gives the road normal). Never throws.
+  LaneFusionResult fuse(const LaneDetection& db_lanes, const cv::Matx33d& H, const LaneDetection& live_lanes,
+                        const CameraIntrinsics& live_camera, double live_pitch_deg = 0,
+                        double live_roll_deg = 0) const;
+  const LaneFusionOptions& options() const { return opt_; }
+
+ private:
+  LaneFusionOptions opt_;
+};
+
+}  // namespace sd

@@ -1,0 +1,96 @@
+#pragma once
+// Metric pose of the live camera relative to a database view, from what we know (issue 7, "geometry that
+// uses what we know").
+//
+// A database drive is a sequence of views with known poses. Two of them (the chosen view V0 and a neighbour
+// V1 a few metres along the road) see the same facades, poles and cars from a known baseline, so their
+// matched corners triangulate to metric 3-D points in V0's camera axes. The live frame's corners matched to
+// V0's then give the live camera's pose by PnP (RANSAC), in metres, whatever the road shows: snow, a
+// blacked-out or painted-out road do not matter, and the database view may be tens of metres ahead or
+// behind. The road plane n^T X = h in V0's axes (n from V0's pitch and roll, h its camera height above the
+// road, its own field) then maps by the plane-induced homography
+//     H_road = K_live (R + t n^T / h) K_db^-1,     X_live = R X_db + t.
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "core/camera.h"
+#include "io/view_source.h"
+#include "stages/feature_matcher.h"
+
+namespace sd {
+
+struct RelativePoseOptions {
+  bool enabled = false;         ///< false: no metric pose (the paper has none)
+  double baseline_m = 4.0;      ///< the neighbour view is requested this far ahead of V0 (then behind)
+  double min_baseline_m = 1.0;  ///< a neighbour nearer than this to V0 gives too little parallax
+  double ratio = 0.8;           ///< ratio test of the epipolar-guided matches between the database views
+  double live_ratio = 0.9;      ///< 2-NN ratio test (both ways) of the live corners against the structure
+  double max_triangulation_px = 1.5;   ///< triangulated points reprojecting worse than this are dropped
+  double min_depth_m = 2.0;            ///< triangulated points nearer than this are dropped
+  double max_depth_m = 120.0;          ///< and farther (too little parallax to be metric)
+  double pnp_reprojection_px = 3.0;    ///< RANSAC threshold of the PnP on the live frame
+  int pnp_iterations = 300;            ///< RANSAC iterations of the PnP
+  int min_inliers = 12;                ///< fewer PnP inliers: no metric pose
+  double max_lateral_m = 4.0;          ///< a live camera farther sideways than this from V0 is not believed
+  double max_distance_m = 40.0;        ///< nor one farther than this from V0
+  double max_rotation_deg = 25;        ///< nor one turned by more than this against V0
+  double camera_height_m = 1.4;        ///< V0's height above the road when its view does not give one
+  double refine_lateral_m = 0.3;       ///< the photometric road fit then scans only this far sideways
+  double refine_longitudinal_m = 1.0;  ///< and this far along the road
+  double refine_min_gain = 0.0;        ///< and keeps its result when the road ZNCC rises by this much
+
+  template <class V>
+  void visit(V& v) {
+    v("enabled", enabled);
+    v("baseline_m", baseline_m);
+    v("min_baseline_m", min_baseline_m);
+    v("ratio", ratio);
+    v("live_ratio", live_ratio);
+    v("max_triangulation_px", max_triangulation_px);
+    v("min_depth_m", min_depth_m);
+    v("max_depth_m", max_depth_m);
+    v("pnp_reprojection_px", pnp_reprojection_px);
+    v("pnp_iterations", pnp_iterations);
+    v("min_inliers", min_inliers);
+    v("max_lateral_m", max_lateral_m);
+    v("max_distance_m", max_distance_m);
+    v("max_rotation_deg", max_rotation_deg);
+    v("camera_height_m", camera_height_m);
+    v("refine_lateral_m", refine_lateral_m);
+    v("refine_longitudinal_m", refine_longitudinal_m);
+    v("refine_min_gain", refine_min_gain);
+  }
+  /// Empty when valid, else what is wrong, naming the key.
+  std::string check() const;
+};
+
+struct RelativePoseResult {
+  bool ok = false;
+  std::string reason;                       ///< why there is no metric pose
+  cv::Matx33d R = cv::Matx33d::eye();       ///< V0 camera axes -> live camera axes
+  cv::Vec3d t = {0, 0, 0};                  ///< X_live = R X_db + t, metres
+  double lateral_m = 0;                     ///< live camera centre right of V0's, on the road (metres)
+  double forward_m = 0;                     ///< and ahead of it
+  int structure_points = 0;                 ///< triangulated from V0 and V1
+  int correspondences = 0;                  ///< of them matched in the live frame
+  int inliers = 0;                          ///< PnP inliers
+  double baseline_m = 0;                    ///< between V0 and V1
+  cv::Matx33d H_road = cv::Matx33d::eye();  ///< V0 pixels -> live pixels of the road plane
+  double time_ms = 0;
+};
+
+class RelativePoseEstimator {
+ public:
+  /// Throws std::invalid_argument with check()'s message for invalid options.
+  explicit RelativePoseEstimator(RelativePoseOptions options);
+  /// v0/f0: the chosen database view and its features, v1/f1: a neighbour database view, live/K_live: the
+  /// live frame's features and intrinsics. Never throws.
+  RelativePoseResult estimate(const View& v0, const Features& f0, const View& v1, const Features& f1,
+                              const Features& live, const CameraIntrinsics& K_live) const;
+  const RelativePoseOptions& options() const { return opt_; }
+
+ private:
+  RelativePoseOptions opt_;
+};
+
+}  // namespace sd

@@ -1,0 +1,177 @@
+// LaneFusion: the projected database lanes checked against (and fitted to) the lanes the live frame shows.
+// The truth is exact road geometry: lane lines on a flat road seen by a pinhole camera at known positions.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "core/camera.h"
+#include "core/homography.h"
+#include "stages/lane_fusion.h"
+
+using namespace sd;
+
+namespace {
+
+constexpr double kHeight = 1.4;
+
+// Mask of lane lines at the given lateral positions (metres, right positive) on a flat road, seen by a
+// level camera (pitch 0) at lateral position cam_x and yawed by yaw_deg (positive: turned right).
+cv::Mat roadLines(const CameraIntrinsics& K, const std::vector<double>& lines_x, double cam_x, double yaw_deg,
+                  int thickness = 3) {
+  cv::Mat m = cv::Mat::zeros(K.height, K.width, CV_8U);
+  const double c = std::cos(yaw_deg * M_PI / 180), s = std::sin(yaw_deg * M_PI / 180);
+  for (double lx : lines_x) {
+    std::vector<cv::Point> pts;
+    for (double z = 4.0; z <= 60.0; z += 0.5) {
+      // World: x right, y down, z forward; camera rotated by yaw about y.
+      const double X = lx - cam_x, Y = kHeight, Z = z;
+      const double xc = c * X - s * Z, zc = s * X + c * Z;
+      if (zc <= 0.1) continue;
+      pts.emplace_back(static_cast<int>(std::lround(K.fx * xc / zc + K.cx)),
+                       static_cast<int>(std::lround(K.fy * Y / zc + K.cy)));
+    }
+    cv::polylines(m, pts, false, cv::Scalar(255), thickness, cv::LINE_8);
+  }
+  return m;
+}
+
+LaneDetection detection(const cv::Mat& mask) {
+  LaneDetection d;
+  d.marker_mask = mask;
+  return d;
+}
+
+// Share of the truth mask's pixels within r px of the warped db mask.
+double coverage(const cv::Mat& db_mask, const cv::Matx33d& H, const cv::Mat& truth, double r) {
+  cv::Mat warped, dist;
+  cv::warpPerspective(db_mask, warped, cv::Mat(H), truth.size(), cv::INTER_NEAREST);
+  cv::distanceTransform(warped == 0, dist, cv::DIST_L2, 3);
+  long n = 0, ok = 0;
+  for (int y = 0; y < truth.rows; ++y)
+    for (int x = 0; x < truth.cols; ++x)
+      if (truth.at<uchar>(y, x)) {
+        ++n;
+        ok += dist.at<float>(y, x) <= r;
+      }
+  return n ? static_cast<double>(ok) / n : 0.0;
+}
+
+LaneFusionOptions enabled() {
+  LaneFusionOptions o;
+  o.enabled = true;
+  o.camera_height_m = kHeight;
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("LaneFusion fits a lateral offset of the live camera from exact road geometry") {
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
+  const std::vector<double> lines{-5.25, -1.75, 1.75, 5.25};
+  const cv::Mat db = roadLines(K, lines, 0.0, 0.0);
+  for (double offset : {-0.6, -0.3, 0.4, 0.7}) {
+    CAPTURE(offset);
+    const cv::Mat live = roadLines(K, lines, offset, 0.0);
+    const LaneFusion f(enabled());
+    // The start alignment: identity, i.e. the projection puts the lanes where the database camera saw them.
+    const LaneFusionResult r = f.fuse(detection(db), cv::Matx33d::eye(), detection(live), K);
+    CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kConfirmed));
+    CHECK(r.corrected);
+    CHECK(r.agreement_after > 0.9);
+    CHECK(r.agreement_after > r.agreement_before);
+    // The live camera moved right by `offset`, so the road moved left by the same amount in its axes.
+    CHECK(std::abs(r.lateral_m + offset) < 0.06);
+    CHECK(std::abs(r.yaw_deg) < 0.2);
+    CHECK(coverage(db, r.H, live, 2.0) > 0.95);
+  }
+}
+
+TEST_CASE("LaneFusion fits a yaw error together with a lateral offset") {
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
+  const std::vector<double> lines{-1.75, 1.75, 5.25};
+  const cv::Mat db = roadLines(K, lines, 0.0, 0.0);
+  const cv::Mat live = roadLines(K, lines, 0.3, 0.8);
+  const LaneFusion f(enabled());
+  const LaneFusionResult r = f.fuse(detection(db), cv::Matx33d::eye(), detection(live), K);
+  CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kConfirmed));
+  CHECK(coverage(db, r.H, live, 2.0) > 0.9);
+  CHECK(coverage(db, cv::Matx33d::eye(), live, 2.0) < 0.5);
+}
+
+TEST_CASE("LaneFusion rejects a projection that contradicts the live lanes") {
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
+  const std::vector<double> lines{-1.75, 1.75};
+  const cv::Mat db = roadLines(K, lines, 0.0, 0.0);
+  const cv::Mat live = roadLines(K, lines, 0.0, 0.0, 5);  // paint as wide as near lane lines are
+  REQUIRE(cv::countNonZero(live) >= LaneFusionOptions{}.reject_min_live_lane_px);
+  // A wrong alignment (another place's view, a degenerate fit): the lanes turned by 40 degrees about the
+  // bottom of the image (not about their vanishing point, which a lateral offset would mimic), far beyond
+  // what the lateral/yaw/pitch correction may absorb.
+  const cv::Mat rot = cv::getRotationMatrix2D(cv::Point2f(320, 470), 40, 1.0);
+  cv::Matx33d H = cv::Matx33d::eye();
+  for (int r = 0; r < 2; ++r)
+    for (int c = 0; c < 3; ++c) H(r, c) = rot.at<double>(r, c);
+  const LaneFusion f(enabled());
+  const LaneFusionResult r = f.fuse(detection(db), H, detection(live), K);
+  CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kRejected));
+  CHECK(r.agreement_after < 0.2);
+  // The right alignment of the same lanes is confirmed as it is.
+  const LaneFusionResult ok = f.fuse(detection(db), cv::Matx33d::eye(), detection(live), K);
+  CHECK(std::string(toString(ok.decision)) == toString(FusionDecision::kConfirmed));
+  CHECK_FALSE(ok.corrected);
+}
+
+TEST_CASE("LaneFusion does not reject an alignment over a few stray live pixels") {
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
+  const cv::Mat db = roadLines(K, {-1.75, 1.75}, 0.0, 0.0);
+  // Snow: wheel tracks and bright patches the live detector takes for paint, nowhere near the lanes.
+  cv::Mat live = cv::Mat::zeros(480, 640, CV_8U);
+  for (int k = 0; k < 12; ++k)
+    cv::rectangle(live, cv::Rect(20 + 50 * k, 300 + 10 * (k % 3), 6, 10), 255, cv::FILLED);
+  const int px = cv::countNonZero(live);
+  REQUIRE(px >= LaneFusionOptions{}.min_live_lane_px);
+  REQUIRE(px < LaneFusionOptions{}.reject_min_live_lane_px);
+  const LaneFusion f(enabled());
+  const LaneFusionResult r = f.fuse(detection(db), cv::Matx33d::eye(), detection(live), K);
+  CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kUnchecked));
+  CHECK_FALSE(r.corrected);
+  CHECK(cv::norm(cv::Mat(r.H), cv::Mat(cv::Matx33d::eye())) < 1e-12);
+}
+
+TEST_CASE("LaneFusion leaves the projection alone when the live frame shows no paint or fusion is off") {
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
+  const cv::Mat db = roadLines(K, {-1.75, 1.75}, 0.0, 0.0);
+  const cv::Matx33d H(1, 0, 3, 0, 1, -2, 0, 0, 1);
+  {
+    const LaneFusion f(enabled());
+    const LaneFusionResult r = f.fuse(detection(db), H, detection(cv::Mat::zeros(480, 640, CV_8U)), K);
+    CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kNoLiveLanes));
+    CHECK(cv::norm(cv::Mat(r.H), cv::Mat(H)) < 1e-12);
+  }
+  {
+    LaneFusionOptions o;  // the paper: off
+    const LaneFusion f(o);
+    const LaneFusionResult r = f.fuse(detection(db), H, detection(roadLines(K, {-1.5, 2.0}, 0, 0)), K);
+    CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kDisabled));
+    CHECK(cv::norm(cv::Mat(r.H), cv::Mat(H)) < 1e-12);
+  }
+}
+
+TEST_CASE("LaneFusionOptions::check names the key at fault") {
+  LaneFusionOptions o;
+  CHECK(o.check().empty());
+  o.reject_agreement = 0.9;
+  CHECK(o.check().find("reject_agreement") != std::string::npos);
+  o = LaneFusionOptions{};
+  o.lateral_step_m = 0;
+  CHECK(o.check().find("lateral_step_m") != std::string::npos);
+  bool threw = false;
+  try {
+    const LaneFusion f(o);
+  } catch (const std::invalid_argument& e) {
+    threw = true;
+    CHECK(std::string(e.what()).find("fusion: 'lateral_step_m'") != std::string::npos);
+  }
+  CHECK(threw);
+}

@@ -1,0 +1,99 @@
+// RelativePoseEstimator through the Relocalizer: the live camera's metric offset from the chosen database
+// view (triangulated with a neighbour view, PnP on the live frame), scored against the simulator's exact
+// truth (station along the road and lateral offset of both cameras), on a snowy drive whose road shows no
+// texture to align on; and the lanes it draws against the exact truth, beside the paper's configuration.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+
+#include "app/config_loader.h"
+#include "app/relocalizer.h"
+#include "io/folder_view_source.h"
+#include "io/pose_log.h"
+#include "sim/synth.h"
+#include "sim/truth.h"
+#include "stages/pose_interpolator.h"
+#include "test_support.h"
+
+using namespace sd;
+namespace fs = std::filesystem;
+
+namespace {
+
+double median(std::vector<double> v) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+struct PoseScores {
+  std::vector<double> lateral_err, forward_err, f1_3;
+  int frames = 0, with_pose = 0;
+};
+
+PoseScores run(const fs::path& drive, const sim::TruthSet& truth, const std::string& config) {
+  const SafeDriveConfig cfg = loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + config + ".yaml");
+  const Relocalizer reloc(cfg);
+  const FolderViewSource source((drive / "db").string(), cfg.folder);
+  const DirectViewProvider provider(source, reloc.matcher());
+  PoseInterpolator gps(PoseInterpolatorOptions{}, readPoseLog((drive / "live" / "gps.csv").string()));
+  std::map<std::string, const sim::TruthFrame*> db_by_file;
+  for (const auto& d : truth.db()) db_by_file[fs::path(d.image).filename().string()] = &d;
+  PoseScores s;
+  for (const auto& f : truth.live()) {
+    if (f.frame % 4 != 0) continue;
+    const PoseLookup p = gps.at(f.t_s);
+    REQUIRE_MESSAGE(p.ok(), "no GPS pose at frame " << f.frame << ": " << p.reason);
+    const cv::Mat live = cv::imread(truth.path(f.image), cv::IMREAD_COLOR);
+    REQUIRE_MESSAGE(!live.empty(), truth.path(f.image) << ": cannot read");
+    ViewRequest shape;
+    shape.fov_deg = f.fov_deg;
+    shape.width = live.cols;
+    shape.height = live.rows;
+    const AlignOutput a = reloc.alignSearch(live, *p.pose, shape, provider);
+    ++s.frames;
+    const cv::Mat mask = a.ok ? a.lanes.marker_mask : cv::Mat::zeros(live.size(), CV_8U);
+    s.f1_3.push_back(truth.scoreLive(f.frame, mask).at3.f1);
+    if (!a.ok || !a.pose.ok) continue;
+    ++s.with_pose;
+    const auto it = db_by_file.find(fs::path(a.db->view.source).filename().string());
+    REQUIRE_MESSAGE(it != db_by_file.end(), "chosen view " << a.db->view.source << " is not in the truth");
+    const sim::TruthFrame& d = *it->second;
+    s.lateral_err.push_back(std::abs(a.pose.lateral_m - (f.lateral_m - d.lateral_m)));
+    s.forward_err.push_back(std::abs(a.pose.forward_m - (f.station_m - d.station_m)));
+  }
+  return s;
+}
+
+double mean(const std::vector<double>& v) {
+  double m = 0;
+  for (double x : v) m += x;
+  return v.empty() ? NAN : m / static_cast<double>(v.size());
+}
+
+}  // namespace
+
+TEST_CASE("relative pose: metric live offset against the exact truth on a snowy road") {
+  const fs::path drive = test::tempDir("relative-pose");
+  sim::SynthConfig cfg = sim::loadScenario(
+      std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/snow.yaml",
+      {"live.frames=32", "live.video=false", "panoramas.enabled=false", "database.end_m=70"}, 5);
+  sim::synthesize(cfg, drive.string());
+  const sim::TruthSet truth = sim::TruthSet::load(drive.string());
+  const PoseScores ours = run(drive, truth, "default");
+  const PoseScores paper = run(drive, truth, "paper");
+  MESSAGE("snow, default: metric pose on " << ours.with_pose << "/" << ours.frames << " frames, lateral error median "
+                                           << median(ours.lateral_err) << " m, forward error median "
+                                           << median(ours.forward_err) << " m; lane F1@3px " << mean(ours.f1_3)
+                                           << " (paper config " << mean(paper.f1_3) << ")");
+  CHECK(ours.with_pose >= ours.frames * 3 / 4);
+  CHECK(median(ours.lateral_err) < 0.15);
+  CHECK(median(ours.forward_err) < 0.4);
+  CHECK(paper.with_pose == 0);  // the paper's configuration has no metric pose
+  CHECK(mean(ours.f1_3) > mean(paper.f1_3));
+  fs::remove_all(drive);
+}
