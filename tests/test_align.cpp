@@ -10,6 +10,7 @@
 #include "app/config_loader.h"
 #include "core/homography.h"
 #include "core/lane_metrics.h"
+#include "real_lanes_truth.h"
 #include "sim/conditions.h"
 #include "stages/lane_detector.h"
 #include "test_support.h"
@@ -111,10 +112,15 @@ std::vector<cv::Mat> readVideoFrames(const std::string& path, int count) {
 }
 }  // namespace
 
-TEST_CASE("a real pair from one drive: solidWhiteRight, live frame k frames after a database frame") {
+TEST_CASE(
+    "a real pair from one drive: solidWhiteRight, live frame 5 frames from a database frame, hand-made "
+    "truth") {
   const std::string video = test::dataPath("udacity-lanelines/test_videos/solidWhiteRight.mp4");
   const auto frames = readVideoFrames(video, 221);
   REQUIRE(frames.size() == 221);
+  // Scored against the lanes drawn by hand on the live frame (tests/data/real_lanes), not against our own
+  // detector on the clean live frame: that measured agreement with ourselves, not accuracy.
+  const test::RealLaneTruth truth = test::loadRealLaneTruth("solidWhiteRight.json");
   // The earlier drive: every 10th frame, placed 1 m apart per frame along a road heading north.
   const double lat0 = 44.9745, lon0 = -93.2705, dlat_per_frame = 1.0 / 111132.0;
   const fs::path dir = test::tempDir("pair");
@@ -128,10 +134,10 @@ TEST_CASE("a real pair from one drive: solidWhiteRight, live frame k frames afte
   writePoses(dir / "db", rows, 54.0);
   for (const auto& config : kConfigs) {
     CAPTURE(config);
-    const LaneDetector det = defaultDetector(config);
     double sum = 0, worst = 1;
     int n = 0;
-    for (int live_idx : {33, 75, 124, 186}) {
+    // Annotated live frames 5 frames from the nearest database frames.
+    for (int live_idx : {45, 75, 135, 195}) {
       CAPTURE(live_idx);
       cv::imwrite((dir / "live.png").string(), sim::paintRoadBlack(frames[live_idx]));
       char guess[128];
@@ -144,20 +150,21 @@ TEST_CASE("a real pair from one drive: solidWhiteRight, live frame k frames afte
       INFO(run.output);
       REQUIRE(run.exit_code == 0);
       const cv::Mat projected = cv::imread((out / "lane_mask.png").string(), cv::IMREAD_GRAYSCALE);
-      const cv::Mat truth = det.detect(frames[live_idx]).marker_mask;
-      const PixelScore s = scoreLanePixels(projected, truth, 3.0);
-      MESSAGE(config << " live frame " << live_idx << ": lane F1 @3px = " << s.f1 << " (P " << s.precision
-                     << ", R " << s.recall << ")");
+      REQUIRE_FALSE(projected.empty());
+      const PixelScore s = scoreAgainstPolylines(projected, truth.items.at(std::to_string(live_idx)), 5.0);
+      MESSAGE(config << " live frame " << live_idx << ": lane F1 @5px against the hand-made truth = " << s.f1
+                     << " (P " << s.precision << ", R " << s.recall << ")");
       sum += s.f1;
       worst = std::min(worst, s.f1);
       ++n;
     }
-    MESSAGE(config << ": mean lane F1 @3px = " << sum / n << ", worst " << worst);
-    // Floors just under the figures measured on 2026-12-12 (README "Figures"): paper mean 0.798, worst 0.429;
-    // default mean 0.771, worst 0.718.
+    MESSAGE(config << ": mean lane F1 @5px = " << sum / n << ", worst " << worst);
+    // Floors just under the figures measured on 2026-12-15 against the hand-made truth: paper mean 0.228,
+    // worst 0.124 (its detector paints much besides the lines: precision 0.07-0.29); default mean 0.600,
+    // worst 0.538.
     const bool paper = config == std::string("config/paper.yaml");
-    CHECK(sum / n >= (paper ? 0.78 : 0.75));
-    CHECK(worst >= (paper ? 0.40 : 0.70));
+    CHECK(sum / n >= (paper ? 0.20 : 0.57));
+    CHECK(worst >= (paper ? 0.11 : 0.51));
   }
   fs::remove_all(dir);
 }
