@@ -290,6 +290,20 @@ TEST_CASE("the default lane detector on the clear annotated frames, against the 
   auto score = [&](const std::string& label, const cv::Mat& img, const PolylineTruth& t) {
     REQUIRE_MESSAGE(img.size() == t.size, label << ": image size differs from the truth's");
     const cv::Mat mask = det.detect(img).marker_mask;
+    // SAFEDRIVE_REAL_PAIRS_DUMP=DIR: the detection (green) and the hand-made truth (red) on each frame.
+    if (const char* dump = std::getenv("SAFEDRIVE_REAL_PAIRS_DUMP")) {
+      cv::Mat vis = img.clone();
+      vis.setTo(cv::Scalar(0, 255, 0), mask);
+      for (const auto& l : t.lines) {
+        std::vector<cv::Point> pts;
+        for (const auto& q : l.points) pts.emplace_back(cvRound(q.x), cvRound(q.y));
+        cv::polylines(vis, pts, false, cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+      }
+      std::string f = label;
+      std::replace(f.begin(), f.end(), ' ', '_');
+      std::replace(f.begin(), f.end(), '#', 'f');
+      cv::imwrite(std::string(dump) + "/clear_" + f + ".png", vis);
+    }
     const PixelScore s3 = scoreAgainstPolylines(mask, t, 3.0), s5 = scoreAgainstPolylines(mask, t, 5.0);
     const PixelScore p5 = scoreAgainstPolylines(paper_det.detect(img).marker_mask, t, 5.0);
     std::snprintf(buf, sizeof buf, "%-26s %.3f / %.3f  (P %.3f, R %.3f)  paper %.3f\n", label.c_str(), s3.f1,
