@@ -191,7 +191,7 @@ TEST_CASE(
         const cv::Mat& db = frames.at(db_of.at(L * 100 + kOffsets[oi]));
         for (size_t di = 0; di < kDegradations.size(); ++di) {
           const AlignOutput a = reloc.alignDirect(live[L][di], db, "db");
-          double f1 = 0.0;  // no alignment: no lanes drawn
+          double f1 = 0.0;  // no alignment (or nothing to project): no lanes drawn
           if (a.ok && !a.lanes.marker_mask.empty())
             f1 = scoreAgainstPolylines(a.lanes.marker_mask, t, kTolPx).f1;
           else
