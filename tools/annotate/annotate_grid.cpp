@@ -5,11 +5,11 @@
 //   annotate_grid grid    SRC OUT.png [x y w h scale step]
 //   annotate_grid overlay SRC JSON KEY OUT.png [x y w h scale step]
 //   annotate_grid strips  SRC JSON|- KEY OUT.png W scale ROW:X0 ...
-// `strips` stacks, for each ROW, the pixels X0..X0+W-1 of rows ROW-1..ROW+1, enlarged `scale` times, with a tick
-// every pixel and a labelled line every 5, so the paint's edges on that row can be read to a pixel; with a JSON
-// it marks where the person's polylines cross that row (red), to check them.
-// SRC is an image file or VIDEO#N (frame N of a video, decoded by OpenCV as the tests do). KEY is the frame
-// index or file name of the JSON entry. Grid labels are original-image pixel coordinates.
+// `strips` stacks, for each ROW, the pixels X0..X0+W-1 of rows ROW-1..ROW+1, enlarged `scale` times, with a
+// tick every pixel and a labelled line every 5, so the paint's edges on that row can be read to a pixel; with
+// a JSON it marks where the person's polylines cross that row (red), to check them. SRC is an image file or
+// VIDEO#N (frame N of a video, decoded by OpenCV as the tests do). KEY is the frame index or file name of the
+// JSON entry. Grid labels are original-image pixel coordinates.
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -69,7 +69,8 @@ static int strips(const cv::Mat& img, int argc, char** argv) {
     const int row = std::stoi(arg.substr(0, arg.find(':')));
     const int x0 = std::clamp(std::stoi(arg.substr(arg.find(':') + 1)), 0, img.cols - W);
     cv::Mat strip;
-    cv::resize(img(cv::Rect(x0, std::clamp(row - 1, 0, img.rows - 3), W, 3)), strip, {}, s, s, cv::INTER_NEAREST);
+    cv::resize(img(cv::Rect(x0, std::clamp(row - 1, 0, img.rows - 3), W, 3)), strip, {}, s, s,
+               cv::INTER_NEAREST);
     cv::Mat band(strip.rows + 16, 60 + strip.cols, CV_8UC3, cv::Scalar(40, 40, 40));
     strip.copyTo(band(cv::Rect(60, 16, strip.cols, strip.rows)));
     cv::putText(band, "y" + std::to_string(row), {2, 16 + strip.rows / 2 + 5}, cv::FONT_HERSHEY_PLAIN, 1.0,
@@ -164,7 +165,8 @@ int main(int argc, char** argv) {
     const auto j = nlohmann::json::parse(in);
     bool found = false;
     for (const auto& f : j["frames"]) {
-      const std::string k = f.contains("frame") ? std::to_string(f["frame"].get<int>()) : f["file"].get<std::string>();
+      const std::string k =
+          f.contains("frame") ? std::to_string(f["frame"].get<int>()) : f["file"].get<std::string>();
       if (k != key) continue;
       found = true;
       for (const auto& l : f["lines"]) {
