@@ -48,6 +48,25 @@ matcher:
   grid_cells: 0
   grid_max_per_cell: 40
   max_scale_change: 4.0
+  # photometric normalisation before detection and description, the same on live and database images:
+  # a gamma for dark frames (mean grey below 70 brought to 110), then CLAHE on the luminance
+  gamma_dark_mean: 70
+  gamma_target_mean: 110
+  clahe_clip_limit: 2.0
+  clahe_tiles: 8
+  # no features from the road in front of the car (degraded: snow, wet, dark) or from the bonnet
+  road_mask: true
+  road_mask_top: 0.55
+  road_mask_top_width: 0.3
+  road_mask_bottom_width: 1.2
+  bonnet_fraction: 0.0
+  # robust second tier when the fast tier finds fewer than 10 inliers
+  robust_tier: sift
+  robust_below_inliers: 10
+  robust_max_features: 1000
+  robust_working_scale: 1.0
+  robust_ratio: 0.8
+  robust_threshold: 0
 
 search:
   grid_size: 3

@@ -55,6 +55,22 @@ matcher:
   grid_max_per_cell: 40
   # original code defect (no sanity check on the homography): reject more than 4x scale
   max_scale_change: 4.0
+  # not in the paper (no photometric normalisation, no detection mask, no second tier): off
+  gamma_dark_mean: 0
+  gamma_target_mean: 110
+  clahe_clip_limit: 0
+  clahe_tiles: 8
+  road_mask: false
+  road_mask_top: 0.55
+  road_mask_top_width: 0.3
+  road_mask_bottom_width: 1.2
+  bonnet_fraction: 0.0
+  robust_tier: none
+  robust_below_inliers: 0
+  robust_max_features: 1000
+  robust_working_scale: 1.0
+  robust_ratio: 0.8
+  robust_threshold: 0
 
 search:
   grid_size: 3                 # Sec. "Performance": "The search grid size is 3x3"

@@ -88,8 +88,9 @@ int runAlign(const AlignArgs& a) {
     std::fprintf(stderr, "safedrive align: no alignment: %s\n", result.reason.c_str());
     return 3;
   }
-  std::printf("aligned %s to %s: %d inliers, ECC %s, %zu lanes -> %s\n", a.live.c_str(),
-              result.db->view.source.c_str(), result.match.inliers,
+  std::printf("aligned %s to %s: %d inliers (%s tier, %.1f ms), ECC %s, %zu lanes -> %s\n", a.live.c_str(),
+              result.db->view.source.c_str(), result.match.inliers, result.match.tier.c_str(),
+              result.match.time_ms,
               result.ecc.refined ? ("correlation " + std::to_string(result.ecc.correlation)).c_str()
                                  : ("not refined (" + result.ecc.reason + ")").c_str(),
               result.lanes.lanes.size(), a.out.c_str());

@@ -40,6 +40,16 @@ nlohmann::json alignmentJson(const AlignOutput& a) {
   }
   j["matches"] = a.match.matches;
   j["inliers"] = a.match.inliers;
+  // Which matcher tier produced the homography (fast ORB, or the robust tier when the fast one found too few
+  // inliers), its inliers and its time; for the chosen candidate.
+  nlohmann::json tier = {{"tier", a.match.tier},       {"inliers", a.match.inliers},
+                         {"time_ms", a.match.time_ms}, {"fast_inliers", a.match.fast_inliers},
+                         {"fast_ms", a.match.fast_ms}, {"robust_tried", a.match.robust_tried}};
+  if (a.match.robust_tried) {
+    tier["robust_inliers"] = a.match.robust_inliers;
+    tier["robust_ms"] = a.match.robust_ms;
+  }
+  j["match"] = tier;
   j["H_feature"] = a.match.ok ? toJson(a.H_feature) : nlohmann::json(nullptr);
   j["H_refined"] = a.ok ? toJson(a.H_refined) : nlohmann::json(nullptr);
   j["ecc_refined"] = a.ecc.refined;

@@ -15,6 +15,7 @@
 
 #include "core/homography.h"
 #include "core/image_util.h"
+#include "core/time.h"
 
 namespace sd {
 
@@ -109,16 +110,19 @@ std::vector<cv::Point2f> spaceOut(const std::vector<std::pair<float, cv::Point2f
   return kept;
 }
 
-std::vector<cv::Point2f> detectGftt(const cv::Mat& img, const FeatureMatcherOptions& o) {
+std::vector<cv::Point2f> detectGftt(const cv::Mat& img, const FeatureMatcherOptions& o,
+                                    const cv::Mat& allowed) {
   cv::Mat mask = cv::Mat::zeros(img.size(), CV_8U);
   mask(cv::Rect(kBorder, kBorder, img.cols - 2 * kBorder, img.rows - 2 * kBorder)).setTo(255);
+  if (!allowed.empty()) cv::bitwise_and(mask, allowed, mask);
   std::vector<cv::Point2f> corners;
   cv::goodFeaturesToTrack(img, corners, o.max_corners, o.quality_level, o.min_distance_px, mask, 3,
                           o.use_harris, 0.04);
   return corners;
 }
 
-std::vector<cv::Point2f> detectFast(const cv::Mat& img, const FeatureMatcherOptions& o) {
+std::vector<cv::Point2f> detectFast(const cv::Mat& img, const FeatureMatcherOptions& o,
+                                    const cv::Mat& allowed) {
   std::vector<cv::KeyPoint> kps;
   cv::FAST(img, kps, o.fast_threshold, true, cv::FastFeatureDetector::TYPE_9_16);
   std::vector<std::pair<float, cv::Point2f>> cand;
@@ -127,6 +131,7 @@ std::vector<cv::Point2f> detectFast(const cv::Mat& img, const FeatureMatcherOpti
   for (const auto& k : kps) {
     const int x = cvRound(k.pt.x), y = cvRound(k.pt.y);
     if (x < kBorder || y < kBorder || x >= img.cols - kBorder || y >= img.rows - kBorder) continue;
+    if (!allowed.empty() && !allowed.at<uchar>(y, x)) continue;
     const float r = o.use_harris ? harrisAt(img, x, y) : k.response;
     best = std::max(best, r);
     cand.emplace_back(r, k.pt);
@@ -366,11 +371,83 @@ std::string FeatureMatcherOptions::check() const {
     return "'guided_max_distance' must be in [0, 256] bits, got " + num(guided_max_distance);
   if (!(max_scale_change >= 1.0))
     return "'max_scale_change' must be at least 1, got " + num(max_scale_change);
+  if (!(gamma_dark_mean >= 0 && gamma_dark_mean < 255))
+    return "'gamma_dark_mean' must be in [0, 255) (0 = off), got " + num(gamma_dark_mean);
+  if (!(gamma_target_mean > 0 && gamma_target_mean < 255))
+    return "'gamma_target_mean' must be in (0, 255), got " + num(gamma_target_mean);
+  if (!(clahe_clip_limit >= 0 && clahe_clip_limit <= 100))
+    return "'clahe_clip_limit' must be in [0, 100] (0 = off), got " + num(clahe_clip_limit);
+  if (clahe_tiles < 1 || clahe_tiles > 64) return "'clahe_tiles' must be in [1, 64], got " + num(clahe_tiles);
+  if (!(road_mask_top >= 0 && road_mask_top <= 1))
+    return "'road_mask_top' must be in [0, 1] (fraction of image height), got " + num(road_mask_top);
+  if (!(road_mask_top_width >= 0 && road_mask_top_width <= 4))
+    return "'road_mask_top_width' must be in [0, 4] (fraction of image width), got " +
+           num(road_mask_top_width);
+  if (!(road_mask_bottom_width >= 0 && road_mask_bottom_width <= 4))
+    return "'road_mask_bottom_width' must be in [0, 4] (fraction of image width), got " +
+           num(road_mask_bottom_width);
+  if (!(bonnet_fraction >= 0 && bonnet_fraction < 0.5))
+    return "'bonnet_fraction' must be in [0, 0.5), got " + num(bonnet_fraction);
+  if (robust_tier != "none" && robust_tier != "sift" && robust_tier != "akaze")
+    return "'robust_tier' must be \"none\", \"sift\" or \"akaze\", got \"" + robust_tier + "\"";
+  if (robust_below_inliers < 0 || robust_below_inliers > 10000)
+    return "'robust_below_inliers' must be in [0, 10000], got " + num(robust_below_inliers);
+  if (robust_max_features < 4 || robust_max_features > 100000)
+    return "'robust_max_features' must be in [4, 100000], got " + num(robust_max_features);
+  if (!(robust_working_scale >= 0.1 && robust_working_scale <= 1.0))
+    return "'robust_working_scale' must be in [0.1, 1], got " + num(robust_working_scale);
+  if (!(robust_ratio > 0 && robust_ratio <= 1))
+    return "'robust_ratio' must be in (0, 1], got " + num(robust_ratio);
+  if (!(robust_threshold >= 0 && robust_threshold < 1))
+    return "'robust_threshold' must be in [0, 1) (0 = the library's default), got " + num(robust_threshold);
   return {};
 }
 
 FeatureMatcher::FeatureMatcher(FeatureMatcherOptions options) : opt_(std::move(options)) {
   if (std::string err = opt_.check(); !err.empty()) throw std::invalid_argument("matcher: " + err);
+}
+
+cv::Mat FeatureMatcher::normalise(const cv::Mat& grey) const {
+  cv::Mat out = grey;
+  if (grey.empty() || grey.type() != CV_8UC1) return out;
+  if (opt_.gamma_dark_mean > 0) {
+    const double mean = cv::mean(grey)[0];
+    if (mean < opt_.gamma_dark_mean && mean >= 1.0) {
+      // out = 255 (in / 255)^g with g chosen so that the mean grey level lands on the target.
+      const double g = std::log(opt_.gamma_target_mean / 255.0) / std::log(mean / 255.0);
+      cv::Mat lut(1, 256, CV_8U);
+      for (int i = 0; i < 256; ++i)
+        lut.at<uchar>(i) = cv::saturate_cast<uchar>(255.0 * std::pow(i / 255.0, g));
+      cv::Mat t;
+      cv::LUT(grey, lut, t);
+      out = t;
+    }
+  }
+  if (opt_.clahe_clip_limit > 0) {
+    cv::Ptr<cv::CLAHE> clahe =
+        cv::createCLAHE(opt_.clahe_clip_limit, cv::Size(opt_.clahe_tiles, opt_.clahe_tiles));
+    cv::Mat t;
+    clahe->apply(out, t);
+    out = t;
+  }
+  return out;
+}
+
+cv::Mat FeatureMatcher::detectionMask(cv::Size size) const {
+  if (!opt_.road_mask || size.width <= 0 || size.height <= 0) return {};
+  cv::Mat m(size, CV_8U, cv::Scalar(255));
+  const double w = size.width, h = size.height, cx = 0.5 * w;
+  const double top = opt_.road_mask_top * h;
+  const double tw = 0.5 * opt_.road_mask_top_width * w, bw = 0.5 * opt_.road_mask_bottom_width * w;
+  if (top < h) {
+    const std::vector<cv::Point> quad = {
+        cv::Point(cvRound(cx - tw), cvRound(top)), cv::Point(cvRound(cx + tw), cvRound(top)),
+        cv::Point(cvRound(cx + bw), size.height), cv::Point(cvRound(cx - bw), size.height)};
+    cv::fillConvexPoly(m, quad, cv::Scalar(0));
+  }
+  const int strip = cvRound(opt_.bonnet_fraction * h);
+  if (strip > 0) m.rowRange(std::max(0, size.height - strip), size.height).setTo(0);
+  return m;
 }
 
 Features FeatureMatcher::extract(const cv::Mat& image) const {
@@ -379,10 +456,22 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
     cv::Mat grey = grey8(image);
     if (grey.empty()) return f;
     f.image_size = grey.size();
+    grey = normalise(grey);
+    if (opt_.robust_tier != "none") {
+      auto rf = std::make_shared<RobustFeatures>();
+      rf->scale = opt_.robust_working_scale;
+      if (rf->scale < 1.0)
+        cv::resize(grey, rf->image, cv::Size(), rf->scale, rf->scale, cv::INTER_AREA);
+      else
+        rf->image = grey.clone();
+      rf->mask = detectionMask(rf->image.size());
+      f.robust = std::move(rf);
+    }
     cv::Mat work = grey;
     if (opt_.working_scale < 1.0)
       cv::resize(grey, work, cv::Size(), opt_.working_scale, opt_.working_scale, cv::INTER_AREA);
     if (work.cols <= 2 * kBorder + 2 || work.rows <= 2 * kBorder + 2) return f;
+    const cv::Mat allowed = detectionMask(work.size());
     // A separate output: `work` may share the caller's pixels, which must stay untouched.
     cv::Mat blurred;
     if (opt_.blur_ksize > 1)
@@ -391,7 +480,7 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
       blurred = work;
 
     std::vector<cv::Point2f> corners =
-        opt_.detector == "fast" ? detectFast(blurred, opt_) : detectGftt(blurred, opt_);
+        opt_.detector == "fast" ? detectFast(blurred, opt_, allowed) : detectGftt(blurred, opt_, allowed);
     if (corners.empty()) return f;
 
     const cv::Mat& described = opt_.describe_blurred ? blurred : work;
@@ -406,7 +495,8 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
                                            cv::ORB::HARRIS_SCORE, kPatchSize);
     cv::Mat desc;
     orb->compute(described, kps, desc);
-    if (desc.empty() || desc.rows != static_cast<int>(kps.size())) return Features{{}, {}, f.image_size};
+    if (desc.empty() || desc.rows != static_cast<int>(kps.size()))
+      return Features{{}, {}, f.image_size, f.robust};
 
     const double inv = 1.0 / opt_.working_scale;
     f.points.reserve(kps.size());
@@ -417,14 +507,209 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
     }
     f.descriptors = desc;
   } catch (const cv::Exception&) {
-    return Features{{}, {}, f.image_size};
+    return Features{{}, {}, f.image_size, f.robust};
   } catch (const std::exception&) {
-    return Features{{}, {}, f.image_size};
+    return Features{{}, {}, f.image_size, f.robust};
   }
   return f;
 }
 
 MatchResult FeatureMatcher::match(const Features& db, const Features& live) const {
+  Stopwatch sw;
+  MatchResult fast = matchFast(db, live);
+  fast.tier = "fast";
+  fast.fast_ms = sw.ms();
+  fast.fast_inliers = fast.ok ? fast.inliers : 0;
+  const int below = std::max({4, opt_.min_matches, opt_.robust_below_inliers});
+  if (opt_.robust_tier == "none" || (fast.ok && fast.inliers >= below)) {
+    fast.time_ms = sw.ms();
+    return fast;
+  }
+  Stopwatch sr;
+  MatchResult rob = matchRobust(db, live);
+  const double robust_ms = sr.ms();
+  const int robust_inliers = rob.inliers;
+  const bool use_robust = rob.ok && (!fast.ok || rob.inliers > fast.inliers);
+  MatchResult out = use_robust ? std::move(rob) : std::move(fast);
+  if (use_robust) {
+    out.tier = opt_.robust_tier;
+  } else if (!out.ok) {
+    out.reason = "fast tier: " + out.reason + "; " + opt_.robust_tier + " tier: " + rob.reason;
+  }
+  out.fast_ms = fast.fast_ms;
+  out.fast_inliers = fast.fast_inliers;
+  out.robust_tried = true;
+  out.robust_inliers = robust_inliers;
+  out.robust_ms = robust_ms;
+  out.time_ms = sw.ms();
+  return out;
+}
+
+void FeatureMatcher::computeRobust(RobustFeatures& rf) const {
+  Stopwatch sw;
+  try {
+    if (rf.image.cols >= 16 && rf.image.rows >= 16) {
+      std::vector<cv::KeyPoint> kps;
+      cv::Mat desc;
+      if (opt_.robust_tier == "sift") {
+        cv::Ptr<cv::SIFT> sift = cv::SIFT::create(
+            opt_.robust_max_features, 3, opt_.robust_threshold > 0 ? opt_.robust_threshold : 0.04, 10, 1.6);
+        sift->detectAndCompute(rf.image, rf.mask, kps, desc);
+        // RootSIFT (Arandjelovic & Zisserman 2012): L1-normalise, square root; L2 between the results is the
+        // Hellinger kernel between the original histograms, which matches better than L2 on SIFT.
+        desc.convertTo(desc, CV_32F);
+        for (int i = 0; i < desc.rows; ++i) {
+          float* d = desc.ptr<float>(i);
+          double l1 = 0;
+          for (int k = 0; k < desc.cols; ++k) l1 += std::abs(d[k]);
+          const float inv = l1 > 0 ? static_cast<float>(1.0 / l1) : 0.f;
+          for (int k = 0; k < desc.cols; ++k) d[k] = std::sqrt(std::abs(d[k]) * inv);
+        }
+      } else {
+        cv::Ptr<cv::AKAZE> akaze = cv::AKAZE::create(
+            cv::AKAZE::DESCRIPTOR_MLDB, 0, 3,
+            opt_.robust_threshold > 0 ? static_cast<float>(opt_.robust_threshold) : 0.001f, 4, 4);
+        akaze->detectAndCompute(rf.image, rf.mask, kps, desc);
+        if (static_cast<int>(kps.size()) > opt_.robust_max_features &&
+            desc.rows == static_cast<int>(kps.size())) {
+          std::vector<int> idx(kps.size());
+          std::iota(idx.begin(), idx.end(), 0);
+          std::stable_sort(idx.begin(), idx.end(), [&](int a, int b) {
+            return kps[static_cast<size_t>(a)].response > kps[static_cast<size_t>(b)].response;
+          });
+          idx.resize(static_cast<size_t>(opt_.robust_max_features));
+          std::vector<cv::KeyPoint> k2;
+          cv::Mat d2(static_cast<int>(idx.size()), desc.cols, desc.type());
+          for (size_t i = 0; i < idx.size(); ++i) {
+            k2.push_back(kps[static_cast<size_t>(idx[i])]);
+            desc.row(idx[i]).copyTo(d2.row(static_cast<int>(i)));
+          }
+          kps = std::move(k2);
+          desc = d2;
+        }
+      }
+      if (desc.rows == static_cast<int>(kps.size())) {
+        const double inv = 1.0 / rf.scale;
+        rf.points.reserve(kps.size());
+        for (const auto& k : kps)
+          rf.points.emplace_back(static_cast<float>((k.pt.x + 0.5) * inv - 0.5),
+                                 static_cast<float>((k.pt.y + 0.5) * inv - 0.5));
+        rf.descriptors = desc;
+      }
+    }
+  } catch (const cv::Exception&) {
+    rf.points.clear();
+    rf.descriptors = cv::Mat();
+  } catch (const std::exception&) {
+    rf.points.clear();
+    rf.descriptors = cv::Mat();
+  }
+  rf.image.release();
+  rf.mask.release();
+  rf.extract_ms = sw.ms();
+}
+
+MatchResult FeatureMatcher::matchRobust(const Features& db, const Features& live) const {
+  MatchResult r;
+  const int need = std::max(4, opt_.min_matches);
+  if (!db.robust || !live.robust) {
+    r.reason = "no robust-tier features (extracted with the tier off)";
+    return r;
+  }
+  try {
+    std::call_once(db.robust->once, [&] { computeRobust(*db.robust); });
+    std::call_once(live.robust->once, [&] { computeRobust(*live.robust); });
+    const RobustFeatures& a = *db.robust;
+    const RobustFeatures& b = *live.robust;
+    if (static_cast<int>(a.points.size()) < need || static_cast<int>(b.points.size()) < need) {
+      r.reason = std::to_string(a.points.size()) + " database and " + std::to_string(b.points.size()) +
+                 " live features, need " + std::to_string(need);
+      return r;
+    }
+    const int norm = a.descriptors.type() == CV_32F ? cv::NORM_L2 : cv::NORM_HAMMING;
+    cv::BFMatcher bf(norm, false);
+    std::vector<std::vector<cv::DMatch>> knn_fwd, knn_bwd;
+    bf.knnMatch(a.descriptors, b.descriptors, knn_fwd, 2);
+    bf.knnMatch(b.descriptors, a.descriptors, knn_bwd, 2);
+    const std::vector<Nearest2> fwd = fromKnn(knn_fwd), bwd = fromKnn(knn_bwd);
+    const double ratio = opt_.robust_ratio;
+    auto passes = [ratio](const Nearest2& n) { return n.best >= 0 && n.d1 < ratio * n.d2; };
+    std::vector<cv::Point2f> src, dst;
+    for (int i = 0; i < static_cast<int>(fwd.size()); ++i) {
+      const Nearest2& f = fwd[static_cast<size_t>(i)];
+      if (!passes(f)) continue;
+      const Nearest2& g = bwd[static_cast<size_t>(f.best)];
+      if (!passes(g) || g.best != i) continue;
+      src.push_back(a.points[static_cast<size_t>(i)]);
+      dst.push_back(b.points[static_cast<size_t>(f.best)]);
+    }
+    r.matches = static_cast<int>(src.size());
+    if (r.matches < need) {
+      r.reason = std::to_string(r.matches) + " matches, need " + std::to_string(need);
+      return r;
+    }
+    std::vector<uchar> mask;
+    cv::Mat Hm = cv::findHomography(src, dst, cv::RANSAC, opt_.ransac_threshold_px, mask,
+                                    opt_.ransac_max_iters, opt_.ransac_confidence);
+    if (Hm.empty() || Hm.rows != 3 || Hm.cols != 3) {
+      r.reason = "RANSAC found no homography in " + std::to_string(r.matches) + " matches";
+      return r;
+    }
+    Hm.convertTo(Hm, CV_64F);
+    cv::Matx33d H(Hm.ptr<double>());
+    std::vector<cv::Point2f> in_src, in_dst;
+    for (size_t k = 0; k < src.size() && k < mask.size(); ++k)
+      if (mask[k]) {
+        in_src.push_back(src[k]);
+        in_dst.push_back(dst[k]);
+      }
+    r.inliers = static_cast<int>(in_src.size());
+    if (r.inliers < need) {
+      r.reason = std::to_string(r.inliers) + " inliers, need " + std::to_string(need);
+      return r;
+    }
+    if (opt_.refit_threshold_px > 0) {
+      // The same shrinking least-squares refit as the fast tier (keypoints of the robust tier are sub-pixel).
+      double thr = opt_.refit_threshold_px;
+      for (int round = 0; round < 3; ++round, thr /= 3.0) {
+        std::vector<cv::Point2f> s2, d2;
+        for (size_t k = 0; k < in_src.size(); ++k) {
+          const cv::Point2d q = applyH(H, in_src[k]);
+          if (std::hypot(q.x - in_dst[k].x, q.y - in_dst[k].y) <= thr) {
+            s2.push_back(in_src[k]);
+            d2.push_back(in_dst[k]);
+          }
+        }
+        if (static_cast<int>(s2.size()) < need) break;
+        cv::Mat Hr = cv::findHomography(s2, d2, 0);
+        if (Hr.empty()) break;
+        Hr.convertTo(Hr, CV_64F);
+        const cv::Matx33d Hn(Hr.ptr<double>());
+        if (!degenerateReason(Hn, db.image_size, opt_.max_scale_change).empty()) break;
+        H = Hn;
+      }
+    }
+    if (std::string why = degenerateReason(H, db.image_size, opt_.max_scale_change); !why.empty()) {
+      r.reason = why;
+      return r;
+    }
+    r.H = normalizeH(H);
+    r.db_points = std::move(in_src);
+    r.live_points = std::move(in_dst);
+    r.ok = true;
+  } catch (const cv::Exception& e) {
+    MatchResult fail;
+    fail.reason = std::string("OpenCV error in robust matching: ") + e.what();
+    return fail;
+  } catch (const std::exception& e) {
+    MatchResult fail;
+    fail.reason = std::string("error in robust matching: ") + e.what();
+    return fail;
+  }
+  return r;
+}
+
+MatchResult FeatureMatcher::matchFast(const Features& db, const Features& live) const {
   MatchResult r;
   const int need = std::max(4, opt_.min_matches);
   auto invalid = [](const Features& f) {

@@ -1,6 +1,8 @@
 #pragma once
 // Feature-based matching (paper, section "Feature-based Matching"): corners with a minimum spacing, ORB
 // descriptors, 2-NN ratio test in both directions plus a cross-check, RANSAC homography. Score = inliers.
+#include <memory>
+#include <mutex>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -45,6 +47,36 @@ struct FeatureMatcherOptions {
   /// rejected as degenerate.
   double max_scale_change = 4.0;
 
+  // Photometric normalisation, applied before detection and description to every image the matcher extracts
+  // (the database view's features are extracted once, so live and database go through the same function).
+  /// An image whose mean grey level is below this is brightened by the gamma that takes its mean to
+  /// gamma_target_mean (dark frames: night, dusk). 0 = off (paper).
+  double gamma_dark_mean = 0;
+  double gamma_target_mean = 110;  ///< grey level a dark image's mean is brought to by the gamma
+  /// > 0: CLAHE (contrast-limited adaptive histogram equalisation) on the grey (luminance) image with this
+  /// clip limit, after the gamma; brings back the contrast fog and night take away. 0 = off (paper).
+  double clahe_clip_limit = 0;
+  int clahe_tiles = 8;  ///< CLAHE tiles per image side
+
+  // Detection mask: no features from the road in front of the car (snow, wet or dark road: degraded and
+  // unlike the clear image) or from the ego vehicle. Applied to every image extracted: features of the
+  // database image's road can only match the live frame's road, which is excluded.
+  bool road_mask = false;            ///< exclude the road trapezoid and the bonnet strip below (paper: off)
+  double road_mask_top = 0.55;       ///< top edge of the trapezoid, fraction of image height (below horizon)
+  double road_mask_top_width = 0.3;  ///< width of its top edge, fraction of image width, centred
+  double road_mask_bottom_width = 1.2;  ///< width at the image's bottom row, fraction of image width, centred
+  double bonnet_fraction = 0.0;         ///< bottom strip (ego vehicle's bonnet) excluded, fraction of height
+
+  // Robust second tier: used when the fast tier (above) finds fewer than robust_below_inliers inliers.
+  /// "none" (paper), "sift" (SIFT keypoints with RootSIFT descriptors, L2 matching) or "akaze" (binary
+  /// MLDB descriptors, Hamming matching). Its features are computed on first need and kept with the view.
+  std::string robust_tier = "none";
+  int robust_below_inliers = 0;    ///< run the tier when the fast tier has fewer inliers (< min_matches: 0)
+  int robust_max_features = 1000;  ///< most keypoints kept per image (strongest first)
+  double robust_working_scale = 1.0;  ///< images are resized by this factor for the robust tier (<= 1)
+  double robust_ratio = 0.8;          ///< 2-NN ratio test of the robust tier (both ways, plus cross-check)
+  double robust_threshold = 0.0;  ///< SIFT contrast threshold / AKAZE detector threshold; 0 = the library's
+
   template <class V>
   void visit(V& v) {
     v("detector", detector);
@@ -70,9 +102,36 @@ struct FeatureMatcherOptions {
     v("grid_cells", grid_cells);
     v("grid_max_per_cell", grid_max_per_cell);
     v("max_scale_change", max_scale_change);
+    v("gamma_dark_mean", gamma_dark_mean);
+    v("gamma_target_mean", gamma_target_mean);
+    v("clahe_clip_limit", clahe_clip_limit);
+    v("clahe_tiles", clahe_tiles);
+    v("road_mask", road_mask);
+    v("road_mask_top", road_mask_top);
+    v("road_mask_top_width", road_mask_top_width);
+    v("road_mask_bottom_width", road_mask_bottom_width);
+    v("bonnet_fraction", bonnet_fraction);
+    v("robust_tier", robust_tier);
+    v("robust_below_inliers", robust_below_inliers);
+    v("robust_max_features", robust_max_features);
+    v("robust_working_scale", robust_working_scale);
+    v("robust_ratio", robust_ratio);
+    v("robust_threshold", robust_threshold);
   }
   /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;
+};
+
+/// The robust tier's keypoints and descriptors of one image, computed on first need (thread-safe) and
+/// shared by the copies of the Features they belong to.
+struct RobustFeatures {
+  cv::Mat image;        ///< normalised grey image at the robust tier's scale (released once described)
+  cv::Mat mask;         ///< detection mask at that scale (empty: none)
+  double scale = 1.0;   ///< robust working scale
+  std::once_flag once;  ///< guards the one computation
+  std::vector<cv::Point2f> points;  ///< keypoints, full-size image pixels
+  cv::Mat descriptors;              ///< RootSIFT (CV_32F) or AKAZE (CV_8U) rows, one per point
+  double extract_ms = 0;            ///< what computing them cost
 };
 
 /// Corners and descriptors of one image, in full-size pixel coordinates.
@@ -80,6 +139,8 @@ struct Features {
   std::vector<cv::Point2f> points;  ///< corner positions, full-size image pixels
   cv::Mat descriptors;              ///< one ORB descriptor row per point (CV_8U, 32 bytes)
   cv::Size image_size;              ///< full-size image the points refer to
+  /// The robust tier's features (null when the tier is off); computed by the first match that needs them.
+  std::shared_ptr<RobustFeatures> robust;
 };
 
 struct MatchResult {
@@ -90,6 +151,14 @@ struct MatchResult {
   int inliers = 0;                       ///< RANSAC inliers: the score (after guided matching, when on)
   std::vector<cv::Point2f> db_points;    ///< inlier points in the database image
   std::vector<cv::Point2f> live_points;  ///< the same inliers in the live image
+  std::string tier = "fast";             ///< tier that produced this result: "fast", "sift" or "akaze"
+  double time_ms = 0;                    ///< time of the whole match (both tiers when the second ran)
+  int fast_inliers = 0;                  ///< inliers of the fast tier (0 when it found no homography)
+  double fast_ms = 0;                    ///< time of the fast tier
+  bool robust_tried = false;             ///< the robust tier ran (the fast tier found too few inliers)
+  int robust_inliers = 0;                ///< inliers of the robust tier, when it ran
+  /// time of the robust tier, when it ran, with the computation of features it had to compute for this call
+  double robust_ms = 0;
 };
 
 class FeatureMatcher {
@@ -99,11 +168,19 @@ class FeatureMatcher {
   /// Corners + descriptors of a CV_8UC1/3/4 image. Empty Features (no throw) for empty, tiny, flat or other
   /// images.
   Features extract(const cv::Mat& image) const;
-  /// Matches database features against live features. Never throws.
+  /// Matches database features against live features: the fast tier, then the robust tier when the fast one
+  /// finds too few inliers (the better of the two is returned). Never throws.
   MatchResult match(const Features& db, const Features& live) const;
+  /// The photometric normalisation extract() applies (grey CV_8U in, grey CV_8U out; input untouched).
+  cv::Mat normalise(const cv::Mat& grey) const;
+  /// The detection mask (255 = features allowed) for an image of this size; empty when the mask is off.
+  cv::Mat detectionMask(cv::Size size) const;
   const FeatureMatcherOptions& options() const { return opt_; }
 
  private:
+  MatchResult matchFast(const Features& db, const Features& live) const;
+  MatchResult matchRobust(const Features& db, const Features& live) const;
+  void computeRobust(RobustFeatures& rf) const;
   FeatureMatcherOptions opt_;
 };
 
