@@ -49,7 +49,9 @@ matcher:
   grid_max_per_cell: 40
   max_scale_change: 4.0
   # photometric normalisation before detection and description, the same on live and database images:
-  # a gamma for dark frames (mean grey below 70 brought to 110), then CLAHE on the luminance
+  # a 5x5 median (noise, rain streaks, snow flakes), a gamma for dark frames (mean grey below 70 brought to
+  # 110), then CLAHE on the luminance
+  denoise_ksize: 5
   gamma_dark_mean: 70
   gamma_target_mean: 110
   clahe_clip_limit: 2.0
@@ -60,12 +62,13 @@ matcher:
   road_mask_top_width: 0.3
   road_mask_bottom_width: 1.2
   bonnet_fraction: 0.0
-  # robust second tier when the fast tier finds fewer than 10 inliers
+  # robust second tier when the fast tier finds fewer than 10 inliers: SIFT with RootSIFT descriptors at full
+  # size (half size loses frames at night and in mixed weather: bench_robust)
   robust_tier: sift
   robust_below_inliers: 10
   robust_max_features: 1000
   robust_working_scale: 1.0
-  robust_ratio: 0.8
+  robust_ratio: 0.9
   robust_threshold: 0
 
 search:

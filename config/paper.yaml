@@ -60,6 +60,7 @@ matcher:
   gamma_target_mean: 110
   clahe_clip_limit: 0
   clahe_tiles: 8
+  denoise_ksize: 0
   road_mask: false
   road_mask_top: 0.55
   road_mask_top_width: 0.3

@@ -17,12 +17,15 @@
 #include <memory>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
 #include <string>
 #include <vector>
 
 #include "app/config_loader.h"
 #include "app/relocalizer.h"
 #include "core/geodesy.h"
+#include "core/image_util.h"
 #include "core/time.h"
 #include "io/folder_view_source.h"
 #include "io/pose_log.h"
@@ -97,6 +100,36 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "bench_robust: unknown argument '%s'\n", a.c_str());
       return 2;
     }
+  }
+  if (const char* pair = std::getenv("BENCH_ROBUST_PAIR"); pair && !runs.empty()) {
+    // Debugging aid: BENCH_ROBUST_PAIR="DB.jpg LIVE.png OUT.png" draws the inliers of the first config.
+    std::stringstream ss(pair);
+    std::string dbf, lf, of;
+    ss >> dbf >> lf >> of;
+    const SafeDriveConfig cfg = loadConfig(runs.front().file, runs.front().sets);
+    const FeatureMatcher fm(cfg.matcher);
+    const cv::Mat db = cv::imread(dbf), live = cv::imread(lf);
+    const Features a = fm.extract(db), b = fm.extract(live);
+    const MatchResult r = fm.match(a, b);
+    std::printf("%s: %s, %d inliers (fast %d, robust %d), %zu/%zu fast features, %zu/%zu robust; %s\n",
+                r.ok ? "ok" : "no match", r.tier.c_str(), r.inliers, r.fast_inliers, r.robust_inliers,
+                a.points.size(), b.points.size(), a.robust ? a.robust->points.size() : 0,
+                b.robust ? b.robust->points.size() : 0, r.reason.c_str());
+    cv::Mat na, nb, canvas;
+    cv::cvtColor(fm.normalise(toGrey(db)), na, cv::COLOR_GRAY2BGR);
+    cv::cvtColor(fm.normalise(toGrey(live)), nb, cv::COLOR_GRAY2BGR);
+    cv::hconcat(na, nb, canvas);
+    const cv::Point2f off(static_cast<float>(db.cols), 0);
+    for (const auto& p : a.points) cv::circle(canvas, p, 2, {0, 255, 255}, 1);
+    for (const auto& p : b.points) cv::circle(canvas, p + off, 2, {0, 255, 255}, 1);
+    if (a.robust)
+      for (const auto& p : a.robust->points) cv::circle(canvas, p, 3, {255, 0, 255}, 1);
+    if (b.robust)
+      for (const auto& p : b.robust->points) cv::circle(canvas, p + off, 3, {255, 0, 255}, 1);
+    for (size_t i = 0; i < r.db_points.size(); ++i)
+      cv::line(canvas, r.db_points[i], r.live_points[i] + off, {0, 255, 0}, 1);
+    cv::imwrite(of, canvas);
+    return 0;
   }
   if (drives.empty() || runs.empty()) {
     std::fprintf(stderr, "usage: bench_robust --drive DIR... --config NAME=FILE... [--set NAME:k=v]\n");

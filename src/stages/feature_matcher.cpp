@@ -378,6 +378,8 @@ std::string FeatureMatcherOptions::check() const {
   if (!(clahe_clip_limit >= 0 && clahe_clip_limit <= 100))
     return "'clahe_clip_limit' must be in [0, 100] (0 = off), got " + num(clahe_clip_limit);
   if (clahe_tiles < 1 || clahe_tiles > 64) return "'clahe_tiles' must be in [1, 64], got " + num(clahe_tiles);
+  if (denoise_ksize < 0 || denoise_ksize > 9 || (denoise_ksize > 1 && denoise_ksize % 2 == 0))
+    return "'denoise_ksize' must be 0, 1, 3, 5, 7 or 9, got " + num(denoise_ksize);
   if (!(road_mask_top >= 0 && road_mask_top <= 1))
     return "'road_mask_top' must be in [0, 1] (fraction of image height), got " + num(road_mask_top);
   if (!(road_mask_top_width >= 0 && road_mask_top_width <= 4))
@@ -410,8 +412,13 @@ FeatureMatcher::FeatureMatcher(FeatureMatcherOptions options) : opt_(std::move(o
 cv::Mat FeatureMatcher::normalise(const cv::Mat& grey) const {
   cv::Mat out = grey;
   if (grey.empty() || grey.type() != CV_8UC1) return out;
+  if (opt_.denoise_ksize > 1) {
+    cv::Mat t;
+    cv::medianBlur(grey, t, opt_.denoise_ksize);
+    out = t;
+  }
   if (opt_.gamma_dark_mean > 0) {
-    const double mean = cv::mean(grey)[0];
+    const double mean = cv::mean(out)[0];
     if (mean < opt_.gamma_dark_mean && mean >= 1.0) {
       // out = 255 (in / 255)^g with g chosen so that the mean grey level lands on the target.
       const double g = std::log(opt_.gamma_target_mean / 255.0) / std::log(mean / 255.0);
@@ -419,7 +426,7 @@ cv::Mat FeatureMatcher::normalise(const cv::Mat& grey) const {
       for (int i = 0; i < 256; ++i)
         lut.at<uchar>(i) = cv::saturate_cast<uchar>(255.0 * std::pow(i / 255.0, g));
       cv::Mat t;
-      cv::LUT(grey, lut, t);
+      cv::LUT(out, lut, t);
       out = t;
     }
   }

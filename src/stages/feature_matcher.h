@@ -57,6 +57,9 @@ struct FeatureMatcherOptions {
   /// clip limit, after the gamma; brings back the contrast fog and night take away. 0 = off (paper).
   double clahe_clip_limit = 0;
   int clahe_tiles = 8;  ///< CLAHE tiles per image side
+  /// Median filter of this odd size before the gamma and CLAHE (removes sensor noise, rain streaks and snow
+  /// flakes thinner than about half of it, keeps edges). 0 or 1 = off (paper).
+  int denoise_ksize = 0;
 
   // Detection mask: no features from the road in front of the car (snow, wet or dark road: degraded and
   // unlike the clear image) or from the ego vehicle. Applied to every image extracted: features of the
@@ -106,6 +109,7 @@ struct FeatureMatcherOptions {
     v("gamma_target_mean", gamma_target_mean);
     v("clahe_clip_limit", clahe_clip_limit);
     v("clahe_tiles", clahe_tiles);
+    v("denoise_ksize", denoise_ksize);
     v("road_mask", road_mask);
     v("road_mask_top", road_mask_top);
     v("road_mask_top_width", road_mask_top_width);
