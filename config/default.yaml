@@ -62,14 +62,18 @@ matcher:
   road_mask_top_width: 0.3
   road_mask_bottom_width: 1.2
   bonnet_fraction: 0.0
-  # robust second tier when the fast tier finds fewer than 10 inliers: SIFT with RootSIFT descriptors at full
-  # size (half size loses frames at night and in mixed weather: bench_robust)
+  # robust second tier when no candidate's fast tier finds 10 inliers: SIFT with RootSIFT descriptors at full
+  # size (half size loses frames at night and in mixed weather), up to 2000 keypoints down to contrast 0.02,
+  # matches within 15 % of the image width of the same position (the view is asked for at the guessed
+  # heading), pooled with the ORB matches (bench_robust --oracle, mixed seeds 1-5: 31/40 frames aligned,
+  # against 19/40 with 1000 keypoints, contrast 0.04 and no shift limit, and 0/40 with the previous settings)
   robust_tier: sift
   robust_below_inliers: 10
-  robust_max_features: 1000
+  robust_max_features: 2000
   robust_working_scale: 1.0
   robust_ratio: 0.9
-  robust_threshold: 0
+  robust_threshold: 0.02
+  robust_max_shift: 0.15
 
 search:
   grid_size: 3

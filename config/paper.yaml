@@ -72,6 +72,7 @@ matcher:
   robust_working_scale: 1.0
   robust_ratio: 0.8
   robust_threshold: 0
+  robust_max_shift: 0
 
 search:
   grid_size: 3                 # Sec. "Performance": "The search grid size is 3x3"

@@ -62,6 +62,7 @@ struct Scored {
   PreparedViewPtr view;
   MatchResult match;
   std::string reason;
+  ViewRequest request;  ///< the first request that resolved to this view
 };
 
 // Scores a round of requests: distinct view keys are fetched and matched once, in parallel when asked.
@@ -91,9 +92,11 @@ class Scorer {
     std::vector<Scored> results(todo.size());
     auto work = [&](size_t t) {
       Scored s;
+      s.request = reqs[first_req[t]];
       s.view = views_.get(reqs[first_req[t]], &s.reason);
       if (s.view) {
-        s.match = m_.match(s.view->features, live_);
+        // The fast tier first; the robust tier only once no candidate passed it (upgradeAll).
+        s.match = robust_ ? m_.match(s.view->features, live_) : m_.matchFastTier(s.view->features, live_);
         if (!s.match.ok) s.reason = s.match.reason;
       }
       results[t] = std::move(s);
@@ -133,6 +136,42 @@ class Scorer {
     return scores;
   }
 
+  // The robust tier on every view scored so far whose fast-tier match has too few inliers, in parallel; later
+  // rounds use both tiers. Logged as `phase`.
+  void upgradeAll(const std::string& phase) {
+    robust_ = true;
+    std::vector<std::string> todo;
+    for (const auto& [k, sc] : cache_)
+      if (sc.view && m_.wantsRobust(sc.match)) todo.push_back(k);
+    std::vector<MatchResult> res(todo.size());
+    auto work = [&](size_t t) {
+      const Scored& sc = cache_.at(todo[t]);
+      res[t] = m_.upgrade(sc.view->features, live_, sc.match);
+    };
+    if (parallel_ && todo.size() > 1) {
+      tbb::parallel_for(size_t{0}, todo.size(), work);
+    } else {
+      for (size_t t = 0; t < todo.size(); ++t) work(t);
+    }
+    for (size_t t = 0; t < todo.size(); ++t) {
+      Scored& sc = cache_.at(todo[t]);
+      sc.match = std::move(res[t]);
+      sc.reason = sc.match.ok ? "" : sc.match.reason;
+      CandidateScore c;
+      c.phase = phase;
+      c.request = sc.request;
+      c.key = todo[t];
+      c.inliers = sc.match.ok ? sc.match.inliers : 0;
+      c.reason = sc.reason;
+      out_.log.push_back(c);
+      if (sc.match.ok && (c.inliers > best_score_ || !best_)) {
+        best_score_ = c.inliers;
+        best_ = &sc;
+        best_req_ = sc.request;
+      }
+    }
+  }
+
   const Scored* best() const { return best_; }
   const ViewRequest& bestRequest() const { return best_req_; }
   int bestScore() const { return best_score_; }
@@ -147,6 +186,7 @@ class Scorer {
   const Scored* best_ = nullptr;
   ViewRequest best_req_;
   int best_score_ = -1;
+  bool robust_ = false;  ///< score with both tiers (after upgradeAll)
 };
 
 // The paper's bracket ("binary") search over one angle, done in the right order: score both ends, then each
@@ -195,6 +235,9 @@ SearchResult CandidateSearch::search(const Features& live, const GeoPose& guess,
   }
   Scorer scorer(matcher_, live, views, opt_.parallel, out);
   scorer.score(gridRequests(guess, shape), "grid");
+  // No candidate passed the fast tier: the robust tier (when on) on the grid's views. A search whose right
+  // view passes the fast tier never pays for it, however many wrong candidates fail.
+  if (!scorer.best() || matcher_.wantsRobust(scorer.best()->match)) scorer.upgradeAll("grid-robust");
   if (!scorer.best()) {
     out.reason = "no candidate matched in the grid around " + guess.str();
     for (const auto& c : out.log)

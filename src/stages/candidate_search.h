@@ -75,7 +75,7 @@ class DirectViewProvider : public PreparedViewProvider {
 
 /// One scored candidate, for logs and result files.
 struct CandidateScore {
-  std::string phase;    ///< "grid", "heading" or "pitch"
+  std::string phase;    ///< "grid", "grid-robust" (the robust tier on the grid), "heading" or "pitch"
   ViewRequest request;  ///< what was asked
   std::string key;      ///< the view it resolved to (empty: none)
   int inliers = 0;      ///< score (0 when there was no view or no match)

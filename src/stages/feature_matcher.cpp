@@ -400,6 +400,9 @@ std::string FeatureMatcherOptions::check() const {
     return "'robust_working_scale' must be in [0.1, 1], got " + num(robust_working_scale);
   if (!(robust_ratio > 0 && robust_ratio <= 1))
     return "'robust_ratio' must be in (0, 1], got " + num(robust_ratio);
+  if (!(robust_max_shift >= 0 && robust_max_shift <= 2))
+    return "'robust_max_shift' must be in [0, 2] (fraction of image width; 0 = anywhere), got " +
+           num(robust_max_shift);
   if (!(robust_threshold >= 0 && robust_threshold < 1))
     return "'robust_threshold' must be in [0, 1) (0 = the library's default), got " + num(robust_threshold);
   return {};
@@ -521,35 +524,45 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
   return f;
 }
 
-MatchResult FeatureMatcher::match(const Features& db, const Features& live) const {
+MatchResult FeatureMatcher::matchFastTier(const Features& db, const Features& live) const {
   Stopwatch sw;
   MatchResult fast = matchFast(db, live);
   fast.tier = "fast";
   fast.fast_ms = sw.ms();
+  fast.time_ms = fast.fast_ms;
   fast.fast_inliers = fast.ok ? fast.inliers : 0;
+  return fast;
+}
+
+bool FeatureMatcher::wantsRobust(const MatchResult& fast) const {
   const int below = std::max({4, opt_.min_matches, opt_.robust_below_inliers});
-  if (opt_.robust_tier == "none" || (fast.ok && fast.inliers >= below)) {
-    fast.time_ms = sw.ms();
-    return fast;
-  }
+  return opt_.robust_tier != "none" && !fast.robust_tried && !(fast.ok && fast.inliers >= below);
+}
+
+MatchResult FeatureMatcher::upgrade(const Features& db, const Features& live, MatchResult fast) const {
+  if (!wantsRobust(fast)) return fast;
   Stopwatch sr;
   MatchResult rob = matchRobust(db, live);
   const double robust_ms = sr.ms();
   const int robust_inliers = rob.inliers;
   const bool use_robust = rob.ok && (!fast.ok || rob.inliers > fast.inliers);
-  MatchResult out = use_robust ? std::move(rob) : std::move(fast);
+  MatchResult out = use_robust ? std::move(rob) : fast;
   if (use_robust) {
     out.tier = opt_.robust_tier;
   } else if (!out.ok) {
-    out.reason = "fast tier: " + out.reason + "; " + opt_.robust_tier + " tier: " + rob.reason;
+    out.reason = "fast tier: " + fast.reason + "; " + opt_.robust_tier + " tier: " + rob.reason;
   }
   out.fast_ms = fast.fast_ms;
   out.fast_inliers = fast.fast_inliers;
   out.robust_tried = true;
   out.robust_inliers = robust_inliers;
   out.robust_ms = robust_ms;
-  out.time_ms = sw.ms();
+  out.time_ms = fast.fast_ms + robust_ms;
   return out;
+}
+
+MatchResult FeatureMatcher::match(const Features& db, const Features& live) const {
+  return upgrade(db, live, matchFastTier(db, live));
 }
 
 void FeatureMatcher::computeRobust(RobustFeatures& rf) const {
@@ -634,11 +647,41 @@ MatchResult FeatureMatcher::matchRobust(const Features& db, const Features& live
       return r;
     }
     const int norm = a.descriptors.type() == CV_32F ? cv::NORM_L2 : cv::NORM_HAMMING;
-    cv::BFMatcher bf(norm, false);
-    std::vector<std::vector<cv::DMatch>> knn_fwd, knn_bwd;
-    bf.knnMatch(a.descriptors, b.descriptors, knn_fwd, 2);
-    bf.knnMatch(b.descriptors, a.descriptors, knn_bwd, 2);
-    const std::vector<Nearest2> fwd = fromKnn(knn_fwd), bwd = fromKnn(knn_bwd);
+    std::vector<Nearest2> fwd, bwd;
+    if (opt_.robust_max_shift > 0) {
+      // Both directions' two nearest neighbours among the points within the shift limit only.
+      const double lim = opt_.robust_max_shift * std::max(db.image_size.width, live.image_size.width);
+      const double r2 = lim * lim;
+      fwd.assign(a.points.size(), Nearest2{});
+      bwd.assign(b.points.size(), Nearest2{});
+      auto push = [](Nearest2& n, int idx, double d) {
+        if (d < n.d1) {
+          n.d2 = n.d1;
+          n.d1 = d;
+          n.best = idx;
+        } else if (d < n.d2) {
+          n.d2 = d;
+        }
+      };
+      for (int i = 0; i < static_cast<int>(a.points.size()); ++i) {
+        const cv::Point2f& p = a.points[static_cast<size_t>(i)];
+        for (int j = 0; j < static_cast<int>(b.points.size()); ++j) {
+          const cv::Point2f& q = b.points[static_cast<size_t>(j)];
+          const double dx = p.x - q.x, dy = p.y - q.y;
+          if (dx * dx + dy * dy > r2) continue;
+          const double d = cv::norm(a.descriptors.row(i), b.descriptors.row(j), norm);
+          push(fwd[static_cast<size_t>(i)], j, d);
+          push(bwd[static_cast<size_t>(j)], i, d);
+        }
+      }
+    } else {
+      cv::BFMatcher bf(norm, false);
+      std::vector<std::vector<cv::DMatch>> knn_fwd, knn_bwd;
+      bf.knnMatch(a.descriptors, b.descriptors, knn_fwd, 2);
+      bf.knnMatch(b.descriptors, a.descriptors, knn_bwd, 2);
+      fwd = fromKnn(knn_fwd);
+      bwd = fromKnn(knn_bwd);
+    }
     const double ratio = opt_.robust_ratio;
     auto passes = [ratio](const Nearest2& n) { return n.best >= 0 && n.d1 < ratio * n.d2; };
     std::vector<cv::Point2f> src, dst;
@@ -649,6 +692,28 @@ MatchResult FeatureMatcher::matchRobust(const Features& db, const Features& live
       if (!passes(g) || g.best != i) continue;
       src.push_back(a.points[static_cast<size_t>(i)]);
       dst.push_back(b.points[static_cast<size_t>(f.best)]);
+    }
+    // The fast tier's ORB matches join the pool (within the same shift limit): where each tier alone finds
+    // a few true correspondences (mixed weather: 4-5 ORB and 5-8 SIFT inliers), together they reach the
+    // inliers a homography is trusted with.
+    if (db.descriptors.rows == static_cast<int>(db.points.size()) && db.descriptors.rows >= 2 &&
+        live.descriptors.rows == static_cast<int>(live.points.size()) && live.descriptors.rows >= 2 &&
+        db.descriptors.cols == kDescriptorBytes && live.descriptors.cols == kDescriptorBytes) {
+      std::vector<Nearest2> f2, b2;
+      nearestBothWays(db.descriptors, live.descriptors, f2, b2);
+      const double lim = opt_.robust_max_shift * std::max(db.image_size.width, live.image_size.width);
+      const double ratio_fast = opt_.ratio;
+      for (int i = 0; i < static_cast<int>(f2.size()); ++i) {
+        const Nearest2& f = f2[static_cast<size_t>(i)];
+        if (f.best < 0 || !(f.d1 < ratio_fast * f.d2)) continue;
+        const Nearest2& g = b2[static_cast<size_t>(f.best)];
+        if (g.best != i || !(g.d1 < ratio_fast * g.d2)) continue;
+        const cv::Point2f& p = db.points[static_cast<size_t>(i)];
+        const cv::Point2f& q = live.points[static_cast<size_t>(f.best)];
+        if (lim > 0 && std::hypot(p.x - q.x, p.y - q.y) > lim) continue;
+        src.push_back(p);
+        dst.push_back(q);
+      }
     }
     r.matches = static_cast<int>(src.size());
     if (r.matches < need) {

@@ -72,13 +72,20 @@ struct FeatureMatcherOptions {
 
   // Robust second tier: used when the fast tier (above) finds fewer than robust_below_inliers inliers.
   /// "none" (paper), "sift" (SIFT keypoints with RootSIFT descriptors, L2 matching) or "akaze" (binary
-  /// MLDB descriptors, Hamming matching). Its features are computed on first need and kept with the view.
+  /// MLDB descriptors, Hamming matching). Its features are computed on first need and kept with the view. Its
+  /// RANSAC pools its own cross-checked matches with the fast tier's ORB ones (each alone may be a few
+  /// short).
   std::string robust_tier = "none";
   int robust_below_inliers = 0;    ///< run the tier when the fast tier has fewer inliers (< min_matches: 0)
   int robust_max_features = 1000;  ///< most keypoints kept per image (strongest first)
   double robust_working_scale = 1.0;  ///< images are resized by this factor for the robust tier (<= 1)
   double robust_ratio = 0.8;          ///< 2-NN ratio test of the robust tier (both ways, plus cross-check)
   double robust_threshold = 0.0;  ///< SIFT contrast threshold / AKAZE detector threshold; 0 = the library's
+  /// > 0: a robust-tier match must lie within this fraction of the image width of the same position in the
+  /// other image (the search asks for a view at the pose guess's heading and pitch, so the scene moves
+  /// little). The ratio test and cross-check then run among those neighbours only, which keeps repetitive
+  /// facades, rain and snow from masking the true match. 0 = anywhere (a general image pair, e.g. graf).
+  double robust_max_shift = 0.0;
 
   template <class V>
   void visit(V& v) {
@@ -121,6 +128,7 @@ struct FeatureMatcherOptions {
     v("robust_working_scale", robust_working_scale);
     v("robust_ratio", robust_ratio);
     v("robust_threshold", robust_threshold);
+    v("robust_max_shift", robust_max_shift);
   }
   /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;
@@ -153,7 +161,7 @@ struct MatchResult {
   cv::Matx33d H = cv::Matx33d::eye();    ///< maps database-image pixels to live-image pixels (when ok)
   int matches = 0;                       ///< matches that passed ratio test and cross-check (first pass)
   int inliers = 0;                       ///< RANSAC inliers: the score (after guided matching, when on)
-  std::vector<cv::Point2f> db_points;    ///< inlier points in the database image
+  std::vector<cv::Point2f> db_points;    ///< inlier points in the database image (when ok)
   std::vector<cv::Point2f> live_points;  ///< the same inliers in the live image
   std::string tier = "fast";             ///< tier that produced this result: "fast", "sift" or "akaze"
   double time_ms = 0;                    ///< time of the whole match (both tiers when the second ran)
@@ -175,6 +183,13 @@ class FeatureMatcher {
   /// Matches database features against live features: the fast tier, then the robust tier when the fast one
   /// finds too few inliers (the better of the two is returned). Never throws.
   MatchResult match(const Features& db, const Features& live) const;
+  /// The fast tier alone (tier "fast", with its time): what a search scores every candidate with first.
+  MatchResult matchFastTier(const Features& db, const Features& live) const;
+  /// True when `fast` (a matchFastTier result) has too few inliers and the robust tier is on.
+  bool wantsRobust(const MatchResult& fast) const;
+  /// The robust tier after a fast-tier result: the better of the two, with both tiers' figures. Returns
+  /// `fast` unchanged when wantsRobust(fast) is false. Never throws.
+  MatchResult upgrade(const Features& db, const Features& live, MatchResult fast) const;
   /// The photometric normalisation extract() applies (grey CV_8U in, grey CV_8U out; input untouched).
   cv::Mat normalise(const cv::Mat& grey) const;
   /// The detection mask (255 = features allowed) for an image of this size; empty when the mask is off.
