@@ -79,7 +79,7 @@ SimScore alignDrive(const fs::path& drive, const std::string& config) {
   SimScore s;
   for (const auto& f : truth.live()) {
     const PoseLookup p = gps.at(f.t_s);
-    REQUIRE_MESSAGE(p.ok(), "no GPS pose at frame " << f.frame << ": " << p.reason);
+    if (!p.ok()) continue;  // a GPS outage (mixed weather): no guess to search around
     const cv::Mat live = cv::imread(truth.path(f.image), cv::IMREAD_COLOR);
     REQUIRE_MESSAGE(!live.empty(), "cannot read " << truth.path(f.image));
     ViewRequest shape;
@@ -351,9 +351,14 @@ TEST_CASE(
   fs::remove_all(out);
 }
 
-TEST_CASE("sim acceptance: night against its clear database") { scenarioAcceptance("night", {0.0, 0.0}); }
+// Floors just under what bench_robust measured on seeds 3 and 4 on 2026-12-15 (default config; the previous
+// default and the paper aligned none of the night, fog or mixed frames):
+//   night 8/8 and 8/8 aligned, F1 @3px 0.498 / 0.229; snow 8/8, 8/8, 0.765 / 0.221; mixed 8/8, 7/8,
+//   0.496 / 0.316. Fog (15 m visibility) leaves no facade to match: no config aligns it, and the live-frame
+//   detector sees its lanes, so only "no worse than the paper" is asserted there.
+TEST_CASE("sim acceptance: night against its clear database") { scenarioAcceptance("night", {0.75, 0.30}); }
 TEST_CASE("sim acceptance: fog against its clear database") { scenarioAcceptance("fog", {0.0, 0.0}); }
-TEST_CASE("sim acceptance: snow against its clear database") { scenarioAcceptance("snow", {0.0, 0.0}); }
+TEST_CASE("sim acceptance: snow against its clear database") { scenarioAcceptance("snow", {0.9, 0.45}); }
 TEST_CASE("sim acceptance: mixed (snow, night, fog) against its clear database") {
-  scenarioAcceptance("mixed", {0.0, 0.0});
+  scenarioAcceptance("mixed", {0.75, 0.35});
 }

@@ -110,6 +110,18 @@ int main(int argc, char** argv) {
     const FeatureMatcher fm(cfg.matcher);
     const cv::Mat db = cv::imread(dbf), live = cv::imread(lf);
     const Features a = fm.extract(db), b = fm.extract(live);
+    {
+      std::vector<double> tn, te;
+      for (int k = 0; k < 20; ++k) {
+        Stopwatch s1;
+        const cv::Mat n = fm.normalise(toGrey(live));
+        tn.push_back(s1.ms());
+        Stopwatch s2;
+        const Features e = fm.extract(live);
+        te.push_back(s2.ms());
+      }
+      std::printf("normalise %.2f ms, extract %.2f ms (medians of 20)\n", median(tn), median(te));
+    }
     const MatchResult r = fm.match(a, b);
     std::printf("%s: %s, %d inliers (fast %d, robust %d), %zu/%zu fast features, %zu/%zu robust; %s\n",
                 r.ok ? "ok" : "no match", r.tier.c_str(), r.inliers, r.fast_inliers, r.robust_inliers,
