@@ -62,6 +62,11 @@ matcher:
   road_mask_top_width: 0.3
   road_mask_bottom_width: 1.2
   bonnet_fraction: 0.0
+  # the fast tier keeps the images as they are (road texture aligns the lanes on clear and worn frames:
+  # with normalisation and mask on it, sim worn F1 @5px 0.80 -> 0.74, real pairs 0.77 -> 0.51); only the robust
+  # tier, which runs when no candidate passes the fast one, sees the normalised and masked images
+  fast_tier_normalised: false
+  fast_tier_masked: false
   # robust second tier when no candidate's fast tier finds 10 inliers: SIFT with RootSIFT descriptors at full
   # size (half size loses frames at night and in mixed weather), up to 2000 keypoints down to contrast 0.02,
   # matches within 15 % of the image width of the same position (the view is asked for at the guessed

@@ -66,6 +66,8 @@ matcher:
   road_mask_top_width: 0.3
   road_mask_bottom_width: 1.2
   bonnet_fraction: 0.0
+  fast_tier_normalised: true
+  fast_tier_masked: true
   robust_tier: none
   robust_below_inliers: 0
   robust_max_features: 1000

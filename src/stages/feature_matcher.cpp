@@ -466,14 +466,15 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
     cv::Mat grey = grey8(image);
     if (grey.empty()) return f;
     f.image_size = grey.size();
-    grey = normalise(grey);
+    const cv::Mat normalised = normalise(grey);
+    if (opt_.fast_tier_normalised) grey = normalised;
     if (opt_.robust_tier != "none") {
       auto rf = std::make_shared<RobustFeatures>();
       rf->scale = opt_.robust_working_scale;
       if (rf->scale < 1.0)
-        cv::resize(grey, rf->image, cv::Size(), rf->scale, rf->scale, cv::INTER_AREA);
+        cv::resize(normalised, rf->image, cv::Size(), rf->scale, rf->scale, cv::INTER_AREA);
       else
-        rf->image = grey.clone();
+        rf->image = normalised.clone();
       rf->mask = detectionMask(rf->image.size());
       f.robust = std::move(rf);
     }
@@ -481,7 +482,7 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
     if (opt_.working_scale < 1.0)
       cv::resize(grey, work, cv::Size(), opt_.working_scale, opt_.working_scale, cv::INTER_AREA);
     if (work.cols <= 2 * kBorder + 2 || work.rows <= 2 * kBorder + 2) return f;
-    const cv::Mat allowed = detectionMask(work.size());
+    const cv::Mat allowed = opt_.fast_tier_masked ? detectionMask(work.size()) : cv::Mat();
     // A separate output: `work` may share the caller's pixels, which must stay untouched.
     cv::Mat blurred;
     if (opt_.blur_ksize > 1)

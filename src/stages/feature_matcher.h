@@ -69,6 +69,12 @@ struct FeatureMatcherOptions {
   double road_mask_top_width = 0.3;  ///< width of its top edge, fraction of image width, centred
   double road_mask_bottom_width = 1.2;  ///< width at the image's bottom row, fraction of image width, centred
   double bonnet_fraction = 0.0;         ///< bottom strip (ego vehicle's bonnet) excluded, fraction of height
+  /// The normalisation (when on) also feeds the fast tier; false: only the robust tier sees it, and the fast
+  /// tier keeps the images as they are (its tuned behaviour on clear and worn frames, where road texture
+  /// helps).
+  bool fast_tier_normalised = true;
+  bool fast_tier_masked =
+      true;  ///< the detection mask (when on) also applies to the fast tier; false: robust only
 
   // Robust second tier: used when the fast tier (above) finds fewer than robust_below_inliers inliers.
   /// "none" (paper), "sift" (SIFT keypoints with RootSIFT descriptors, L2 matching) or "akaze" (binary
@@ -122,6 +128,8 @@ struct FeatureMatcherOptions {
     v("road_mask_top_width", road_mask_top_width);
     v("road_mask_bottom_width", road_mask_bottom_width);
     v("bonnet_fraction", bonnet_fraction);
+    v("fast_tier_normalised", fast_tier_normalised);
+    v("fast_tier_masked", fast_tier_masked);
     v("robust_tier", robust_tier);
     v("robust_below_inliers", robust_below_inliers);
     v("robust_max_features", robust_max_features);
