@@ -48,6 +48,37 @@ matcher:
   grid_cells: 0
   grid_max_per_cell: 40
   max_scale_change: 4.0
+  # photometric normalisation before detection and description, the same on live and database images:
+  # a 5x5 median (noise, rain streaks, snow flakes), a gamma for dark frames (mean grey below 70 brought to
+  # 110), then CLAHE on the luminance
+  denoise_ksize: 5
+  gamma_dark_mean: 70
+  gamma_target_mean: 110
+  clahe_clip_limit: 2.0
+  clahe_tiles: 8
+  # no features from the road in front of the car (degraded: snow, wet, dark) or from the bonnet
+  road_mask: true
+  road_mask_top: 0.55
+  road_mask_top_width: 0.3
+  road_mask_bottom_width: 1.2
+  bonnet_fraction: 0.0
+  # the fast tier keeps the images as they are (road texture aligns the lanes on clear and worn frames:
+  # with normalisation and mask on it, sim worn F1 @5px 0.80 -> 0.74, real pairs 0.77 -> 0.51); only the robust
+  # tier, which runs when no candidate passes the fast one, sees the normalised and masked images
+  fast_tier_normalised: false
+  fast_tier_masked: false
+  # robust second tier when no candidate's fast tier finds 10 inliers: SIFT with RootSIFT descriptors at full
+  # size (half size loses frames at night and in mixed weather), up to 2000 keypoints down to contrast 0.02,
+  # matches within 15 % of the image width of the same position (the view is asked for at the guessed
+  # heading), pooled with the ORB matches (bench_robust --oracle, mixed seeds 1-5: 31/40 frames aligned,
+  # against 19/40 with 1000 keypoints, contrast 0.04 and no shift limit, and 0/40 with the previous settings)
+  robust_tier: sift
+  robust_below_inliers: 10
+  robust_max_features: 2000
+  robust_working_scale: 1.0
+  robust_ratio: 0.9
+  robust_threshold: 0.02
+  robust_max_shift: 0.15
 
 search:
   grid_size: 3
