@@ -1,7 +1,11 @@
 #include "app/relocalizer.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include "core/camera.h"
 #include "core/geodesy.h"
+#include "core/homography.h"
 #include "core/time.h"
 
 namespace sd {
@@ -135,15 +139,12 @@ RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr,
                                         double live_fov_deg, const RelativePoseResult* pose) const {
   const RoadPlaneGeometry g = roadGeometry(db, live_bgr.size(), live_fov_deg);
   RoadPlaneResult photometric = road_.refine(db.image, live_bgr, H, g);
-  if (!pose || !pose->ok) return photometric;
-  // The metric pose gives the road plane wherever the road is hidden; the photometric fit refines it only
-  // nearby, so repeated texture (snow tracks) cannot pull the lanes a lane width sideways.
-  RoadPlaneResult near_pose = road_near_pose_.refine(db.image, live_bgr, pose->H_road, g);
-  const double near_ncc = near_pose.refined ? near_pose.ncc_final : near_pose.ncc_start;
   // Where the road shows texture, the photometric fit from the feature homography is the sharper
-  // measurement: the better road correlation of the two wins. Where it could not fit (snow, a road the
-  // live camera does not show), the pose decides.
-  if (photometric.refined && photometric.ncc_final >= near_ncc) return photometric;
+  // measurement (a PnP on 15-30 facade points can be a few decimetres off; measured on the worn drive).
+  if (photometric.refined || !pose || !pose->ok) return photometric;
+  // Where it could not fit (snow, a road the live camera does not show), the metric pose gives the road
+  // plane, refined photometrically only nearby so repeated texture cannot pull the lanes sideways.
+  RoadPlaneResult near_pose = road_near_pose_.refine(db.image, live_bgr, pose->H_road, g);
   if (!near_pose.refined)
     near_pose.reason = "metric pose's road homography (photometric refit: " + near_pose.reason + ")";
   return near_pose;
