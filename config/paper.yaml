@@ -111,6 +111,11 @@ lanes:
   # Canny on the colour mask, as the original code
   canny_input: mask
   tophat_width: 0              # the paper has no contrast test and no blob filtering (the next keys are off)
+  tophat_per_row: false
+  tophat_square: false
+  # the paper keeps every colour blob as paint and classifies none
+  classify_markings: false
+  attach_far_paint: false
   min_contrast: 20
   support_radius_px: 2
   min_edge_support: 0

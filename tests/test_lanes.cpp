@@ -47,6 +47,11 @@ lanes:                        # paper "Lane Marker Detection"; original-code.md 
   canny_high: 400
   canny_input: mask
   tophat_width: 0             # the paper has no contrast test and no blob filtering:
+  tophat_per_row: false
+  tophat_square: false
+  # the paper keeps every colour blob as paint and classifies none
+  classify_markings: false
+  attach_far_paint: false
   min_contrast: 20            #   (unused when tophat_width is 0)
   support_radius_px: 2        #   (unused when min_edge_support is 0)
   min_edge_support: 0

@@ -33,7 +33,11 @@ struct Blob {
   long boundary = 0, outlined = 0, yellow = 0;
   double length = 0, width = 0;  // main-axis extent and area / length, pixels
   double from_vertical_deg = 0;  // angle of the main axis from the image vertical
-  bool keep = false;
+  double dxdy = 0;               // slope of the main axis, dx per dy (large: near horizontal)
+  int minx = 1 << 30, maxx = -1, miny = 1 << 30, maxy = -1;  // bounding box, ROI pixels
+  bool keep = false;   // a paint blob: a lane piece (or, classify_markings, any marking)
+  bool small = false;  // too small to be judged alone; may join a lane line (attach_far_paint)
+  MarkingClass cls = MarkingClass::kNone;  // classify_markings: what the blob was found to be
 };
 
 void shapeOf(Blob& b) {
@@ -47,6 +51,8 @@ void shapeOf(Blob& b) {
   b.width = n / b.length;
   const double theta = 0.5 * std::atan2(2 * cxy, cxx - cyy);  // main axis from the image x axis
   b.from_vertical_deg = 90.0 - std::abs(theta) * 180.0 / kPi;
+  const double st = std::sin(theta);
+  b.dxdy = std::abs(st) < 1e-9 ? 1e9 : std::cos(theta) / st;
 }
 
 // A group of blobs that lie on one lane line, with x = f(t), t = (y - y0) / roi_height, fitted to row
@@ -97,6 +103,7 @@ class Fitter {
     const double tt = (std::clamp(y, t.ymin, t.ymax) - y0_) / h_;
     return (t.c[1] + 2 * t.c[2] * tt) / h_;
   }
+  double width() const { return w_; }
   /// Allowed perpendicular distance from a lane at row y: lanes crowd together towards the horizon.
   double tolerance(double y, double share) const { return std::max(0.005 * w_, share * w_ * (y - y0_) / h_); }
 
@@ -177,12 +184,45 @@ LanePolyline sample(const Fitter& f, const Track& t, int w, int y_end, const Lan
   return pl;
 }
 
+// How sizes on the road scale with the image row: in proportion to the distance below the horizon, 1 at the
+// bottom row of the road region (a flat road seen by a level camera).
+struct RowScale {
+  double y_h = 0, y_ref = 1;  // image rows: horizon, bottom row of the road region
+  double at(double y) const {
+    if (y_ref <= y_h + 1) return 1.0;
+    return std::clamp((y - y_h) / (y_ref - y_h), 0.0, 1.0);
+  }
+};
+
+// Grey level minus its opening by a window whose size follows the row (bands of rows share one size, within
+// 25%): what is brighter than the road within the window.
+cv::Mat rowTophat(const cv::Mat& src, const LaneDetectorOptions& o, const RowScale& rs, int y0, int w) {
+  auto lenAt = [&](int r) {
+    return std::max(o.tophat_min_px, static_cast<int>(std::lround(o.tophat_width * w * rs.at(y0 + r)))) | 1;
+  };
+  cv::Mat out(src.size(), CV_8U), open;
+  for (int a = 0; a < src.rows;) {
+    const int la = lenAt(a);
+    int c = a + 1;
+    while (c < src.rows && lenAt(c) <= la + la / 4 + 2) ++c;
+    const int len = lenAt(c - 1);
+    const int ext = o.tophat_square ? len / 2 : 0;
+    const int ra = std::max(0, a - ext), rc = std::min(src.rows, c + ext);
+    const cv::Mat k = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(len, o.tophat_square ? len : 1));
+    cv::morphologyEx(src.rowRange(ra, rc), open, cv::MORPH_OPEN, k);
+    cv::Mat dst = out.rowRange(a, c);
+    cv::subtract(src.rowRange(a, c), open.rowRange(a - ra, c - ra), dst);
+    a = c;
+  }
+  return out;
+}
+
 // The paint of the road region: colour masks (each cleaned by the top-hat when enabled) and Canny outlines.
 struct Paint {
   cv::Mat white, yellow, edges;
 };
 
-Paint findPaint(const cv::Mat& roi, const LaneDetectorOptions& o) {
+Paint findPaint(const cv::Mat& roi, const LaneDetectorOptions& o, const RowScale& rs, int y0) {
   Paint p;
   const int w = roi.cols;
   cv::inRange(roi, cv::Scalar(o.white_lo[0], o.white_lo[1], o.white_lo[2]),
@@ -199,9 +239,12 @@ Paint findPaint(const cv::Mat& roi, const LaneDetectorOptions& o) {
     cv::split(roi, ch);
     cv::subtract(cv::min(ch[1], ch[2]), ch[0], yellowness);
   }
-  if (o.tophat_width > 0) {
+  if (o.tophat_width > 0 && o.tophat_per_row) {
+    p.white &= rowTophat(gray, o, rs, y0, w) >= o.min_contrast;
+    p.yellow &= rowTophat(yellowness, o, rs, y0, w) >= o.min_contrast;
+  } else if (o.tophat_width > 0) {
     const int len = std::max(3, static_cast<int>(std::lround(o.tophat_width * w)) | 1);
-    const cv::Mat k = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(len, 1));
+    const cv::Mat k = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(len, o.tophat_square ? len : 1));
     cv::Mat th;
     cv::morphologyEx(gray, th, cv::MORPH_TOPHAT, k);
     p.white &= th >= o.min_contrast;
@@ -264,6 +307,10 @@ Blobs measureBlobs(const Paint& p, const LaneDetectorOptions& o) {
       if (L[x] == 0) continue;
       Blob& b = r.blobs[static_cast<size_t>(L[x])];
       ++b.area;
+      b.minx = std::min(b.minx, x);
+      b.maxx = std::max(b.maxx, x);
+      b.miny = std::min(b.miny, y);
+      b.maxy = std::max(b.maxy, y);
       b.sx += x;
       b.sy += y;
       b.sxx += double(x) * x;
@@ -278,11 +325,23 @@ Blobs measureBlobs(const Paint& p, const LaneDetectorOptions& o) {
   }
   for (int i = 1; i < n; ++i) {
     Blob& b = r.blobs[static_cast<size_t>(i)];
-    if (b.area == 0 || b.area < o.min_component_px) continue;
+    if (b.area == 0) continue;
+    if (b.area < o.min_component_px) {
+      // Far paint is a few pixels: it may still join a lane line it lies on (attach_far_paint).
+      if (o.classify_markings && o.attach_far_paint) {
+        shapeOf(b);
+        b.small = true;
+      }
+      continue;
+    }
     shapeOf(b);
     if (o.min_edge_support > 0 && b.boundary > 0 &&
         static_cast<double>(b.outlined) < o.min_edge_support * static_cast<double>(b.boundary))
       continue;
+    if (o.classify_markings) {  // the shape is judged by classifyBlobs, relative to the row's scale
+      b.keep = true;
+      continue;
+    }
     if (o.max_marker_width > 0 && b.width > o.max_marker_width * w) continue;
     if (o.min_elongation > 0 && b.length < o.min_elongation * b.width) continue;
     if (b.from_vertical_deg > o.max_lane_angle_deg) continue;
@@ -291,29 +350,168 @@ Blobs measureBlobs(const Paint& p, const LaneDetectorOptions& o) {
   return r;
 }
 
-// The centre of each row of each kept blob: the data the lane polynomials are fitted to. Indexed like blobs.
-std::vector<std::vector<cv::Point3d>> rowCentres(const Blobs& b, int y0) {
+// One row of one blob: its extent and the sum of its x (for the row centre). Rows in image coordinates.
+struct Run {
+  int y = 0, minx = 0, maxx = 0, cnt = 0;
+  double sum = 0;
+};
+
+// The rows of each kept (or small) blob, top down. Indexed like blobs.
+std::vector<std::vector<Run>> rowRuns(const Blobs& b, int y0) {
   const size_t n = b.blobs.size();
-  std::vector<std::vector<cv::Point3d>> rows(n);
-  std::vector<double> sum(n, 0.0), cnt(n, 0.0);
+  std::vector<std::vector<Run>> runs(n);
+  std::vector<Run> cur(n);
   std::vector<int> touched;
   for (int y = 0; y < b.labels.rows; ++y) {
     const int* L = b.labels.ptr<int>(y);
     for (int x = 0; x < b.labels.cols; ++x) {
       const auto l = static_cast<size_t>(L[x]);
-      if (l == 0 || !b.blobs[l].keep) continue;
-      if (cnt[l] == 0) touched.push_back(L[x]);
-      sum[l] += x;
-      cnt[l] += 1;
+      if (l == 0 || !(b.blobs[l].keep || b.blobs[l].small)) continue;
+      Run& r = cur[l];
+      if (r.cnt == 0) {
+        touched.push_back(L[x]);
+        r.minx = x;
+      }
+      r.maxx = x;
+      r.sum += x;
+      ++r.cnt;
     }
     for (int t : touched) {
       const auto l = static_cast<size_t>(t);
-      rows[l].emplace_back(sum[l] / cnt[l], y0 + y, cnt[l]);
-      sum[l] = cnt[l] = 0;
+      cur[l].y = y0 + y;
+      runs[l].push_back(cur[l]);
+      cur[l] = Run{};
     }
     touched.clear();
   }
+  return runs;
+}
+
+// The centre of each row of each lane piece: the data the lane polynomials are fitted to. Indexed like blobs.
+std::vector<std::vector<cv::Point3d>> rowCentres(const Blobs& b, const std::vector<std::vector<Run>>& runs) {
+  std::vector<std::vector<cv::Point3d>> rows(b.blobs.size());
+  for (size_t l = 1; l < b.blobs.size(); ++l) {
+    if (!b.blobs[l].keep || b.blobs[l].cls != MarkingClass::kNone) continue;
+    for (const Run& r : runs[l]) rows[l].emplace_back(r.sum / r.cnt, r.y, r.cnt);
+  }
   return rows;
+}
+
+// A marking made of one blob or of several side by side (crosswalk bars, letters).
+struct MarkingGroup {
+  MarkingClass cls = MarkingClass::kOther;
+  std::vector<int> labels;
+};
+
+// classify_markings: which kept blobs are not lane paint. A transverse line (its axis does not run towards
+// the horizon in view) is a stop line; wide blobs side by side are a crosswalk (solid bars) or a word
+// (letters); a single piece whose head is much wider than its shaft is an arrow. The rest stay lane pieces
+// (cls kNone) for the lane grouping. Sizes are judged in line widths at the blob's row.
+std::vector<MarkingGroup> classifyBlobs(Blobs& b, const std::vector<std::vector<Run>>& runs,
+                                        const RowScale& rs, int y0, int w, const LaneDetectorOptions& o) {
+  std::vector<MarkingGroup> groups;
+  const size_t n = b.blobs.size();
+  std::vector<double> fill(n, 1.0), scale(n, 1.0);
+  std::vector<int> wide;  // white blobs wider than a lane line: bars, letters
+  for (size_t l = 1; l < n; ++l) {
+    Blob& bl = b.blobs[l];
+    if (!bl.keep || runs[l].empty()) continue;
+    const double cx = bl.sx / bl.area, cy = y0 + bl.sy / bl.area;
+    scale[l] = std::max(1.0, o.line_width * w * rs.at(cy));
+    long span = 0;
+    std::vector<int> widths;
+    for (const Run& r : runs[l]) {
+      span += r.maxx - r.minx + 1;
+      widths.push_back(r.maxx - r.minx + 1);
+    }
+    fill[l] = static_cast<double>(bl.area) / static_cast<double>(std::max(1L, span));
+    const double elong = bl.length / std::max(1.0, bl.width);
+    // Where the main axis meets the horizon row: near the image for lines along the road.
+    const double x_h = cx + (rs.y_h - cy) * bl.dxdy;
+    const bool longitudinal = std::abs(bl.dxdy) < 1e8 && std::abs(x_h - 0.5 * w) <= 1.0 * w;
+    const double nw = bl.width / scale[l];
+    // A stop line is thin across (0.3-0.6 m seen at a grazing angle); a car or a kerb in the sun is not.
+    const double nlen = bl.length / scale[l];
+    if (elong >= 3 && !longitudinal && nw <= 3.0 && nlen >= 8) {
+      bl.cls = MarkingClass::kStopLine;
+      groups.push_back({MarkingClass::kStopLine, {static_cast<int>(l)}});
+      continue;
+    }
+    // Arrow: a long piece whose widest rows are far wider than its typical row.
+    if (nw <= o.max_line_width_ratio && elong >= 2 && widths.size() >= 6 && nw >= 1.2 && nlen >= 6) {
+      std::vector<int> sw = widths;
+      std::nth_element(sw.begin(), sw.begin() + static_cast<long>(sw.size() / 2), sw.end());
+      const double med = sw[sw.size() / 2];
+      const double mx = *std::max_element(widths.begin(), widths.end());
+      if (mx >= 2.2 * med && mx >= 3 * scale[l]) {
+        bl.cls = MarkingClass::kArrow;
+        groups.push_back({MarkingClass::kArrow, {static_cast<int>(l)}});
+        continue;
+      }
+    }
+    // Wide: across its axis, or along its rows (bars seen obliquely are thin across their axis).
+    const double nrw = static_cast<double>(bl.area) / static_cast<double>(runs[l].size()) / scale[l];
+    if (bl.yellow * 2 < bl.area && (nw >= 1.5 || nrw >= 2.5)) wide.push_back(static_cast<int>(l));
+    if (nw > o.max_line_width_ratio) {
+      bl.cls = MarkingClass::kOther;  // a group below, or a marking alone
+    } else if (elong < o.min_elongation || !longitudinal) {
+      // Not a lane piece on its own (a far dot, a speck): it may only join a lane line found without it.
+      bl.keep = false;
+      bl.small = true;
+    }
+  }
+  // Wide white blobs side by side on the same rows: crosswalk bars or letters.
+  std::vector<int> parent(n);
+  for (size_t i = 0; i < n; ++i) parent[i] = static_cast<int>(i);
+  auto find = [&](int x) {
+    while (parent[static_cast<size_t>(x)] != x)
+      x = parent[static_cast<size_t>(x)] = parent[static_cast<size_t>(parent[static_cast<size_t>(x)])];
+    return x;
+  };
+  for (size_t i = 0; i < wide.size(); ++i)
+    for (size_t j = i + 1; j < wide.size(); ++j) {
+      const Blob& a = b.blobs[static_cast<size_t>(wide[i])];
+      const Blob& c = b.blobs[static_cast<size_t>(wide[j])];
+      const int ov = std::min(a.maxy, c.maxy) - std::max(a.miny, c.miny) + 1;
+      const int hmin = std::min(a.maxy - a.miny, c.maxy - c.miny) + 1;
+      if (ov < hmin / 2) continue;
+      const int gap = std::max(a.minx, c.minx) - std::min(a.maxx, c.maxx) - 1;
+      const double s = 0.5 * (scale[static_cast<size_t>(wide[i])] + scale[static_cast<size_t>(wide[j])]);
+      const double bw = 0.5 * (a.maxx - a.minx + c.maxx - c.minx + 2);
+      if (gap > 8 * s || gap > 2.5 * bw) continue;
+      parent[static_cast<size_t>(find(wide[i]))] = find(wide[j]);
+    }
+  std::vector<std::vector<int>> members(n);
+  for (int l : wide) members[static_cast<size_t>(find(l))].push_back(l);
+  for (auto& m : members) {
+    if (m.empty()) continue;
+    double f = 0;
+    long area = 0;
+    for (int l : m) {
+      f += fill[static_cast<size_t>(l)] * b.blobs[static_cast<size_t>(l)].area;
+      area += b.blobs[static_cast<size_t>(l)].area;
+    }
+    f /= static_cast<double>(std::max(1L, area));
+    MarkingClass c = MarkingClass::kNone;
+    if (static_cast<int>(m.size()) >= o.min_crosswalk_bars)
+      c = f >= 0.75 ? MarkingClass::kCrosswalk : MarkingClass::kWord;
+    else if (m.size() >= 2 && f < 0.75)
+      c = MarkingClass::kWord;
+    if (c == MarkingClass::kNone) continue;
+    for (int l : m) b.blobs[static_cast<size_t>(l)].cls = c;
+    groups.push_back({c, m});
+  }
+  // Single blobs too wide for a lane line and in no group are not paint: cars, bright concrete, kerbs.
+  for (size_t l = 1; l < n; ++l) {
+    Blob& bl = b.blobs[l];
+    if (bl.keep && bl.cls == MarkingClass::kOther) {
+      bl.keep = false;
+      bl.cls = MarkingClass::kNone;
+    }
+  }
+  for (const auto& g : groups)
+    for (int l : g.labels) b.blobs[static_cast<size_t>(l)].cls = g.cls;
+  return groups;
 }
 
 void absorb(const Fitter& f, Track& into, const Track& from) {
@@ -328,7 +526,8 @@ void absorb(const Fitter& f, Track& into, const Track& from) {
 // (or seeds a new one); then lanes that meet are merged, and weak ones dropped.
 std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
                               const std::vector<std::vector<cv::Point3d>>& rows, int roi_h, double image_area,
-                              const LaneDetectorOptions& o) {
+                              const LaneDetectorOptions& o,
+                              const std::vector<std::vector<cv::Point3d>>* small = nullptr, double y_h = 0) {
   std::vector<int> order;
   for (size_t i = 1; i < b.blobs.size(); ++i)
     if (b.blobs[i].keep && !rows[i].empty()) order.push_back(static_cast<int>(i));
@@ -374,9 +573,47 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
         merged = true;
       }
   }
+  if (small != nullptr) {
+    // Far dashes are dots near the horizon: each joins the line it lies on, so a dashed line reaches as
+    // far as its paint does.
+    for (size_t l = 1; l < small->size(); ++l) {
+      const auto& pts = (*small)[l];
+      if (pts.empty()) continue;
+      double best = 1.0;
+      int best_t = -1;
+      for (size_t t = 0; t < tracks.size(); ++t) {
+        const double c = fitCost(f, tracks[t], pts, std::nan(""), o);
+        if (c <= best) {
+          best = c;
+          best_t = static_cast<int>(t);
+        }
+      }
+      if (best_t < 0) continue;
+      Track& t = tracks[static_cast<size_t>(best_t)];
+      t.pts.insert(t.pts.end(), pts.begin(), pts.end());
+      t.labels.push_back(static_cast<int>(l));
+      for (const auto& p : pts) t.area += static_cast<long>(p.z);
+      t.yellow += b.blobs[l].yellow;
+    }
+    for (Track& t : tracks) f.fit(t);
+  }
+  auto long_enough = [&](const Track& t) { return t.ymax - t.ymin + 1 >= o.min_lane_span * roi_h; };
+  // A short line (one dash of a dashed line, the rest too far or hidden) is a lane line when it runs towards
+  // the point on the horizon where the long lines meet (classify_markings: the markings that also do,
+  // crosswalk bars and arrows, are already told apart).
+  std::vector<double> vp;
+  for (const Track& t : tracks)
+    if (long_enough(t)) vp.push_back(f.x(t, y_h));
+  double vp_x = -1e9;  // no short lines without two long ones to show where lines meet
+  if (vp.size() >= 2) {
+    std::nth_element(vp.begin(), vp.begin() + static_cast<long>(vp.size() / 2), vp.end());
+    vp_x = vp[vp.size() / 2];
+  }
   std::erase_if(tracks, [&](const Track& t) {
-    return t.ymax - t.ymin + 1 < o.min_lane_span * roi_h ||
-           static_cast<double>(t.area) < o.min_lane_area * image_area;
+    if (static_cast<double>(t.area) < o.min_lane_area * image_area) return true;
+    if (long_enough(t)) return false;
+    if (small == nullptr || t.pts.size() < 8) return true;
+    return std::abs(f.x(t, y_h) - vp_x) > 0.05 * f.width();
   });
   std::stable_sort(tracks.begin(), tracks.end(),
                    [](const Track& a, const Track& c) { return a.area > c.area; });
@@ -385,6 +622,26 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
 }
 
 }  // namespace
+
+const char* markingClassName(MarkingClass c) {
+  switch (c) {
+    case MarkingClass::kNone:
+      return "none";
+    case MarkingClass::kLaneLine:
+      return "lane_line";
+    case MarkingClass::kStopLine:
+      return "stop_line";
+    case MarkingClass::kCrosswalk:
+      return "crosswalk";
+    case MarkingClass::kArrow:
+      return "arrow";
+    case MarkingClass::kWord:
+      return "word";
+    case MarkingClass::kOther:
+      return "other";
+  }
+  return "other";
+}
 
 std::string LaneDetectorOptions::check() const {
   auto num = [](double v) { return std::to_string(v); };
@@ -404,6 +661,17 @@ std::string LaneDetectorOptions::check() const {
     return "canny_input must be \"mask\" or \"gray\", got \"" + canny_input + "\"";
   if (!(tophat_width >= 0 && tophat_width <= 0.5))
     return "tophat_width must be in [0, 0.5] (0 = off), got " + num(tophat_width);
+  if (tophat_min_px < 1 || tophat_min_px > 255)
+    return "tophat_min_px must be in 1..255, got " + std::to_string(tophat_min_px);
+  if (!(horizon_fraction >= 0 && horizon_fraction < 1))
+    return "horizon_fraction must be in [0, 1), got " + num(horizon_fraction);
+  if (!(line_width > 0 && line_width <= 0.5)) return "line_width must be in (0, 0.5], got " + num(line_width);
+  if (!(max_line_width_ratio >= 1))
+    return "max_line_width_ratio must be >= 1, got " + num(max_line_width_ratio);
+  if (min_crosswalk_bars < 2)
+    return "min_crosswalk_bars must be >= 2, got " + std::to_string(min_crosswalk_bars);
+  if (!(dashed_max_coverage >= 0 && dashed_max_coverage <= 1))
+    return "dashed_max_coverage must be in [0, 1], got " + num(dashed_max_coverage);
   if (!(min_contrast >= 0 && min_contrast <= 255))
     return "min_contrast must be in [0, 255], got " + num(min_contrast);
   if (support_radius_px < 0 || support_radius_px > 20)
@@ -449,30 +717,124 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
     if (y0 >= y1) return out;
     const int rh = y1 - y0;
 
-    const Paint paint = findPaint(bgr.rowRange(y0, y1), opt_);
-    const Blobs blobs = measureBlobs(paint, opt_);
+    const RowScale rs{opt_.horizon_fraction * h, static_cast<double>(y1 - 1)};
+    const Paint paint = findPaint(bgr.rowRange(y0, y1), opt_, rs, y0);
+    Blobs blobs = measureBlobs(paint, opt_);
+    const std::vector<std::vector<Run>> runs = rowRuns(blobs, y0);
+    std::vector<MarkingGroup> groups;
+    if (opt_.classify_markings) groups = classifyBlobs(blobs, runs, rs, y0, w, opt_);
     const Fitter fitter(y0, rh, opt_.poly_degree, w);
     std::vector<Track> tracks;
+    std::vector<std::vector<cv::Point3d>> small;
+    if (opt_.classify_markings && opt_.attach_far_paint) {
+      small.resize(blobs.blobs.size());
+      for (size_t l = 1; l < blobs.blobs.size(); ++l)
+        if (blobs.blobs[l].small && blobs.blobs[l].cls == MarkingClass::kNone)
+          for (const Run& r : runs[l]) small[l].emplace_back(r.sum / r.cnt, r.y, r.cnt);
+    }
     if (opt_.max_lanes > 0)
-      tracks = groupLanes(fitter, blobs, rowCentres(blobs, y0), rh, static_cast<double>(w) * h, opt_);
+      tracks = groupLanes(fitter, blobs, rowCentres(blobs, runs), rh, static_cast<double>(w) * h, opt_,
+                          opt_.classify_markings ? &small : nullptr, rs.y_h);
+    for (const Track& t : tracks)
+      for (int l : t.labels) blobs.blobs[static_cast<size_t>(l)].cls = MarkingClass::kLaneLine;
+    if (opt_.classify_markings) {
+      // Far dashes (a few pixels) and lane pieces left out of every lane join the lane they lie on; the
+      // pieces that lie on none are paint of their own ("other").
+      std::vector<int> leftover;
+      for (size_t l = 1; l < blobs.blobs.size(); ++l) {
+        const Blob& b = blobs.blobs[l];
+        const bool piece = b.keep && b.cls == MarkingClass::kNone;
+        if (!(piece || (b.small && b.cls == MarkingClass::kNone)) || runs[l].empty()) continue;
+        std::vector<cv::Point3d> pts;
+        for (const Run& r : runs[l]) pts.emplace_back(r.sum / r.cnt, r.y, r.cnt);
+        const double sl = slopeOf(pts);
+        double best = 1.0;
+        int best_t = -1;
+        for (size_t t = 0; t < tracks.size(); ++t) {
+          const double c = fitCost(fitter, tracks[t], pts, sl, opt_);
+          if (c <= best) {
+            best = c;
+            best_t = static_cast<int>(t);
+          }
+        }
+        if (best_t >= 0) {
+          Track& t = tracks[static_cast<size_t>(best_t)];
+          t.pts.insert(t.pts.end(), pts.begin(), pts.end());
+          t.labels.push_back(static_cast<int>(l));
+          t.area += b.area;
+          t.yellow += b.yellow;
+          blobs.blobs[l].cls = MarkingClass::kLaneLine;
+        } else if (piece) {
+          leftover.push_back(static_cast<int>(l));
+        }
+      }
+      for (Track& t : tracks) fitter.fit(t);
+      for (int l : leftover) {
+        // Specks of texture are not markings: what stays must be long (as the original blob filter asks).
+        Blob& b = blobs.blobs[static_cast<size_t>(l)];
+        if (opt_.min_elongation > 0 && b.length < opt_.min_elongation * b.width) continue;
+        b.cls = MarkingClass::kOther;
+        groups.push_back({MarkingClass::kOther, {l}});
+      }
+    }
+    std::vector<char> row_has(static_cast<size_t>(h), 0);
     for (const Track& t : tracks) {
       LanePolyline pl = sample(fitter, t, w, y1, opt_);
+      // Dashed: paint on few of the rows the line spans (and more than one piece).
+      std::fill(row_has.begin(), row_has.end(), 0);
+      for (const auto& p : t.pts)
+        row_has[static_cast<size_t>(std::clamp(static_cast<int>(p.y), 0, h - 1))] = 1;
+      const double span = t.ymax - t.ymin + 1;
+      const double covered = static_cast<double>(std::count(row_has.begin(), row_has.end(), 1));
+      if (t.labels.size() >= 2 && covered < opt_.dashed_max_coverage * span) pl.style = "dashed";
       if (pl.points.size() >= 2) out.lanes.push_back(std::move(pl));
     }
 
-    // Filled paint of the kept blobs (only those on a lane when mask_lanes_only), and the outlines beside it.
-    std::vector<uchar> lut(blobs.blobs.size(), 0);
-    if (opt_.mask_lanes_only) {
-      for (const Track& t : tracks)
-        for (int l : t.labels) lut[static_cast<size_t>(l)] = 255;
-    } else {
-      for (size_t i = 1; i < lut.size(); ++i) lut[i] = blobs.blobs[i].keep ? 255 : 0;
+    // Filled paint: the lanes' blobs (only those when mask_lanes_only) and the markings; classes beside it.
+    std::vector<uchar> lut(blobs.blobs.size(), 0), cls(blobs.blobs.size(), 0);
+    for (size_t i = 1; i < lut.size(); ++i) {
+      const Blob& b = blobs.blobs[i];
+      if (opt_.classify_markings) {
+        if (b.cls != MarkingClass::kNone) cls[i] = static_cast<uchar>(b.cls);
+      } else if (b.cls == MarkingClass::kLaneLine) {
+        cls[i] = static_cast<uchar>(MarkingClass::kLaneLine);
+      } else if (!opt_.mask_lanes_only && b.keep) {
+        cls[i] = static_cast<uchar>(MarkingClass::kOther);
+      }
+      lut[i] = cls[i] ? 255 : 0;
     }
-    cv::Mat roi_mask = out.marker_mask.rowRange(y0, y1);
+    out.class_mask = cv::Mat::zeros(h, w, CV_8U);
+    cv::Mat roi_mask = out.marker_mask.rowRange(y0, y1), roi_cls = out.class_mask.rowRange(y0, y1);
     for (int y = 0; y < rh; ++y) {
       const int* L = blobs.labels.ptr<int>(y);
       uchar* M = roi_mask.ptr<uchar>(y);
-      for (int x = 0; x < w; ++x) M[x] = lut[static_cast<size_t>(L[x])];
+      uchar* C = roi_cls.ptr<uchar>(y);
+      for (int x = 0; x < w; ++x) {
+        const auto l = static_cast<size_t>(L[x]);
+        M[x] = lut[l];
+        C[x] = cls[l];
+      }
+    }
+    for (const MarkingGroup& g : groups) {
+      RoadMarking m;
+      m.cls = g.cls;
+      std::vector<cv::Point> ends;
+      long yellow = 0;
+      for (int l : g.labels) {
+        const Blob& b = blobs.blobs[static_cast<size_t>(l)];
+        if (b.cls != g.cls) continue;  // joined a lane after all
+        m.area_px += b.area;
+        yellow += b.yellow;
+        for (const Run& r : runs[static_cast<size_t>(l)]) {
+          ends.emplace_back(r.minx, r.y);
+          ends.emplace_back(r.maxx, r.y);
+        }
+      }
+      if (ends.empty()) continue;
+      m.color = 2 * yellow > m.area_px ? "yellow" : "white";
+      m.box = cv::boundingRect(ends);
+      cv::convexHull(ends, m.contour);
+      out.markings.push_back(std::move(m));
     }
     const int k = 2 * opt_.support_radius_px + 3;
     cv::Mat near_mask, roi_edges = out.edge_mask.rowRange(y0, y1);

@@ -1,7 +1,11 @@
 #pragma once
 // Lane-marker detection on a clear image (paper, section "Lane Marker Detection"): BGR thresholds for white
 // and yellow paint inside a road region, a Gaussian blur, Canny outlines; then lane polylines fitted to them.
+// Beyond the paper (off in config/paper.yaml): paint must stand out of the road within a window that scales
+// with the distance (row), and the paint that is not a lane line is classified (stop line, crosswalk, arrow,
+// word), drawn in marker_mask and reported, but never made into a lane polyline.
 #include <array>
+#include <cstdint>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -23,10 +27,34 @@ struct LaneDetectorOptions {
   /// an outline. "gray": the blurred grey image (and min(G, R) - B for yellow), so only paint with a sharp
   /// boundary against the road has outlines.
   std::string canny_input = "gray";
-  double tophat_width = 0.06;  ///< paint must be brighter than the road around it within a window of
-                               ///< this share of the image width (top-hat; 0 = off, as in the paper)
-  double min_contrast = 20;    ///< by at least this much: grey level for white, min(R,G)-B for yellow
-  int support_radius_px = 2;   ///< a blob boundary pixel counts as outlined within this distance of an edge
+  double tophat_width = 0.25;  ///< paint must be brighter than the road around it within a window of
+                               ///< this share of the image width (top-hat; 0 = off, as in the paper); with
+                               ///< tophat_per_row, the window at the bottom row of the road region
+  /// The top-hat window shrinks in proportion to the distance of the row below the horizon (far paint is
+  /// thin, near paint wide: one fixed width misses far paint in texture or cuts near wide paint). False: one
+  /// width for every row (the original top-hat).
+  bool tophat_per_row = true;
+  /// The top-hat window is a square (as high as it is wide), so that paint thinner than it in any direction
+  /// stands out: lines at any slant, stop lines. False: a horizontal window only.
+  bool tophat_square = true;
+  int tophat_min_px = 5;  ///< smallest top-hat window (rows next to the horizon), with tophat_per_row
+  /// Row of the horizon as a share of the image height: paint widths shrink to zero there (row scaling).
+  double horizon_fraction = 0.5;
+  /// Width of a lane line at the bottom row of the road region, as a share of the image width; it scales with
+  /// the row like the top-hat window. Blob widths are judged relative to it (classify_markings).
+  double line_width = 0.03;
+  /// Classify the paint that is not a lane line (stop lines, crosswalks, arrows, words): drawn in
+  /// marker_mask and class_mask, reported in `markings`, never joined to a lane. False: the original blob
+  /// filters (elongation, angle, width) decide alone what is lane paint, and the rest is dropped.
+  bool classify_markings = true;
+  double max_line_width_ratio = 4.0;  ///< lane pieces are at most this many line widths wide (a double line
+                                      ///< merged in one blob is about 3), with classify_markings
+  int min_crosswalk_bars = 3;         ///< side-by-side bars of a crosswalk (or letters of a word), at least
+  /// Small paint blobs (far dashes, which are dots near the horizon) join a lane line they lie on.
+  bool attach_far_paint = true;
+  double dashed_max_coverage = 0.8;  ///< a lane whose paint covers less of its rows than this is dashed
+  double min_contrast = 20;          ///< by at least this much: grey level for white, min(R,G)-B for yellow
+  int support_radius_px = 2;  ///< a blob boundary pixel counts as outlined within this distance of an edge
   double min_edge_support = 0.4;   ///< keep a blob when this share of its boundary is outlined (0 = keep all)
   int min_component_px = 20;       ///< paint blobs smaller than this are noise (0 = keep all)
   double max_marker_width = 0.06;  ///< blobs wider (across their main axis) than this share of the image
@@ -40,7 +68,7 @@ struct LaneDetectorOptions {
   double min_lane_span = 0.15;     ///< lanes must cover this share of the road-region height
   double min_lane_area = 0.0002;   ///< and hold this share of the image area in paint
   int max_lane_blobs = 100;        ///< only the blobs covering the most rows are grouped (bounds the time)
-  int max_lanes = 6;               ///< most polylines kept (the ones with the most paint)
+  int max_lanes = 8;               ///< most polylines kept (the ones with the most paint)
   bool mask_lanes_only = true;     ///< marker_mask keeps only paint on a kept lane (false: every paint blob)
   bool extend_to_bottom = true;    ///< extend each polyline down to the bottom row of the road region
   int polyline_step_px = 10;       ///< vertical spacing of polyline vertices
@@ -59,6 +87,16 @@ struct LaneDetectorOptions {
     v("canny_high", canny_high);
     v("canny_input", canny_input);
     v("tophat_width", tophat_width);
+    v("tophat_per_row", tophat_per_row);
+    v("tophat_square", tophat_square);
+    v("tophat_min_px", tophat_min_px);
+    v("horizon_fraction", horizon_fraction);
+    v("line_width", line_width);
+    v("classify_markings", classify_markings);
+    v("max_line_width_ratio", max_line_width_ratio);
+    v("min_crosswalk_bars", min_crosswalk_bars);
+    v("attach_far_paint", attach_far_paint);
+    v("dashed_max_coverage", dashed_max_coverage);
     v("min_contrast", min_contrast);
     v("support_radius_px", support_radius_px);
     v("min_edge_support", min_edge_support);
@@ -84,12 +122,37 @@ struct LaneDetectorOptions {
 struct LanePolyline {
   std::vector<cv::Point2f> points;  ///< image pixels, ordered from the bottom of the image upwards
   std::string color;                ///< "white" or "yellow"
+  std::string style = "solid";      ///< "solid" or "dashed" (paint covers few of the rows it spans)
+};
+
+/// Class of a paint pixel (LaneDetection::class_mask) and of a reported marking.
+enum class MarkingClass : std::uint8_t {
+  kNone = 0,
+  kLaneLine = 1,   ///< paint of a lane line (a `lanes` polyline)
+  kStopLine = 2,   ///< transverse line across the lane (also the lines of a crossing street)
+  kCrosswalk = 3,  ///< bars side by side
+  kArrow = 4,      ///< a single symbol with a head wider than its shaft
+  kWord = 5,       ///< letters side by side
+  kOther = 6,      ///< paint that is none of the above (paper settings: every blob not on a lane)
+};
+/// "lane_line", "stop_line", "crosswalk", "arrow", "word", "other" ("none" for kNone).
+const char* markingClassName(MarkingClass c);
+
+/// A painted marking that is not a lane line.
+struct RoadMarking {
+  MarkingClass cls = MarkingClass::kOther;
+  std::string color;               ///< "white" or "yellow"
+  cv::Rect box;                    ///< bounding box, image pixels
+  std::vector<cv::Point> contour;  ///< outline (convex hull of its paint), image pixels
+  long area_px = 0;                ///< paint pixels
 };
 
 struct LaneDetection {
-  cv::Mat marker_mask;              ///< CV_8U, 255 on lane-marker paint (filled), image size
-  cv::Mat edge_mask;                ///< CV_8U, 255 on the Canny outlines of the markers
-  std::vector<LanePolyline> lanes;  ///< fitted lane polylines
+  cv::Mat marker_mask;                ///< CV_8U, 255 on marker paint (filled: lanes and markings), image size
+  cv::Mat edge_mask;                  ///< CV_8U, 255 on the Canny outlines of the markers
+  cv::Mat class_mask;                 ///< CV_8U, MarkingClass of each marker_mask pixel (0 elsewhere)
+  std::vector<LanePolyline> lanes;    ///< fitted lane polylines (lane lines only)
+  std::vector<RoadMarking> markings;  ///< the other markings (empty unless classify_markings)
 };
 
 class LaneDetector {
