@@ -153,8 +153,11 @@ TEST_CASE("lanes: every frame of the solidWhiteRight video has both lane lines, 
     for (const LanePolyline& l : d.lanes) {
       const cv::Point2f b = l.points.front(), t = l.points.back();
       if (t.y > b.y - 0.1f * frame.rows) continue;
-      if (b.x < 0.5f * frame.cols && t.x > b.x) left = b.x;
-      if (b.x > 0.5f * frame.cols && t.x < b.x) right = b.x;
+      // A line of the next lane leaves the image at a side before the bottom row: it has no bottom-row x.
+      if (b.y < frame.rows - 1.5f) continue;
+      // The ego lane's lines: the nearest to the centre on each side (lines of the next lanes are found too).
+      if (b.x < 0.5f * frame.cols && t.x > b.x && (left < 0 || b.x > left)) left = b.x;
+      if (b.x > 0.5f * frame.cols && t.x < b.x && (right < 0 || b.x < right)) right = b.x;
     }
     ++frames;
     both += left >= 0 && right >= 0;
@@ -221,7 +224,11 @@ TEST_CASE("lanes: the road region bounds paint and polylines (hood excluded)") {
   CHECK(s.left);
   CHECK(s.right);
   for (const LanePolyline& l : d.lanes) {
-    CHECK(l.points.front().y == doctest::Approx(y1 - 1));
+    // Extended down to the bottom row of the road region, or to the image side where a line of the next lane
+    // leaves the view first.
+    const cv::Point2f f = l.points.front();
+    const bool at_side = f.x <= 0.5f || f.x >= im.cols - 1.5f;
+    CHECK((f.y == doctest::Approx(y1 - 1) || at_side));
     for (const auto& p : l.points) CHECK((p.y >= y0 && p.y <= y1 - 1));
   }
 }

@@ -104,6 +104,7 @@ class Fitter {
     return (t.c[1] + 2 * t.c[2] * tt) / h_;
   }
   double width() const { return w_; }
+  double bottom() const { return y0_ + h_ - 1; }
   /// Allowed perpendicular distance from a lane at row y: lanes crowd together towards the horizon.
   double tolerance(double y, double share) const { return std::max(0.005 * w_, share * w_ * (y - y0_) / h_); }
 
@@ -451,10 +452,12 @@ std::vector<MarkingGroup> classifyBlobs(Blobs& b, const std::vector<std::vector<
     }
     // Wide: across its axis, or along its rows (bars seen obliquely are thin across their axis).
     const double nrw = static_cast<double>(bl.area) / static_cast<double>(runs[l].size()) / scale[l];
-    if (bl.yellow * 2 < bl.area && (nw >= 1.5 || nrw >= 2.5)) wide.push_back(static_cast<int>(l));
+    // Next to the horizon a sign or a car looks as flat as paint: bars and letters are looked for below.
+    if (bl.yellow * 2 < bl.area && (nw >= 1.5 || nrw >= 2.5) && rs.at(cy) >= 0.08)
+      wide.push_back(static_cast<int>(l));
     if (nw > o.max_line_width_ratio) {
       bl.cls = MarkingClass::kOther;  // a group below, or a marking alone
-    } else if (elong < o.min_elongation || !longitudinal) {
+    } else if (elong < o.min_elongation || !longitudinal || bl.from_vertical_deg > o.max_lane_angle_deg) {
       // Not a lane piece on its own (a far dot, a speck): it may only join a lane line found without it.
       bl.keep = false;
       bl.small = true;
@@ -582,6 +585,8 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
       double best = 1.0;
       int best_t = -1;
       for (size_t t = 0; t < tracks.size(); ++t) {
+        // Only lines long enough on their own are extended: dots alone would make lines out of texture.
+        if (tracks[t].ymax - tracks[t].ymin + 1 < o.min_lane_span * roi_h) continue;
         const double c = fitCost(f, tracks[t], pts, std::nan(""), o);
         if (c <= best) {
           best = c;
@@ -613,6 +618,8 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
     if (static_cast<double>(t.area) < o.min_lane_area * image_area) return true;
     if (long_enough(t)) return false;
     if (small == nullptr || t.pts.size() < 8) return true;
+    // ... and reaches well below the horizon (signs and poles stand next to it).
+    if (t.ymax < y_h + 0.15 * (f.bottom() - y_h)) return true;
     return std::abs(f.x(t, y_h) - vp_x) > 0.05 * f.width();
   });
   std::stable_sort(tracks.begin(), tracks.end(),
@@ -738,9 +745,7 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
     for (const Track& t : tracks)
       for (int l : t.labels) blobs.blobs[static_cast<size_t>(l)].cls = MarkingClass::kLaneLine;
     if (opt_.classify_markings) {
-      // Far dashes (a few pixels) and lane pieces left out of every lane join the lane they lie on; the
-      // pieces that lie on none are paint of their own ("other").
-      std::vector<int> leftover;
+      // Far dashes (a few pixels) and lane pieces left out of every lane join the lane they lie on.
       for (size_t l = 1; l < blobs.blobs.size(); ++l) {
         const Blob& b = blobs.blobs[l];
         const bool piece = b.keep && b.cls == MarkingClass::kNone;
@@ -764,18 +769,11 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
           t.area += b.area;
           t.yellow += b.yellow;
           blobs.blobs[l].cls = MarkingClass::kLaneLine;
-        } else if (piece) {
-          leftover.push_back(static_cast<int>(l));
         }
       }
-      for (Track& t : tracks) fitter.fit(t);
-      for (int l : leftover) {
-        // Specks of texture are not markings: what stays must be long (as the original blob filter asks).
-        Blob& b = blobs.blobs[static_cast<size_t>(l)];
-        if (opt_.min_elongation > 0 && b.length < opt_.min_elongation * b.width) continue;
-        b.cls = MarkingClass::kOther;
-        groups.push_back({MarkingClass::kOther, {l}});
-      }
+      // No refit: a dot far beyond a short line would bend its polynomial (the paint joins the mask only).
+      // Pieces on no lane line are dropped: on real frames they are texture, kerbs and parts of cars, and
+      // they come and go with the view (measured: test_lanes, a detection warped by a homography).
     }
     std::vector<char> row_has(static_cast<size_t>(h), 0);
     for (const Track& t : tracks) {

@@ -60,7 +60,8 @@ struct LaneDetectorOptions {
   double max_marker_width = 0.06;  ///< blobs wider (across their main axis) than this share of the image
                                    ///< width are not paint: cars, bright concrete (0 = no limit)
   double min_elongation = 2.0;     ///< blobs need length / width >= this (0 = no limit): paint is long
-  double max_lane_angle_deg = 75;  ///< blobs further than this from vertical are not lane paint (cars, rails)
+  double max_lane_angle_deg = 80;  ///< blobs further than this from vertical are not lane paint (cars, rails;
+                                   ///< a camera in its lane sees the edge lines at 75-81 deg)
   double join_tolerance = 0.04;    ///< a blob joins a lane when within this share of the image width at
                                    ///< the bottom row (shrinking towards the top of the road region)
   double join_angle_deg = 15;      ///< and when its direction is within this many degrees of the lane's
