@@ -6,7 +6,7 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
-#include <chrono>
+#include <ctime>
 #include <memory>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -126,10 +126,16 @@ void scoreClearSeed(const LaneDetector& det, std::uint64_t seed, int n_live, dou
   const Scene live_scene(world, hashCombine(cfg.seed, hashName("live")));
   const Scene db_scene(world, hashCombine(cfg.seed, hashName("db")));
   const Renderer lr(live_scene), dr(db_scene);
+  // CPU time of the calling thread (OpenCV set to one thread): the machine is shared, wall time is not ours.
   auto timed = [&](const cv::Mat& im, double& ms) {
-    const auto t0 = std::chrono::steady_clock::now();
+    auto now = [] {
+      timespec ts{};
+      clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+      return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+    };
+    const double t0 = now();
     LaneDetection d = det.detect(im);
-    ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    ms = now() - t0;
     return d;
   };
   const LiveTrajectory traj(*world, cfg.live, cfg.seed);
@@ -175,11 +181,11 @@ TEST_CASE("sim lanes: the default detector finds every lane line on clear frames
             << ", R " << c->all_r << "); markings' paint recall " << c->marking_recall << " over "
             << c->marking_frames << " frames; reported stop " << c->found[2] << ", crosswalk " << c->found[3]
             << ", arrow " << c->found[4] << ", word " << c->found[5] << "; detect " << c->detect_ms
-            << " ms per frame on one core");
+            << " ms CPU per frame on one core");
   }
   // The floors reached (issue 7 asks 0.95 for the lane lines; not reached on these frames yet, see the
-  // report): live frames over the whole drive (straight, intersection, curve) measured F1 0.866 (P 0.897);
-  // database views every 16 m measured 0.945 (the frames at the intersection see mostly the crossing
+  // report): live frames over the whole drive (straight, intersection, curve) measured F1 0.870 (P 0.897);
+  // database views every 16 m measured 0.947 (the frames at the intersection see mostly the crossing
   // street's lines, which are transverse and so not lane polylines).
   CHECK(live.lane_f1 >= 0.85);
   CHECK(live.all_f1 >= 0.95);
@@ -189,4 +195,8 @@ TEST_CASE("sim lanes: the default detector finds every lane line on clear frames
   CHECK(db.marking_recall >= 0.8);  // stop lines, crosswalks, arrows and words are drawn, not dropped
   CHECK(db.found[static_cast<size_t>(MarkingClass::kStopLine)] >= 1);
   CHECK(db.found[static_cast<size_t>(MarkingClass::kCrosswalk)] >= 1);
+  // Measured 6.9 ms (live) and 13.5 ms (database views) of CPU per 640x480 frame; a generous ceiling, the
+  // machine is shared.
+  CHECK(live.detect_ms < 40.0);
+  CHECK(db.detect_ms < 40.0);
 }

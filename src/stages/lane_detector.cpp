@@ -606,22 +606,37 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
   // A short line (one dash of a dashed line, the rest too far or hidden) is a lane line when it runs towards
   // the point on the horizon where the long lines meet (classify_markings: the markings that also do,
   // crosswalk bars and arrows, are already told apart).
-  std::vector<double> vp;
+  // Where the long lines' tangents at row y meet the horizon: parallel lines on the road share it at any
+  // one distance, also on a curve (NaN without two long lines to show it).
+  std::vector<const Track*> longs;
   for (const Track& t : tracks)
-    if (long_enough(t)) vp.push_back(f.x(t, y_h));
-  double vp_x = -1e9;  // no short lines without two long ones to show where lines meet
-  if (vp.size() >= 2) {
-    std::nth_element(vp.begin(), vp.begin() + static_cast<long>(vp.size() / 2), vp.end());
-    vp_x = vp[vp.size() / 2];
+    if (long_enough(t)) longs.push_back(&t);
+  auto vpAt = [&](double y) {
+    if (longs.size() < 2) return std::nan("");
+    std::vector<double> v;
+    for (const Track* t : longs) v.push_back(f.x(*t, y) + (y_h - y) * f.slope(*t, y));
+    std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  std::vector<char> drop(tracks.size(), 0);
+  for (size_t i = 0; i < tracks.size(); ++i) {
+    const Track& t = tracks[i];
+    if (static_cast<double>(t.area) < o.min_lane_area * image_area) {
+      drop[i] = 1;
+    } else if (!long_enough(t)) {
+      // ... and reaches well below the horizon (signs and poles stand next to it).
+      if (small == nullptr || t.pts.size() < 8 || t.ymax < y_h + 0.15 * (f.bottom() - y_h)) {
+        drop[i] = 1;
+      } else {
+        const double yc = 0.5 * (t.ymin + t.ymax);
+        const double vp = vpAt(yc);
+        const double xh = f.x(t, yc) + (y_h - yc) * f.slope(t, yc);
+        drop[i] = !(std::abs(xh - vp) <= 0.05 * f.width());
+      }
+    }
   }
-  std::erase_if(tracks, [&](const Track& t) {
-    if (static_cast<double>(t.area) < o.min_lane_area * image_area) return true;
-    if (long_enough(t)) return false;
-    if (small == nullptr || t.pts.size() < 8) return true;
-    // ... and reaches well below the horizon (signs and poles stand next to it).
-    if (t.ymax < y_h + 0.15 * (f.bottom() - y_h)) return true;
-    return std::abs(f.x(t, y_h) - vp_x) > 0.05 * f.width();
-  });
+  for (size_t i = tracks.size(); i-- > 0;)
+    if (drop[i]) tracks.erase(tracks.begin() + static_cast<long>(i));
   std::stable_sort(tracks.begin(), tracks.end(),
                    [](const Track& a, const Track& c) { return a.area > c.area; });
   if (tracks.size() > static_cast<size_t>(o.max_lanes)) tracks.resize(static_cast<size_t>(o.max_lanes));
