@@ -101,3 +101,17 @@ road_plane:
   min_ncc: 0.2
   min_road_fraction: 0.05
   min_live_texture: 0.5
+
+lanes:
+  # issue 7: paint stands out of the road within a square window that scales with the row (a quarter of the
+  # width at the bottom row); stop lines, crosswalks, arrows and words are classified and drawn, never lanes;
+  # far dashes join their line; one dash of a dashed line is a lane when it runs to the lines' vanishing point
+  tophat_width: 0.25
+  tophat_per_row: true
+  tophat_square: true
+  classify_markings: true
+  attach_far_paint: true
+  short_lines: true
+  # a camera in its lane sees the edge lines at 75-81 deg from vertical
+  max_lane_angle_deg: 80
+  max_lanes: 8

@@ -116,6 +116,7 @@ lanes:
   # the paper keeps every colour blob as paint and classifies none
   classify_markings: false
   attach_far_paint: false
+  short_lines: false
   min_contrast: 20
   support_radius_px: 2
   min_edge_support: 0

@@ -625,7 +625,8 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
       drop[i] = 1;
     } else if (!long_enough(t)) {
       // ... and reaches well below the horizon (signs and poles stand next to it).
-      if (small == nullptr || t.pts.size() < 8 || t.ymax < y_h + 0.15 * (f.bottom() - y_h)) {
+      if (small == nullptr || !o.short_lines || t.pts.size() < 8 ||
+          t.ymax < y_h + 0.15 * (f.bottom() - y_h)) {
         drop[i] = 1;
       } else {
         const double yc = 0.5 * (t.ymin + t.ymax);

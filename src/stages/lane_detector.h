@@ -12,6 +12,8 @@
 
 namespace sd {
 
+/// The defaults are the detector before issue 7 (horizontal top-hat of one width, no marking classes);
+/// config/default.yaml switches on the row-scaled top-hat and the marking classes.
 struct LaneDetectorOptions {
   double roi_top_fraction = 0.5;  ///< road region starts at this fraction of the height (paper: bottom half)
   double roi_bottom_fraction = 1.0;  ///< and ends here (below: the car's own hood, not road; paper: 1)
@@ -27,16 +29,16 @@ struct LaneDetectorOptions {
   /// an outline. "gray": the blurred grey image (and min(G, R) - B for yellow), so only paint with a sharp
   /// boundary against the road has outlines.
   std::string canny_input = "gray";
-  double tophat_width = 0.25;  ///< paint must be brighter than the road around it within a window of
+  double tophat_width = 0.06;  ///< paint must be brighter than the road around it within a window of
                                ///< this share of the image width (top-hat; 0 = off, as in the paper); with
                                ///< tophat_per_row, the window at the bottom row of the road region
   /// The top-hat window shrinks in proportion to the distance of the row below the horizon (far paint is
   /// thin, near paint wide: one fixed width misses far paint in texture or cuts near wide paint). False: one
   /// width for every row (the original top-hat).
-  bool tophat_per_row = true;
+  bool tophat_per_row = false;
   /// The top-hat window is a square (as high as it is wide), so that paint thinner than it in any direction
   /// stands out: lines at any slant, stop lines. False: a horizontal window only.
-  bool tophat_square = true;
+  bool tophat_square = false;
   int tophat_min_px = 5;  ///< smallest top-hat window (rows next to the horizon), with tophat_per_row
   /// Row of the horizon as a share of the image height: paint widths shrink to zero there (row scaling).
   double horizon_fraction = 0.5;
@@ -46,12 +48,15 @@ struct LaneDetectorOptions {
   /// Classify the paint that is not a lane line (stop lines, crosswalks, arrows, words): drawn in
   /// marker_mask and class_mask, reported in `markings`, never joined to a lane. False: the original blob
   /// filters (elongation, angle, width) decide alone what is lane paint, and the rest is dropped.
-  bool classify_markings = true;
+  bool classify_markings = false;
   double max_line_width_ratio = 4.0;  ///< lane pieces are at most this many line widths wide (a double line
                                       ///< merged in one blob is about 3), with classify_markings
   int min_crosswalk_bars = 3;         ///< side-by-side bars of a crosswalk (or letters of a word), at least
   /// Small paint blobs (far dashes, which are dots near the horizon) join a lane line they lie on.
-  bool attach_far_paint = true;
+  bool attach_far_paint = false;
+  /// A line shorter than min_lane_span (one dash of a dashed line) is a lane line when it runs towards the
+  /// long lines' vanishing point (with classify_markings).
+  bool short_lines = false;
   double dashed_max_coverage = 0.8;  ///< a lane whose paint covers less of its rows than this is dashed
   double min_contrast = 20;          ///< by at least this much: grey level for white, min(R,G)-B for yellow
   int support_radius_px = 2;  ///< a blob boundary pixel counts as outlined within this distance of an edge
@@ -60,8 +65,9 @@ struct LaneDetectorOptions {
   double max_marker_width = 0.06;  ///< blobs wider (across their main axis) than this share of the image
                                    ///< width are not paint: cars, bright concrete (0 = no limit)
   double min_elongation = 2.0;     ///< blobs need length / width >= this (0 = no limit): paint is long
-  double max_lane_angle_deg = 80;  ///< blobs further than this from vertical are not lane paint (cars, rails;
-                                   ///< a camera in its lane sees the edge lines at 75-81 deg)
+  double max_lane_angle_deg = 75;  ///< blobs further than this from vertical are not lane paint (cars, rails;
+                                   ///< a camera in its lane sees the edge lines at 75-81 deg: 80 in
+                                   ///< config/default.yaml)
   double join_tolerance = 0.04;    ///< a blob joins a lane when within this share of the image width at
                                    ///< the bottom row (shrinking towards the top of the road region)
   double join_angle_deg = 15;      ///< and when its direction is within this many degrees of the lane's
@@ -69,7 +75,7 @@ struct LaneDetectorOptions {
   double min_lane_span = 0.15;     ///< lanes must cover this share of the road-region height
   double min_lane_area = 0.0002;   ///< and hold this share of the image area in paint
   int max_lane_blobs = 100;        ///< only the blobs covering the most rows are grouped (bounds the time)
-  int max_lanes = 8;               ///< most polylines kept (the ones with the most paint)
+  int max_lanes = 6;               ///< most polylines kept (the ones with the most paint)
   bool mask_lanes_only = true;     ///< marker_mask keeps only paint on a kept lane (false: every paint blob)
   bool extend_to_bottom = true;    ///< extend each polyline down to the bottom row of the road region
   int polyline_step_px = 10;       ///< vertical spacing of polyline vertices
@@ -97,6 +103,7 @@ struct LaneDetectorOptions {
     v("max_line_width_ratio", max_line_width_ratio);
     v("min_crosswalk_bars", min_crosswalk_bars);
     v("attach_far_paint", attach_far_paint);
+    v("short_lines", short_lines);
     v("dashed_max_coverage", dashed_max_coverage);
     v("min_contrast", min_contrast);
     v("support_radius_px", support_radius_px);

@@ -50,6 +50,7 @@ void projectPolyline(const LanePolyline& in, const cv::Matx33d& Hn, cv::Size siz
   cv::perspectiveTransform(src, dst, Hn);
   LanePolyline piece;
   piece.color = in.color;
+  piece.style = in.style;
   auto flush = [&]() {
     if (piece.points.size() >= 2) out.push_back(piece);
     piece.points.clear();
