@@ -133,20 +133,6 @@ road_plane:
   min_road_fraction: 0.05
   min_live_texture: 0.5
 
-lanes:
-  # issue 7: paint stands out of the road within a square window that scales with the row (a quarter of the
-  # width at the bottom row); stop lines, crosswalks, arrows and words are classified and drawn, never lanes;
-  # far dashes join their line; one dash of a dashed line is a lane when it runs to the lines' vanishing point
-  tophat_width: 0.25
-  tophat_per_row: true
-  tophat_square: true
-  classify_markings: true
-  attach_far_paint: true
-  short_lines: true
-  # a camera in its lane sees the edge lines at 75-81 deg from vertical
-  max_lane_angle_deg: 80
-  max_lanes: 8
-
 fusion:
   # check the projected lanes against the lanes the live frame still shows (fog, dusk, headlights): fit them
   # to the live paint (lateral offset, yaw, pitch), or reject an alignment that contradicts it, so the result

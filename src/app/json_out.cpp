@@ -25,6 +25,31 @@ nlohmann::json toJson(const GeoPose& p) {
           {"pitch_deg", p.pitch_deg}, {"roll_deg", p.roll_deg}};
 }
 
+nlohmann::json toJson(const LaneFusionResult& f) {
+  return {{"decision", toString(f.decision)},
+          {"corrected", f.corrected},
+          {"agreement_before", f.agreement_before},
+          {"agreement_after", f.agreement_after},
+          {"lateral_m", f.lateral_m},
+          {"yaw_deg", f.yaw_deg},
+          {"pitch_deg", f.pitch_deg},
+          {"live_lane_px", f.live_lane_px},
+          {"projected_lane_px", f.projected_lane_px},
+          {"time_ms", f.time_ms}};
+}
+
+nlohmann::json toJson(const RelativePoseResult& p) {
+  return {{"ok", p.ok},
+          {"reason", p.reason},
+          {"lateral_m", p.lateral_m},
+          {"forward_m", p.forward_m},
+          {"inliers", p.inliers},
+          {"correspondences", p.correspondences},
+          {"structure_points", p.structure_points},
+          {"baseline_m", p.baseline_m},
+          {"time_ms", p.time_ms}};
+}
+
 nlohmann::json alignmentJson(const AlignOutput& a) {
   nlohmann::json j;
   j["ok"] = a.ok;
@@ -57,26 +82,8 @@ nlohmann::json alignmentJson(const AlignOutput& a) {
   if (!a.ecc.reason.empty()) j["ecc_reason"] = a.ecc.reason;
   j["H_road"] = a.ok ? toJson(a.H_road) : nlohmann::json(nullptr);
   j["H_drawn"] = a.ok ? toJson(a.H_draw) : nlohmann::json(nullptr);
-  if (a.pose.ok || !a.pose.reason.empty())
-    j["relative_pose"] = {{"ok", a.pose.ok},
-                          {"reason", a.pose.reason},
-                          {"lateral_m", a.pose.lateral_m},
-                          {"forward_m", a.pose.forward_m},
-                          {"inliers", a.pose.inliers},
-                          {"correspondences", a.pose.correspondences},
-                          {"structure_points", a.pose.structure_points},
-                          {"baseline_m", a.pose.baseline_m},
-                          {"time_ms", a.pose.time_ms}};
-  if (a.ok && a.fusion.decision != FusionDecision::kDisabled)
-    j["fusion"] = {{"decision", toString(a.fusion.decision)},
-                   {"corrected", a.fusion.corrected},
-                   {"agreement_before", a.fusion.agreement_before},
-                   {"agreement_after", a.fusion.agreement_after},
-                   {"lateral_m", a.fusion.lateral_m},
-                   {"yaw_deg", a.fusion.yaw_deg},
-                   {"pitch_deg", a.fusion.pitch_deg},
-                   {"live_lane_px", a.fusion.live_lane_px},
-                   {"time_ms", a.fusion.time_ms}};
+  if (a.pose.ok || !a.pose.reason.empty()) j["relative_pose"] = toJson(a.pose);
+  if (a.ok && a.fusion.decision != FusionDecision::kDisabled) j["fusion"] = toJson(a.fusion);
   j["road_plane"] = {
       {"refined", a.road.refined}, {"ncc_start", a.road.ncc_start}, {"ncc_final", a.road.ncc_final}};
   if (!a.road.reason.empty()) j["road_plane"]["reason"] = a.road.reason;

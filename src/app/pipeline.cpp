@@ -212,7 +212,9 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
   }
   // Where the camera still sees paint of its own (fog, dusk), its lanes are drawn too: the database lanes
   // add what it cannot see, they do not replace what it can.
-  if (draw && cfg_.pipeline.merge_live_lanes && job.visibility.live_lanes_visible &&
+  // With no alignment drawn, the live lanes are all there is: drawn whatever their amount, so the result is
+  // never worse than live-only detection.
+  if (draw && cfg_.pipeline.merge_live_lanes && (job.visibility.live_lanes_visible || !job.used) &&
       !job.live_lanes.marker_mask.empty()) {
     if (job.lanes.marker_mask.empty()) {
       job.lanes.marker_mask = job.live_lanes.marker_mask.clone();

@@ -45,13 +45,10 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
     j["aligned_on_frame"] = a.seq;
     j["H"] = toJson(job.fusion.H);  // as drawn: after the fit to the live lanes
     j["inliers"] = a.inliers;
-    if (!a.pose.reason.empty() || a.pose.ok)
-      j["relative_pose"] = {{"ok", a.pose.ok},
-                            {"reason", a.pose.reason},
-                            {"lateral_m", a.pose.lateral_m},
-                            {"forward_m", a.pose.forward_m},
-                            {"inliers", a.pose.inliers},
-                            {"structure_points", a.pose.structure_points}};
+    if (!a.pose.reason.empty() || a.pose.ok) {
+      j["relative_pose"] = toJson(a.pose);
+      j["relative_pose"].erase("time_ms");  // in latency_ms: the rest of the line is the same every run
+    }
     j["ecc_correlation"] = a.ecc_refined ? nlohmann::json(a.ecc_correlation) : nlohmann::json(nullptr);
     if (!a.age_at_start_ms.empty()) j["aligned_age_at_start_ms"] = a.age_at_start_ms;
   } else {
@@ -65,16 +62,8 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
   }
   j["lanes"] = lanes;
   if (job.fusion.decision != FusionDecision::kDisabled) {
-    const LaneFusionResult& u = job.fusion;
-    j["fusion"] = {{"decision", toString(u.decision)},
-                   {"corrected", u.corrected},
-                   {"agreement_before", u.agreement_before},
-                   {"agreement_after", u.agreement_after},
-                   {"lateral_m", u.lateral_m},
-                   {"yaw_deg", u.yaw_deg},
-                   {"pitch_deg", u.pitch_deg},
-                   {"live_lane_px", u.live_lane_px},
-                   {"time_ms", u.time_ms}};
+    j["fusion"] = toJson(job.fusion);
+    j["fusion"].erase("time_ms");  // part of the render latency
   }
   j["live_lanes_visible"] = job.visibility.live_lanes_visible;
   j["live_marker_px"] = job.visibility.live_marker_px;

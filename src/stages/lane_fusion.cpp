@@ -152,6 +152,9 @@ std::string LaneFusionOptions::check() const {
   if (!(reject_agreement >= 0 && reject_agreement <= min_agreement))
     return "'reject_agreement' must be in [0, min_agreement], got " + num(reject_agreement);
   if (!(min_gain >= 0 && min_gain < 1)) return "'min_gain' must be in [0, 1), got " + num(min_gain);
+  if (!(reject_min_paint_ratio >= 0 && reject_min_paint_ratio <= reject_max_paint_ratio))
+    return "'reject_min_paint_ratio' must be in [0, reject_max_paint_ratio], got " +
+           num(reject_min_paint_ratio);
   if (reject_min_live_lane_px < min_live_lane_px)
     return "'reject_min_live_lane_px' must be >= min_live_lane_px, got " + num(reject_min_live_lane_px);
   if (max_samples < 10) return "'max_samples' must be >= 10, got " + num(max_samples);
@@ -252,9 +255,18 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
       r.pitch_deg = best_pitch;
     }
     const double best_agreement = std::max(r.agreement_before, after);
+    auto plausible = [&] {
+      cv::Mat warped;
+      cv::warpPerspective(db_lanes.marker_mask, warped, cv::Mat(r.H), live_lanes.marker_mask.size(),
+                          cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
+      r.projected_lane_px = cv::countNonZero(warped);
+      const double ratio = static_cast<double>(r.live_lane_px) / std::max(1, r.projected_lane_px);
+      return ratio >= opt_.reject_min_paint_ratio && ratio <= opt_.reject_max_paint_ratio;
+    };
     if (r.agreement_after >= opt_.min_agreement) {
       r.decision = FusionDecision::kConfirmed;
-    } else if (best_agreement < opt_.reject_agreement && r.live_lane_px >= opt_.reject_min_live_lane_px) {
+    } else if (best_agreement < opt_.reject_agreement && r.live_lane_px >= opt_.reject_min_live_lane_px &&
+               plausible()) {
       r.decision = FusionDecision::kRejected;
     } else {
       r.decision = FusionDecision::kUnchecked;

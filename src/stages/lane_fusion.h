@@ -37,6 +37,11 @@ struct LaneFusionOptions {
   /// ... and only when the live frame shows at least this much lane paint: a few stray pixels (snow, wheel
   /// tracks, reflections) are not evidence against an alignment.
   int reject_min_live_lane_px = 1500;
+  /// ... and only when the live paint is about as much as the projection draws (its pixel count within
+  /// [reject_min_paint_ratio, reject_max_paint_ratio] times the projected lane pixels): a live detection that
+  /// sees far more "paint" than the database shows for the place (snow, glare) or far less is not evidence.
+  double reject_min_paint_ratio = 0.4;
+  double reject_max_paint_ratio = 2.5;
   double min_gain = 0.05;        ///< the correction is kept only when it raises the agreement this much
   int max_samples = 800;         ///< database lane pixels used by the fit (evenly spread)
   double camera_height_m = 1.4;  ///< live camera height above the road (the lateral model's scale)
@@ -56,6 +61,8 @@ struct LaneFusionOptions {
     v("min_agreement", min_agreement);
     v("reject_agreement", reject_agreement);
     v("reject_min_live_lane_px", reject_min_live_lane_px);
+    v("reject_min_paint_ratio", reject_min_paint_ratio);
+    v("reject_max_paint_ratio", reject_max_paint_ratio);
     v("min_gain", min_gain);
     v("max_samples", max_samples);
     v("camera_height_m", camera_height_m);
@@ -81,6 +88,8 @@ struct LaneFusionResult {
   double agreement_after = -1;         ///< the same with H
   double lateral_m = 0, yaw_deg = 0, pitch_deg = 0;  ///< the correction applied
   int live_lane_px = 0;                              ///< live lane pixels seen
+  int projected_lane_px =
+      0;  ///< database lane pixels projected into the live frame (when rejection was weighed)
   double time_ms = 0;
 };
 
