@@ -64,4 +64,14 @@ void enuToHeadingPitchRoll(const Eigen::Matrix3d& R, double& heading_deg, double
   roll_deg = std::atan2(right.dot(down0), right.dot(right0)) / kDeg;
 }
 
+Eigen::Vector3d roadNormalDownInCamera(double pitch_deg, double roll_deg) {
+  return cameraToEnu(0.0, pitch_deg, roll_deg).transpose() * Eigen::Vector3d(0, 0, -1);
+}
+
+Eigen::Vector3d roadRightInCamera(const Eigen::Vector3d& n) {
+  const Eigen::Vector3d right = Eigen::Vector3d(1, 0, 0) - n * n.x();
+  const double len = right.norm();
+  return len < 1e-6 ? Eigen::Vector3d::Zero() : Eigen::Vector3d(right / len);
+}
+
 }  // namespace sd

@@ -17,6 +17,12 @@ cv::Matx33d rotationHomography(const CameraIntrinsics& from, double from_heading
                                double from_roll_deg, const CameraIntrinsics& to, double to_heading_deg,
                                double to_pitch_deg, double to_roll_deg);
 
+/// The road normal pointing down (towards the road) in the axes of a camera with this pitch and roll.
+Eigen::Vector3d roadNormalDownInCamera(double pitch_deg, double roll_deg);
+/// The camera's right axis laid onto the road plane of normal n (unit; zero when the camera looks straight
+/// down the normal's x axis, which no road camera does).
+Eigen::Vector3d roadRightInCamera(const Eigen::Vector3d& n);
+
 /// Unit quaternion (w, x, y, z) -> rotation matrix, and back.
 Eigen::Matrix3d quaternionToMatrix(double w, double x, double y, double z);
 

@@ -20,11 +20,6 @@ constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
 std::string num(double v) { return formatNumber(v); }
 
-/// Road normal (pointing down, towards the road) in the live camera's axes.
-Eigen::Vector3d normalDown(double pitch_deg, double roll_deg) {
-  return cameraToEnu(0.0, pitch_deg, roll_deg).transpose() * Eigen::Vector3d(0, 0, -1);
-}
-
 /// The correction of a road homography in the live camera: K R (I + t n^T / h) K^-1.
 struct Correction {
   Eigen::Matrix3d K, K_inv;
@@ -198,9 +193,8 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) C.K(i, j) = K(i, j);
     C.K_inv = C.K.inverse();
-    C.n = normalDown(live_pitch_deg, live_roll_deg);
-    C.right = Eigen::Vector3d(1, 0, 0) - C.n * C.n.x();
-    C.right.normalize();
+    C.n = roadNormalDownInCamera(live_pitch_deg, live_roll_deg);
+    C.right = roadRightInCamera(C.n);
     C.h = opt_.camera_height_m;
     auto cost = [&](double lat, double yaw, double pitch) {
       return chamfer(db_pts, normalizeH(C(lat, yaw, pitch) * H), dist, opt_.truncate_px);

@@ -262,10 +262,8 @@ RelativePoseResult RelativePoseEstimator::estimate(const View& v0, const Feature
     r.t = cv::Vec3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
 
     // Where the live camera is on the road, in V0's axes.
-    const Eigen::Vector3d n =
-        cameraToEnu(0.0, v0.pose.pitch_deg, v0.pose.roll_deg).transpose() * Eigen::Vector3d(0, 0, -1);
-    Eigen::Vector3d right = Eigen::Vector3d(1, 0, 0) - n * n.x();
-    right.normalize();
+    const Eigen::Vector3d n = roadNormalDownInCamera(v0.pose.pitch_deg, v0.pose.roll_deg);
+    const Eigen::Vector3d right = roadRightInCamera(n);
     const Eigen::Vector3d fwd = right.cross(n);
     const cv::Vec3d c_live = -(r.R.t() * r.t);
     const Eigen::Vector3d cl(c_live[0], c_live[1], c_live[2]);

@@ -30,8 +30,7 @@ std::string num(double v) { return formatNumber(v); }
 
 /// Road normal (pointing down, towards the road) in the database camera's axes.
 Eigen::Vector3d roadNormalDown(const RoadPlaneGeometry& g) {
-  const Eigen::Matrix3d R = cameraToEnu(0.0, g.db_pitch_deg, g.db_roll_deg);
-  return R.transpose() * Eigen::Vector3d(0, 0, -1);
+  return roadNormalDownInCamera(g.db_pitch_deg, g.db_roll_deg);
 }
 
 /// One pyramid level: images at scale s of the full-resolution database image, and the road region.
@@ -274,9 +273,8 @@ cv::Mat roadMaskAt(const RoadPlaneGeometry& g, double h, const RoadPlaneOptions&
   cv::Mat mask = cv::Mat::zeros(ht, w, CV_8U);
   const Eigen::Vector3d n = roadNormalDown(g);
   // Horizontal axes on the road: right (camera x without its normal part) and forward.
-  Eigen::Vector3d right = Eigen::Vector3d(1, 0, 0) - n * n.x();
-  if (right.norm() < 1e-6) return mask;
-  right.normalize();
+  const Eigen::Vector3d right = roadRightInCamera(n);
+  if (right.isZero()) return mask;
   const Eigen::Vector3d fwd = right.cross(n);  // right x down = forward
   for (int y = 0; y < ht; ++y) {
     uchar* row = mask.ptr<uchar>(y);
