@@ -139,6 +139,12 @@ fusion:
   # is never worse than live-only detection
   enabled: true
 
+prior:
+  # where no database view matches (fog hides the facades; rain and glare at night leave too few corners),
+  # the nearest view's road plane from the poses alone (GPS position, heading, IMU pitch and roll), fitted to
+  # the lane lines the live frame still shows (3 m sideways, 3 deg of yaw) and drawn only when they confirm it
+  enabled: true
+
 relative_pose:
   # metric pose of the live camera: the chosen database view and a neighbour 4 m along the road triangulate
   # the facades; PnP places the live camera; the road plane at the camera height then gives the lanes, also

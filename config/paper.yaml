@@ -164,6 +164,10 @@ fusion:
   # the paper draws the projected lanes as they are (no check against the live frame)
   enabled: false
 
+prior:
+  # the paper draws nothing where no database view matches
+  enabled: false
+
 projector:
   vicinity_px: 5               # original code: blur(edges, Size(10,10)) is non-zero up to 5 px from an edge
   # only the outline vicinity was pasted

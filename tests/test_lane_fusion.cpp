@@ -5,6 +5,7 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
+#include "app/relocalizer.h"
 #include "core/camera.h"
 #include "core/homography.h"
 #include "stages/lane_fusion.h"
@@ -18,12 +19,12 @@ constexpr double kHeight = 1.4;
 // Mask of lane lines at the given lateral positions (metres, right positive) on a flat road, seen by a
 // level camera (pitch 0) at lateral position cam_x and yawed by yaw_deg (positive: turned right).
 cv::Mat roadLines(const CameraIntrinsics& K, const std::vector<double>& lines_x, double cam_x, double yaw_deg,
-                  int thickness = 3) {
+                  int thickness = 3, std::vector<LanePolyline>* polylines = nullptr, double z_max = 60.0) {
   cv::Mat m = cv::Mat::zeros(K.height, K.width, CV_8U);
   const double c = std::cos(yaw_deg * M_PI / 180), s = std::sin(yaw_deg * M_PI / 180);
   for (double lx : lines_x) {
     std::vector<cv::Point> pts;
-    for (double z = 4.0; z <= 60.0; z += 0.5) {
+    for (double z = 4.0; z <= z_max; z += 0.5) {
       // World: x right, y down, z forward; camera rotated by yaw about y.
       const double X = lx - cam_x, Y = kHeight, Z = z;
       const double xc = c * X - s * Z, zc = s * X + c * Z;
@@ -32,8 +33,21 @@ cv::Mat roadLines(const CameraIntrinsics& K, const std::vector<double>& lines_x,
                        static_cast<int>(std::lround(K.fy * Y / zc + K.cy)));
     }
     cv::polylines(m, pts, false, cv::Scalar(255), thickness, cv::LINE_8);
+    if (polylines) {
+      LanePolyline l;
+      for (const cv::Point& p : pts) l.points.emplace_back(p);
+      polylines->push_back(l);
+    }
   }
   return m;
+}
+
+// What the live detector gives for lane lines it sees: their paint and the polylines it fitted to them.
+LaneDetection liveLanes(const CameraIntrinsics& K, const std::vector<double>& lines_x, double cam_x,
+                        double yaw_deg, int thickness, double z_max = 60.0) {
+  LaneDetection d;
+  d.marker_mask = roadLines(K, lines_x, cam_x, yaw_deg, thickness, &d.lanes, z_max);
+  return d;
 }
 
 LaneDetection detection(const cv::Mat& mask) {
@@ -103,8 +117,6 @@ TEST_CASE("LaneFusion rejects a projection that contradicts the live lanes") {
   const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
   const std::vector<double> lines{-1.75, 1.75};
   const cv::Mat db = roadLines(K, lines, 0.0, 0.0);
-  const cv::Mat live = roadLines(K, lines, 0.0, 0.0, 5);  // paint as wide as near lane lines are
-  REQUIRE(cv::countNonZero(live) >= LaneFusionOptions{}.reject_min_live_lane_px);
   // A wrong alignment (another place's view, a degenerate fit): the lanes turned by 40 degrees about the
   // bottom of the image (not about their vanishing point, which a lateral offset would mimic), far beyond
   // what the lateral/yaw/pitch correction may absorb.
@@ -113,13 +125,52 @@ TEST_CASE("LaneFusion rejects a projection that contradicts the live lanes") {
   for (int r = 0; r < 2; ++r)
     for (int c = 0; c < 3; ++c) H(r, c) = rot.at<double>(r, c);
   const LaneFusion f(enabled());
-  const LaneFusionResult r = f.fuse(detection(db), H, detection(live), K);
-  CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kRejected));
+  SUBCASE("the live frame sees the lines as far as the database view does") {
+    const LaneDetection live = liveLanes(K, lines, 0.0, 0.0, 5);  // paint as wide as near lane lines are
+    REQUIRE(cv::countNonZero(live.marker_mask) >= LaneFusionOptions{}.reject_min_live_lane_px);
+    const LaneFusionResult r = f.fuse(detection(db), H, live, K);
+    CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kRejected));
+    CHECK(r.agreement_after < 0.2);
+    CHECK(r.live_on_lane_px == cv::countNonZero(live.marker_mask));
+    // The right alignment of the same lanes is confirmed as it is.
+    const LaneFusionResult ok = f.fuse(detection(db), cv::Matx33d::eye(), live, K);
+    CHECK(std::string(toString(ok.decision)) == toString(FusionDecision::kConfirmed));
+    CHECK_FALSE(ok.corrected);
+  }
+  SUBCASE(
+      "night: the live frame sees only the near lines its headlights light, far less than the projection") {
+    // The database view shows the edge lines too, which the live headlights do not reach.
+    const cv::Mat db_all = roadLines(K, {-5.25, -1.75, 1.75, 5.25}, 0.0, 0.0, 5);
+    const LaneDetection live = liveLanes(K, lines, 0.0, 0.0, 3, 9.0);
+    // Another place's view: its lanes shifted 300 px to the side and 30 up (not a lateral offset of the
+    // camera, which would turn them about their vanishing point).
+    const cv::Matx33d H_wrong(1, 0, 300, 0, 1, -30, 0, 0, 1);
+    cv::Mat warped;
+    cv::warpPerspective(db_all, warped, cv::Mat(H_wrong), db.size(), cv::INTER_NEAREST);
+    REQUIRE(cv::countNonZero(live.marker_mask) >= LaneFusionOptions{}.reject_min_live_lane_px);
+    REQUIRE(cv::countNonZero(live.marker_mask) < 0.4 * cv::countNonZero(warped));
+    const LaneFusionResult r = f.fuse(detection(db_all), H_wrong, live, K);
+    INFO("agreement ", r.agreement_before, " -> ", r.agreement_after, ", on lanes ", r.live_on_lane_px);
+    CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kRejected));
+    const LaneFusionResult ok = f.fuse(detection(db_all), cv::Matx33d::eye(), live, K);
+    CHECK(std::string(toString(ok.decision)) == toString(FusionDecision::kConfirmed));
+  }
+}
+
+TEST_CASE("LaneFusion does not reject an alignment over paint with no lane shape (snow)") {
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
+  const cv::Mat db = roadLines(K, {-1.75, 1.75}, 0.0, 0.0);
+  // Snow: a bright field of wheel tracks and patches the live detector takes for paint, without a lane line.
+  cv::Mat live = cv::Mat::zeros(480, 640, CV_8U);
+  for (int k = 0; k < 40; ++k)
+    cv::rectangle(live, cv::Rect(10 + 15 * k, 300 + 20 * (k % 8), 8, 14), 255, cv::FILLED);
+  REQUIRE(cv::countNonZero(live) >= LaneFusionOptions{}.reject_min_live_lane_px);
+  const LaneFusion f(enabled());
+  const LaneFusionResult r =
+      f.fuse(detection(db), cv::Matx33d(1, 0.6, -150, 0, 1, 0, 0, 0, 1), detection(live), K);
   CHECK(r.agreement_after < 0.2);
-  // The right alignment of the same lanes is confirmed as it is.
-  const LaneFusionResult ok = f.fuse(detection(db), cv::Matx33d::eye(), detection(live), K);
-  CHECK(std::string(toString(ok.decision)) == toString(FusionDecision::kConfirmed));
-  CHECK_FALSE(ok.corrected);
+  CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kUnchecked));
+  CHECK(r.live_on_lane_px == 0);
 }
 
 TEST_CASE("LaneFusion does not reject an alignment over a few stray live pixels") {
@@ -158,11 +209,52 @@ TEST_CASE("LaneFusion leaves the projection alone when the live frame shows no p
   }
 }
 
+TEST_CASE("the relocalizer draws with the road fit's start when the live lanes agree with it, not the fit") {
+  SafeDriveConfig cfg = loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml");
+  cfg.fusion.camera_height_m = kHeight;
+  REQUIRE(cfg.fusion.enabled);
+  const Relocalizer reloc(cfg);
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
+  const std::vector<double> lines{-1.75, 1.75};
+  const LaneDetection db = detection(roadLines(K, lines, 0.0, 0.0));
+  const cv::Matx33d H_start = cv::Matx33d::eye();  // the right alignment: live and database at one place
+  RoadPlaneResult fit;  // a road fit pulled away (night: the headlights' pool moves with the car)
+  fit.refined = true;
+  fit.H = cv::Matx33d(1, 0, 300, 0, 1, -30, 0, 0, 1);
+  SUBCASE("the live frame shows its lanes: the start is drawn, and the reason says why") {
+    const RoadPlaneResult r =
+        reloc.checkRoadAgainstLive(fit, H_start, db, liveLanes(K, lines, 0, 0, 5, 15), K);
+    CHECK_FALSE(r.refined);
+    CHECK(r.H == H_start);
+    CHECK(r.reason.find("live lanes agree better") != std::string::npos);
+  }
+  SUBCASE("the live frame shows no paint (snow, worn): the road fit stays") {
+    const RoadPlaneResult r =
+        reloc.checkRoadAgainstLive(fit, H_start, db, detection(cv::Mat::zeros(480, 640, CV_8U)), K);
+    CHECK(r.refined);
+    CHECK(r.H == fit.H);
+  }
+  SUBCASE("the live lanes agree with the road fit, not with its start: the fit stays") {
+    RoadPlaneResult good;  // H = identity: the truth
+    good.refined = true;
+    const RoadPlaneResult r =
+        reloc.checkRoadAgainstLive(good, fit.H, db, liveLanes(K, lines, 0, 0, 5, 15), K);
+    CHECK(r.refined);
+    CHECK(r.H == cv::Matx33d::eye());
+  }
+}
+
 TEST_CASE("LaneFusionOptions::check names the key at fault") {
   LaneFusionOptions o;
   CHECK(o.check().empty());
   o.reject_agreement = 0.9;
   CHECK(o.check().find("reject_agreement") != std::string::npos);
+  o = LaneFusionOptions{};
+  o.reject_min_on_lane_share = 1.5;
+  CHECK(o.check().find("reject_min_on_lane_share") != std::string::npos);
+  o = LaneFusionOptions{};
+  o.prefer_start_margin = -0.1;
+  CHECK(o.check().find("prefer_start_margin") != std::string::npos);
   o = LaneFusionOptions{};
   o.lateral_step_m = 0;
   CHECK(o.check().find("lateral_step_m") != std::string::npos);

@@ -9,15 +9,16 @@
 #include "stages/ecc_refiner.h"
 #include "stages/feature_matcher.h"
 #include "stages/lane_detector.h"
+#include "stages/lane_fusion.h"
 #include "stages/lane_projector.h"
 #include "stages/motion_tracker.h"
 #include "stages/overlay_renderer.h"
 #include "stages/pose_interpolator.h"
 #include "stages/prefetcher.h"
+#include "stages/prior_alignment.h"
+#include "stages/relative_pose.h"
 #include "stages/road_plane_refiner.h"
 #include "stages/shared_content.h"
-#include "stages/lane_fusion.h"
-#include "stages/relative_pose.h"
 #include "stages/visibility_gate.h"
 
 namespace sd {
@@ -47,6 +48,7 @@ struct SafeDriveConfig {
   RoadPlaneOptions road_plane;
   LaneDetectorOptions lanes;
   LaneFusionOptions fusion;
+  PriorAlignmentOptions prior;
   LaneProjectorOptions projector;
   OverlayRendererOptions overlay;
   PoseInterpolatorOptions pose;
@@ -68,6 +70,7 @@ struct SafeDriveConfig {
     f("road_plane", road_plane);
     f("lanes", lanes);
     f("fusion", fusion);
+    f("prior", prior);
     f("projector", projector);
     f("overlay", overlay);
     f("pose", pose);
@@ -78,8 +81,9 @@ struct SafeDriveConfig {
   }
 };
 
-/// Reads a config file (empty path: config/default.yaml as compiled into the program) with "section.key=value" overrides on top. Throws ConfigError
-/// naming the file and key for unknown keys, wrong types and values that a stage's check() rejects.
+/// Reads a config file (empty path: config/default.yaml as compiled into the program) with
+/// "section.key=value" overrides on top. Throws ConfigError naming the file and key for unknown keys, wrong
+/// types and values that a stage's check() rejects.
 SafeDriveConfig loadConfig(const std::string& path, const std::vector<std::string>& overrides = {});
 
 /// The effective configuration as "section.key: value" lines (for logs and result files).

@@ -33,8 +33,9 @@ nlohmann::json toJson(const LaneFusionResult& f) {
           {"lateral_m", f.lateral_m},
           {"yaw_deg", f.yaw_deg},
           {"pitch_deg", f.pitch_deg},
+          {"forward_m", f.forward_m},
           {"live_lane_px", f.live_lane_px},
-          {"projected_lane_px", f.projected_lane_px},
+          {"live_on_lane_px", f.live_on_lane_px},
           {"time_ms", f.time_ms}};
 }
 

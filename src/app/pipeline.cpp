@@ -20,6 +20,8 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
       motion_(cfg.motion),
       gate_(cfg.visibility),
       fusion_(cfg.fusion),
+      prior_(cfg.prior),
+      prior_fusion_(cfg.prior.fitOptions(cfg.fusion)),
       projector_(cfg.projector),
       overlay_(cfg.overlay) {
   if (auto err = cfg.pipeline.check(); !err.empty()) throw std::invalid_argument("pipeline: " + err);
@@ -92,7 +94,7 @@ bool Pipeline::stepScore(FrameJob& job) {
   if (!s.ok) {
     job.reloc_skip = s.reason;
     stats_.drop("no_match");
-    return false;
+    return priorAlignment(job);
   }
   Alignment a;
   a.seq = job.frame->seq;
@@ -103,6 +105,37 @@ bool Pipeline::stepScore(FrameJob& job) {
   job.alignment = a;
   job.score_match = std::move(s.match);
   return true;
+}
+
+bool Pipeline::priorAlignment(FrameJob& job) {
+  if (!prior_.options().enabled || !job.pose.ok()) return false;
+  Stopwatch sw;
+  ViewRequest req = shape_;
+  req.lat_deg = job.pose.pose->lat_deg;
+  req.lon_deg = job.pose.pose->lon_deg;
+  req.heading_deg = job.pose.pose->heading_deg;
+  req.pitch_deg = job.pose.pose->pitch_deg;
+  std::string why;
+  const PreparedViewPtr db = provider_->get(req, &why);
+  if (!db) return false;
+  const cv::Size size = job.frame->image.size();
+  const PriorAlignmentResult r = prior_.align(
+      db->view, *job.pose.pose, CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height));
+  job.latency_ms["prior"] = sw.ms();
+  if (!r.ok) {
+    job.reloc_skip += "; prior alignment: " + r.reason;
+    return false;
+  }
+  Alignment a;
+  a.seq = job.frame->seq;
+  a.H = r.H;
+  a.db = db;
+  a.db_lanes = lanesOf(*db, reloc_.laneDetector());
+  a.from_prior = true;
+  a.confidence = 0.5;
+  a.age_at_start_ms = job.age_at_start_ms;
+  job.alignment = a;
+  return false;  // nothing to refine: the live lanes confirm it or not, at rendering
 }
 
 void Pipeline::stepRefine(FrameJob& job) {
@@ -125,13 +158,19 @@ void Pipeline::stepRefine(FrameJob& job) {
         reloc_.relativePose(*a.db, job.live_features, job.frame->image.size(), shape_.fov_deg, *provider_);
     job.latency_ms["relative_pose"] = a.pose.time_ms;
   }
-  a.H = reloc_.refineRoad(a.db->view, job.frame->image, e.H, shape_.fov_deg, &a.pose).H;
+  a.db_lanes = lanesOf(*a.db, reloc_.laneDetector());
+  RoadPlaneResult road = reloc_.refineRoad(a.db->view, job.frame->image, e.H, shape_.fov_deg, &a.pose);
+  const cv::Size size = job.frame->image.size();
+  road = reloc_.checkRoadAgainstLive(std::move(road), e.H, *a.db_lanes, job.live_lanes,
+                                     CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height),
+                                     job.pose.ok() ? job.pose.pose->pitch_deg : 0.0,
+                                     job.pose.ok() ? job.pose.pose->roll_deg : 0.0);
+  a.H = road.H;
   a.ecc_correlation = e.refined ? e.correlation : 0.0;
   a.confidence = e.refined ? std::clamp(e.correlation, 0.0, 1.0)
                            : (job.score_match.matches > 0
                                   ? static_cast<double>(job.score_match.inliers) / job.score_match.matches
                                   : 0.0);
-  a.db_lanes = lanesOf(*a.db, reloc_.laneDetector());
   job.latency_ms["ecc"] = sw.ms();
   stats_.record("ecc", job.latency_ms["ecc"]);
 }
@@ -157,7 +196,9 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
   }
   // A newer alignment (this frame's own, or one finished since on an earlier frame) replaces it.
   std::optional<Alignment> fresh = job.alignment ? job.alignment : newest;
-  if (fresh && (!current_ || fresh->seq > current_->seq)) {
+  // A prior alignment (poses only) does not replace one measured from features.
+  if (fresh && (!current_ || fresh->seq > current_->seq) &&
+      (!fresh->from_prior || !current_ || current_->from_prior)) {
     Alignment a = *fresh;
     bool carried = true;
     for (auto it = motions_.upper_bound(a.seq); it != motions_.end() && it->first <= seq; ++it) {
@@ -188,10 +229,18 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     const double pitch = job.pose.ok() ? job.pose.pose->pitch_deg : 0.0;
     const double roll = job.pose.ok() ? job.pose.pose->roll_deg : 0.0;
     const cv::Size size = job.frame->image.size();
-    job.fusion =
-        fusion_.fuse(*current_->db_lanes, current_->H, job.live_lanes,
-                     CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height), pitch, roll);
-    if (job.fusion.decision == FusionDecision::kRejected) {
+    const LaneFusion& fusion = current_->from_prior ? prior_fusion_ : fusion_;
+    job.fusion = fusion.fuse(*current_->db_lanes, current_->H, job.live_lanes,
+                             CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height), pitch, roll);
+    if (current_->from_prior && job.fusion.decision != FusionDecision::kConfirmed) {
+      job.source = "none";
+      job.source_reason = "alignment from the poses not confirmed by the live lanes (" +
+                          std::string(toString(job.fusion.decision)) + ", agreement " +
+                          std::to_string(job.fusion.agreement_after) + ")";
+      current_.reset();
+      job.overlay = job.frame->image.clone();
+      job.visibility = gate_.assess(job.live_lanes, {}, 0.0);
+    } else if (job.fusion.decision == FusionDecision::kRejected) {
       job.source = "none";
       job.source_reason = "alignment contradicts the live lanes (agreement " +
                           std::to_string(job.fusion.agreement_after) + ")";

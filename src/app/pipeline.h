@@ -34,8 +34,10 @@ struct Alignment {
   int inliers = 0;
   double ecc_correlation = 0;  ///< 0 when ECC did not refine
   bool ecc_refined = false;
-  double confidence = 0;  ///< in [0, 1], for the visibility gate
+  double confidence = 0;    ///< in [0, 1], for the visibility gate
   RelativePoseResult pose;  ///< metric pose of frame `seq` against the view (ok = false when none)
+  /// From the poses alone (no database view matched): drawn only once the live lanes confirm it.
+  bool from_prior = false;
   /// Real time: the age of frame `seq` when scoring and ECC started on it (empty in lossless runs).
   std::map<std::string, double> age_at_start_ms;
 };
@@ -102,6 +104,8 @@ class Pipeline {
   bool realtime = false;  ///< set by the driver: enables age checks
 
  private:
+  /// When no database view matched: the alignment of the nearest view from the poses alone (false: none).
+  bool priorAlignment(FrameJob& job);
   SafeDriveConfig cfg_;
   Relocalizer reloc_;
   PoseInterpolator poses_;
@@ -112,6 +116,8 @@ class Pipeline {
   MotionTracker motion_;
   VisibilityGate gate_;
   LaneFusion fusion_;
+  PriorAligner prior_;
+  LaneFusion prior_fusion_;  ///< the fit of a prior alignment to the live lanes (wider scan)
   LaneProjector projector_;
   OverlayRenderer overlay_;
   LatencyStats stats_;

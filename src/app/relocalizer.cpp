@@ -86,17 +86,21 @@ AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out, double
   out.timings_ms.emplace_back("ecc", sw.ms());
   sw.reset();
   out.road = refineRoad(out.db->view, live_bgr, out.H_refined, live_fov_deg, &out.pose);
-  out.H_road = out.road.H;
   out.timings_ms.emplace_back("road_plane", sw.ms());
   sw.reset();
   out.db_lanes = lanes_.detect(out.db->view.image);
   out.timings_ms.emplace_back("lanes", sw.ms());
   sw.reset();
-  cv::Matx33d H_draw = out.H_road;
+  const CameraIntrinsics live_camera = CameraIntrinsics::fromFov(live_fov_deg, live_bgr.cols, live_bgr.rows);
   if (fusion_.options().enabled) {
     out.live_lanes = lanes_.detect(live_bgr);
-    out.fusion = fusion_.fuse(out.db_lanes, out.H_road, out.live_lanes,
-                              CameraIntrinsics::fromFov(live_fov_deg, live_bgr.cols, live_bgr.rows));
+    out.road =
+        checkRoadAgainstLive(std::move(out.road), out.H_refined, out.db_lanes, out.live_lanes, live_camera);
+  }
+  out.H_road = out.road.H;
+  cv::Matx33d H_draw = out.H_road;
+  if (fusion_.options().enabled) {
+    out.fusion = fusion_.fuse(out.db_lanes, out.H_road, out.live_lanes, live_camera);
     out.timings_ms.emplace_back("fusion", sw.ms());
     sw.reset();
     H_draw = out.fusion.H;
@@ -148,6 +152,28 @@ RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr,
   if (!near_pose.refined)
     near_pose.reason = "metric pose's road homography (photometric refit: " + near_pose.reason + ")";
   return near_pose;
+}
+
+RoadPlaneResult Relocalizer::checkRoadAgainstLive(RoadPlaneResult road, const cv::Matx33d& H_start,
+                                                  const LaneDetection& db_lanes,
+                                                  const LaneDetection& live_lanes,
+                                                  const CameraIntrinsics& live_camera, double live_pitch_deg,
+                                                  double live_roll_deg) const {
+  if (!fusion_.options().enabled || road.H == H_start) return road;
+  const LaneFusionResult by_road =
+      fusion_.fuse(db_lanes, road.H, live_lanes, live_camera, live_pitch_deg, live_roll_deg);
+  if (by_road.agreement_after < 0) return road;  // too little live paint to judge by
+  const LaneFusionResult by_start =
+      fusion_.fuse(db_lanes, H_start, live_lanes, live_camera, live_pitch_deg, live_roll_deg);
+  if (by_start.agreement_after < by_road.agreement_after + fusion_.options().prefer_start_margin) return road;
+  RoadPlaneResult kept;
+  kept.H = H_start;
+  kept.ncc_start = road.ncc_start;
+  kept.ncc_final = road.ncc_start;
+  kept.reason = "the live lanes agree better with the start homography (" +
+                std::to_string(by_start.agreement_after) + ") than with the road fit (" +
+                std::to_string(by_road.agreement_after) + ")";
+  return kept;
 }
 
 RelativePoseResult Relocalizer::relativePose(const PreparedView& db, const Features& live, cv::Size live_size,

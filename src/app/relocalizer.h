@@ -48,6 +48,14 @@ class Relocalizer {
   /// With a metric pose (pose.ok) it starts from the pose's road homography and only refines it nearby.
   RoadPlaneResult refineRoad(const View& db, const cv::Mat& live_bgr, const cv::Matx33d& H,
                              double live_fov_deg, const RelativePoseResult* pose = nullptr) const;
+  /// The road homography checked against the lanes the live frame shows: where they are seen, the road fit's
+  /// start H_start is drawn instead when its projection, fitted to them, agrees clearly better (by
+  /// fusion.prefer_start_margin). `road` is returned as it is when fusion is off, when the live frame shows
+  /// too little paint to judge by, or when the road fit did not move the start.
+  RoadPlaneResult checkRoadAgainstLive(RoadPlaneResult road, const cv::Matx33d& H_start,
+                                       const LaneDetection& db_lanes, const LaneDetection& live_lanes,
+                                       const CameraIntrinsics& live_camera, double live_pitch_deg = 0,
+                                       double live_roll_deg = 0) const;
   /// Metric pose of the live camera against `db`, triangulating with a neighbour view fetched from `views`.
   RelativePoseResult relativePose(const PreparedView& db, const Features& live, cv::Size live_size,
                                   double live_fov_deg, const PreparedViewProvider& views) const;

@@ -26,11 +26,11 @@ struct Correction {
   Eigen::Vector3d n, right, x_axis{1, 0, 0};
   double h = 1.4;
 
-  cv::Matx33d operator()(double lateral_m, double yaw_deg, double pitch_deg) const {
+  cv::Matx33d operator()(double lateral_m, double yaw_deg, double pitch_deg, double forward_m = 0) const {
     const Eigen::Matrix3d R =
         (Eigen::AngleAxisd(yaw_deg * kDeg, n) * Eigen::AngleAxisd(pitch_deg * kDeg, x_axis))
             .toRotationMatrix();
-    const Eigen::Vector3d t = lateral_m * right;
+    const Eigen::Vector3d t = lateral_m * right + forward_m * right.cross(n);
     const Eigen::Matrix3d C = K * R * (Eigen::Matrix3d::Identity() + t * n.transpose() / h) * K_inv;
     cv::Matx33d out;
     for (int r = 0; r < 3; ++r)
@@ -69,6 +69,20 @@ double chamfer(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, const 
     sum += d;
   }
   return pts.empty() ? trunc : sum / static_cast<double>(pts.size());
+}
+
+/// Live paint pixels within radius of the live detection's fitted lane polylines.
+int paintOnLanes(const LaneDetection& d, double radius) {
+  if (d.lanes.empty() || d.marker_mask.empty()) return 0;
+  cv::Mat band = cv::Mat::zeros(d.marker_mask.size(), CV_8U);
+  const int thickness = 2 * static_cast<int>(std::ceil(radius)) + 1;
+  for (const LanePolyline& l : d.lanes) {
+    std::vector<cv::Point> pts;
+    pts.reserve(l.points.size());
+    for (const cv::Point2f& p : l.points) pts.emplace_back(cvRound(p.x), cvRound(p.y));
+    if (pts.size() >= 2) cv::polylines(band, pts, false, cv::Scalar(255), thickness, cv::LINE_8);
+  }
+  return cv::countNonZero(band & d.marker_mask);
 }
 
 /// How well the database lanes projected by H agree with the live lane pixels: the F1 of (share of live lane
@@ -147,11 +161,16 @@ std::string LaneFusionOptions::check() const {
   if (!(reject_agreement >= 0 && reject_agreement <= min_agreement))
     return "'reject_agreement' must be in [0, min_agreement], got " + num(reject_agreement);
   if (!(min_gain >= 0 && min_gain < 1)) return "'min_gain' must be in [0, 1), got " + num(min_gain);
-  if (!(reject_min_paint_ratio >= 0 && reject_min_paint_ratio <= reject_max_paint_ratio))
-    return "'reject_min_paint_ratio' must be in [0, reject_max_paint_ratio], got " +
-           num(reject_min_paint_ratio);
+  if (!(reject_min_on_lane_share >= 0 && reject_min_on_lane_share <= 1))
+    return "'reject_min_on_lane_share' must be in [0, 1], got " + num(reject_min_on_lane_share);
   if (reject_min_live_lane_px < min_live_lane_px)
     return "'reject_min_live_lane_px' must be >= min_live_lane_px, got " + num(reject_min_live_lane_px);
+  if (!(max_forward_m >= 0 && max_forward_m <= 20))
+    return "'max_forward_m' must be in [0, 20] m, got " + num(max_forward_m);
+  if (!(forward_step_m > 0 && forward_step_m <= 5))
+    return "'forward_step_m' must be in (0, 5] m, got " + num(forward_step_m);
+  if (!(prefer_start_margin >= 0 && prefer_start_margin <= 1))
+    return "'prefer_start_margin' must be in [0, 1], got " + num(prefer_start_margin);
   if (max_samples < 10) return "'max_samples' must be >= 10, got " + num(max_samples);
   if (!(camera_height_m > 0.1 && camera_height_m < 10))
     return "'camera_height_m' must be in (0.1, 10) m, got " + num(camera_height_m);
@@ -196,47 +215,59 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
     C.n = roadNormalDownInCamera(live_pitch_deg, live_roll_deg);
     C.right = roadRightInCamera(C.n);
     C.h = opt_.camera_height_m;
-    auto cost = [&](double lat, double yaw, double pitch) {
-      return chamfer(db_pts, normalizeH(C(lat, yaw, pitch) * H), dist, opt_.truncate_px);
+    auto cost = [&](double lat, double yaw, double pitch, double fwd) {
+      return chamfer(db_pts, normalizeH(C(lat, yaw, pitch, fwd) * H), dist, opt_.truncate_px);
     };
-    double best_lat = 0, best_yaw = 0, best_pitch = 0, best = cost(0, 0, 0);
+    double best_lat = 0, best_yaw = 0, best_pitch = 0, best_fwd = 0, best = cost(0, 0, 0, 0);
     for (double lat = -opt_.max_lateral_m; lat <= opt_.max_lateral_m + 1e-9; lat += opt_.lateral_step_m)
       for (double yaw = -opt_.max_yaw_deg; yaw <= opt_.max_yaw_deg + 1e-9; yaw += opt_.yaw_step_deg) {
-        const double c = cost(lat, yaw, 0);
+        const double c = cost(lat, yaw, 0, 0);
         if (c < best - 1e-9) {
           best = c;
           best_lat = lat;
           best_yaw = yaw;
         }
       }
+    // Along the road only dashes and transverse paint tell (a solid line looks the same anywhere).
+    if (opt_.max_forward_m > 0)
+      for (double f = -opt_.max_forward_m; f <= opt_.max_forward_m + 1e-9; f += opt_.forward_step_m) {
+        const double c = cost(best_lat, best_yaw, 0, f);
+        if (c < best - 1e-9) {
+          best = c;
+          best_fwd = f;
+        }
+      }
     for (double p = -opt_.max_pitch_deg; p <= opt_.max_pitch_deg + 1e-9; p += opt_.pitch_step_deg) {
-      const double c = cost(best_lat, best_yaw, p);
+      const double c = cost(best_lat, best_yaw, p, best_fwd);
       if (c < best - 1e-9) {
         best = c;
         best_pitch = p;
       }
     }
     // Local refinement, one parameter at a time, at a quarter of the scan steps.
+    const int n_params = opt_.max_forward_m > 0 ? 4 : 3;
     for (int round = 0; round < 3; ++round) {
-      const double steps[3] = {opt_.lateral_step_m / 4, opt_.yaw_step_deg / 4, opt_.pitch_step_deg / 4};
-      for (int k = 0; k < 3; ++k)
+      const double steps[4] = {opt_.lateral_step_m / 4, opt_.yaw_step_deg / 4, opt_.pitch_step_deg / 4,
+                               opt_.forward_step_m / 4};
+      for (int k = 0; k < n_params; ++k)
         for (int a = -3; a <= 3; ++a) {
           if (a == 0) continue;
-          double v[3] = {best_lat, best_yaw, best_pitch};
+          double v[4] = {best_lat, best_yaw, best_pitch, best_fwd};
           v[k] += a * steps[k];
           if (std::abs(v[0]) > opt_.max_lateral_m || std::abs(v[1]) > opt_.max_yaw_deg ||
-              std::abs(v[2]) > opt_.max_pitch_deg)
+              std::abs(v[2]) > opt_.max_pitch_deg || std::abs(v[3]) > opt_.max_forward_m)
             continue;  // the scanned range bounds the correction
-          const double c = cost(v[0], v[1], v[2]);
+          const double c = cost(v[0], v[1], v[2], v[3]);
           if (c < best - 1e-9) {
             best = c;
             best_lat = v[0];
             best_yaw = v[1];
             best_pitch = v[2];
+            best_fwd = v[3];
           }
         }
     }
-    const cv::Matx33d H_fit = normalizeH(C(best_lat, best_yaw, best_pitch) * H);
+    const cv::Matx33d H_fit = normalizeH(C(best_lat, best_yaw, best_pitch, best_fwd) * H);
     const double after = isUsableH(H_fit) ? agree(H_fit) : -1.0;
     // The correction is used only when it makes the projection agree with the live lanes: a fit to a few
     // stray live pixels (snow, reflections) must not pull the lanes away.
@@ -247,23 +278,19 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
       r.lateral_m = best_lat;
       r.yaw_deg = best_yaw;
       r.pitch_deg = best_pitch;
+      r.forward_m = best_fwd;
     }
     const double best_agreement = std::max(r.agreement_before, after);
-    auto plausible = [&] {
-      cv::Mat warped;
-      cv::warpPerspective(db_lanes.marker_mask, warped, cv::Mat(r.H), live_lanes.marker_mask.size(),
-                          cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
-      r.projected_lane_px = cv::countNonZero(warped);
-      const double ratio = static_cast<double>(r.live_lane_px) / std::max(1, r.projected_lane_px);
-      return ratio >= opt_.reject_min_paint_ratio && ratio <= opt_.reject_max_paint_ratio;
-    };
     if (r.agreement_after >= opt_.min_agreement) {
       r.decision = FusionDecision::kConfirmed;
-    } else if (best_agreement < opt_.reject_agreement && r.live_lane_px >= opt_.reject_min_live_lane_px &&
-               plausible()) {
-      r.decision = FusionDecision::kRejected;
     } else {
       r.decision = FusionDecision::kUnchecked;
+      if (best_agreement < opt_.reject_agreement) {
+        r.live_on_lane_px = paintOnLanes(live_lanes, opt_.agree_radius_px);
+        if (r.live_on_lane_px >= opt_.reject_min_live_lane_px &&
+            r.live_on_lane_px >= opt_.reject_min_on_lane_share * r.live_lane_px)
+          r.decision = FusionDecision::kRejected;
+      }
     }
   } catch (const std::exception&) {
     // cv::Exception included: the projection stays as it was, unchecked.

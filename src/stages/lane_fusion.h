@@ -30,21 +30,24 @@ struct LaneFusionOptions {
   double yaw_step_deg = 0.5;      ///< scan step of the yaw correction
   double max_pitch_deg = 1.0;     ///< pitch correction scanned, each side (after lateral and yaw)
   double pitch_step_deg = 0.5;    ///< scan step of the pitch correction
+  double max_forward_m = 0.0;     ///< correction along the road scanned, each side (0: none; dashes tell it)
+  double forward_step_m = 0.5;    ///< its scan step
   double truncate_px = 12.0;      ///< chamfer distances are truncated here (outliers, paint not seen live)
   double agree_radius_px = 4.0;   ///< a live lane pixel agrees with the projection within this distance
   double min_agreement = 0.5;     ///< corrected alignment used when at least this share of live lane px agree
   double reject_agreement = 0.2;  ///< alignment rejected when fewer agree, even after the correction
-  /// ... and only when the live frame shows at least this much lane paint: a few stray pixels (snow, wheel
-  /// tracks, reflections) are not evidence against an alignment.
-  int reject_min_live_lane_px = 1500;
-  /// ... and only when the live paint is about as much as the projection draws (its pixel count within
-  /// [reject_min_paint_ratio, reject_max_paint_ratio] times the projected lane pixels): a live detection that
-  /// sees far more "paint" than the database shows for the place (snow, glare) or far less is not evidence.
-  double reject_min_paint_ratio = 0.4;
-  double reject_max_paint_ratio = 2.5;
+  /// ... and only when at least this much of the live paint lies on the lanes the live detector fitted: lane
+  /// lines are evidence; snow, glare, wheel tracks and reflections give paint pixels but no lane lines.
+  int reject_min_live_lane_px = 800;
+  /// ... and that paint is at least this share of all the live paint (the rest: clutter, no lane shape).
+  double reject_min_on_lane_share = 0.5;
   double min_gain = 0.05;        ///< the correction is kept only when it raises the agreement this much
   int max_samples = 800;         ///< database lane pixels used by the fit (evenly spread)
   double camera_height_m = 1.4;  ///< live camera height above the road (the lateral model's scale)
+  /// Of the road-plane fit and the homography it started from, the start is drawn instead when, fitted to the
+  /// live lanes, its projection agrees with them better by at least this much (night: the headlights' pool
+  /// moves with the car, not with the road, and pulls the photometric road fit away).
+  double prefer_start_margin = 0.05;
 
   template <class V>
   void visit(V& v) {
@@ -56,16 +59,18 @@ struct LaneFusionOptions {
     v("yaw_step_deg", yaw_step_deg);
     v("max_pitch_deg", max_pitch_deg);
     v("pitch_step_deg", pitch_step_deg);
+    v("max_forward_m", max_forward_m);
+    v("forward_step_m", forward_step_m);
     v("truncate_px", truncate_px);
     v("agree_radius_px", agree_radius_px);
     v("min_agreement", min_agreement);
     v("reject_agreement", reject_agreement);
     v("reject_min_live_lane_px", reject_min_live_lane_px);
-    v("reject_min_paint_ratio", reject_min_paint_ratio);
-    v("reject_max_paint_ratio", reject_max_paint_ratio);
+    v("reject_min_on_lane_share", reject_min_on_lane_share);
     v("min_gain", min_gain);
     v("max_samples", max_samples);
     v("camera_height_m", camera_height_m);
+    v("prefer_start_margin", prefer_start_margin);
   }
   /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;
@@ -87,9 +92,9 @@ struct LaneFusionResult {
   double agreement_before = -1;        ///< share of live lane px on the projection (-1: not measured)
   double agreement_after = -1;         ///< the same with H
   double lateral_m = 0, yaw_deg = 0, pitch_deg = 0;  ///< the correction applied
+  double forward_m = 0;                              ///< ... and along the road
   int live_lane_px = 0;                              ///< live lane pixels seen
-  int projected_lane_px =
-      0;  ///< database lane pixels projected into the live frame (when rejection was weighed)
+  int live_on_lane_px = 0;  ///< of those, on the live detector's fitted lane polylines (rejection's evidence)
   double time_ms = 0;
 };
 

@@ -1,0 +1,76 @@
+#pragma once
+// Road-plane alignment from the poses alone, for frames no database view matches (issue 7: fog hides the
+// facades, a mixed night of rain and glare leaves too few corners). The database view nearest to the live
+// GPS position and the live camera's heading, pitch and roll (IMU) give the road plane's homography
+//     H_road = K_live (R + t n^T / h) K_db^-1,   R = C_live^T C_db,   t = C_live^T (p_db - p_live),
+// with C the camera-to-ENU rotations, p the camera positions and n the road normal in the database camera.
+// GPS is metres off, so this is only a start: it is drawn only after LaneFusion has fitted it to the lane
+// lines the live frame still shows (a wider scan than for a feature alignment) and confirmed it.
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "core/camera.h"
+#include "core/geo_pose.h"
+#include "io/view_source.h"
+#include "stages/lane_fusion.h"
+
+namespace sd {
+
+struct PriorAlignmentOptions {
+  bool enabled = false;               ///< false: frames with no feature alignment get none (the paper)
+  double live_camera_height_m = 1.4;  ///< the live camera's height above the road
+  double db_camera_height_m = 1.4;    ///< the database camera's, when its view does not give one
+  double max_distance_m = 12.0;  ///< a database view farther than this from the live GPS position is not used
+  double max_heading_diff_deg = 20.0;  ///< nor one whose heading differs more from the live heading
+  /// The fit to the live lanes: GPS is a few metres off sideways, the heading a few degrees.
+  double fit_max_lateral_m = 3.0;
+  double fit_lateral_step_m = 0.1;  ///< its lateral scan step
+  double fit_max_yaw_deg = 3.0;     ///< its yaw scan, each side
+  double fit_max_pitch_deg = 1.0;   ///< its pitch scan, each side
+  double fit_max_forward_m = 5.0;   ///< its scan along the road, each side (GPS error; dashes tell it)
+  double min_agreement = 0.6;  ///< drawn only when this share of the live lane paint agrees (F1) after it
+  int min_live_lane_px = 400;  ///< and the live frame shows at least this much lane paint
+
+  template <class V>
+  void visit(V& v) {
+    v("enabled", enabled);
+    v("live_camera_height_m", live_camera_height_m);
+    v("db_camera_height_m", db_camera_height_m);
+    v("max_distance_m", max_distance_m);
+    v("max_heading_diff_deg", max_heading_diff_deg);
+    v("fit_max_lateral_m", fit_max_lateral_m);
+    v("fit_lateral_step_m", fit_lateral_step_m);
+    v("fit_max_yaw_deg", fit_max_yaw_deg);
+    v("fit_max_pitch_deg", fit_max_pitch_deg);
+    v("fit_max_forward_m", fit_max_forward_m);
+    v("min_agreement", min_agreement);
+    v("min_live_lane_px", min_live_lane_px);
+  }
+  /// Empty when valid, else what is wrong, naming the key.
+  std::string check() const;
+  /// The LaneFusion options of the fit (enabled, scanning the ranges above).
+  LaneFusionOptions fitOptions(const LaneFusionOptions& base) const;
+};
+
+struct PriorAlignmentResult {
+  bool ok = false;
+  std::string reason;                   ///< why there is none
+  cv::Matx33d H = cv::Matx33d::eye();   ///< database -> live pixels of the road plane, from the poses only
+  double distance_m = 0;                ///< database camera to live GPS position
+  double lateral_m = 0, forward_m = 0;  ///< the live camera in the database camera's road axes
+  double heading_diff_deg = 0;          ///< live heading minus the database view's
+};
+
+class PriorAligner {
+ public:
+  /// Throws std::invalid_argument with check()'s message for invalid options.
+  explicit PriorAligner(PriorAlignmentOptions options);
+  /// The road homography from the database view's pose to the live pose. Never throws.
+  PriorAlignmentResult align(const View& db, const GeoPose& live, const CameraIntrinsics& live_camera) const;
+  const PriorAlignmentOptions& options() const { return opt_; }
+
+ private:
+  PriorAlignmentOptions opt_;
+};
+
+}  // namespace sd
