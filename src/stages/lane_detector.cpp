@@ -195,6 +195,39 @@ struct RowScale {
   }
 };
 
+// Paint width of a track at the bottom row of the road region: the median of its rows' widths, each divided
+// by its row's scale (so near and far rows agree).
+double trackWidth(const Track& t, const RowScale& rs) {
+  std::vector<double> v;
+  for (const auto& p : t.pts)
+    if (rs.at(p.y) > 0.02) v.push_back(p.z / rs.at(p.y));
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+// Mean normalised distance of the paint rows `pts` from the centre of track t (<= 1: they lie on the line's
+// paint). Each row's centre may be off the line by half the line's paint width at that row (tw: its width at
+// the bottom row), half the row's own width and 2 px; beyond the rows the track covers, where its polynomial
+// is extrapolated, by 4 % of the distance more; no row may be much wider than the line. Much tighter than
+// join_tolerance: texture beside a line (speckle of bright concrete, a kerb) does not join it, far dashes on
+// it do.
+double onLineCost(const Fitter& f, const Track& t, double tw, const std::vector<cv::Point3d>& pts,
+                  const RowScale& rs) {
+  if (pts.empty()) return 1e9;
+  double cost = 0, wsum = 0;
+  for (const auto& p : pts) {
+    const double beyond = std::max({0.0, t.ymin - p.y, p.y - t.ymax});
+    const double lw = tw * rs.at(p.y);
+    // A row far wider than the line is something else crossing it (a kerb, a barrier's foot).
+    if (p.z > 2.0 * lw + 3.0) return 1e9;
+    const double tol = 0.5 * lw + 0.5 * p.z + 2.0 + 0.04 * beyond;
+    cost += p.z * std::abs(f.x(t, p.y) - p.x) / tol;
+    wsum += p.z;
+  }
+  return cost / wsum;
+}
+
 // Grey level minus its opening by a window whose size follows the row (bands of rows share one size, within
 // 25%): what is brighter than the road within the window.
 cv::Mat rowTophat(const cv::Mat& src, const LaneDetectorOptions& o, const RowScale& rs, int y0, int w) {
@@ -231,6 +264,17 @@ Paint findPaint(const cv::Mat& roi, const LaneDetectorOptions& o, const RowScale
   cv::inRange(roi, cv::Scalar(o.yellow_lo[0], o.yellow_lo[1], o.yellow_lo[2]),
               cv::Scalar(o.yellow_hi[0], o.yellow_hi[1], o.yellow_hi[2]), p.yellow);
 
+  if (o.yellow_min_chroma > 0) {
+    for (int y = 0; y < roi.rows; ++y) {
+      const cv::Vec3b* P = roi.ptr<cv::Vec3b>(y);
+      uchar* Y = p.yellow.ptr<uchar>(y);
+      for (int x = 0; x < roi.cols; ++x) {
+        if (!Y[x]) continue;
+        const int m = std::min(P[x][1], P[x][2]);
+        if (m - P[x][0] < o.yellow_min_chroma * m) Y[x] = 0;
+      }
+    }
+  }
   // White paint stands out in grey level, yellow paint in min(G, R) - B, which also separates it from beige
   // concrete and dry grass (both inside the paper's yellow range).
   cv::Mat gray, yellowness;
@@ -433,7 +477,10 @@ std::vector<MarkingGroup> classifyBlobs(Blobs& b, const std::vector<std::vector<
     const double nw = bl.width / scale[l];
     // A stop line is thin across (0.3-0.6 m seen at a grazing angle); a car or a kerb in the sun is not.
     const double nlen = bl.length / scale[l];
-    if (elong >= 3 && !longitudinal && nw <= 3.0 && nlen >= 8) {
+    // Stop lines are white (a yellow transverse line is the centre line of a crossing street), and judged
+    // away from the horizon, where a sign or a car looks as flat as paint.
+    if (elong >= 3 && !longitudinal && nw <= 3.0 && nlen >= 8 && bl.yellow * 2 < bl.area &&
+        rs.at(cy) >= 0.08) {
       bl.cls = MarkingClass::kStopLine;
       groups.push_back({MarkingClass::kStopLine, {static_cast<int>(l)}});
       continue;
@@ -525,12 +572,32 @@ void absorb(const Fitter& f, Track& into, const Track& from) {
   f.fit(into);
 }
 
+// The image row where the long lines' tangents at their far ends meet (the median over pairs of lines in
+// clearly different directions): the horizon of the road plane, also on a curve. NaN without two such lines.
+double horizonOf(const Fitter& f, const std::vector<Track>& tracks, double min_span) {
+  std::vector<double> ys;
+  for (size_t i = 0; i < tracks.size(); ++i)
+    for (size_t j = i + 1; j < tracks.size(); ++j) {
+      const Track &a = tracks[i], &b = tracks[j];
+      if (a.ymax - a.ymin + 1 < min_span || b.ymax - b.ymin + 1 < min_span) continue;
+      const double sa = f.slope(a, a.ymin), sb = f.slope(b, b.ymin);
+      if (std::abs(std::atan(sa) - std::atan(sb)) < 0.2) continue;
+      const double xa = f.x(a, a.ymin), xb = f.x(b, b.ymin);
+      ys.push_back((xb - xa + sa * a.ymin - sb * b.ymin) / (sa - sb));
+    }
+  if (ys.empty()) return std::nan("");
+  std::nth_element(ys.begin(), ys.begin() + static_cast<long>(ys.size() / 2), ys.end());
+  return ys[ys.size() / 2];
+}
+
 // Greedy grouping: the blobs covering the most rows seed lanes; every other blob joins the lane it lies on
 // (or seeds a new one); then lanes that meet are merged, and weak ones dropped.
 std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
                               const std::vector<std::vector<cv::Point3d>>& rows, int roi_h, double image_area,
                               const LaneDetectorOptions& o,
-                              const std::vector<std::vector<cv::Point3d>>* small = nullptr, double y_h = 0) {
+                              const std::vector<std::vector<cv::Point3d>>* small, const RowScale& rs,
+                              double* horizon) {
+  const double y_h = rs.y_h;
   std::vector<int> order;
   for (size_t i = 1; i < b.blobs.size(); ++i)
     if (b.blobs[i].keep && !rows[i].empty()) order.push_back(static_cast<int>(i));
@@ -579,6 +646,8 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
   if (small != nullptr) {
     // Far dashes are dots near the horizon: each joins the line it lies on, so a dashed line reaches as
     // far as its paint does.
+    std::vector<double> tw(tracks.size());
+    for (size_t t = 0; t < tracks.size(); ++t) tw[t] = trackWidth(tracks[t], rs);
     for (size_t l = 1; l < small->size(); ++l) {
       const auto& pts = (*small)[l];
       if (pts.empty()) continue;
@@ -587,7 +656,7 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
       for (size_t t = 0; t < tracks.size(); ++t) {
         // Only lines long enough on their own are extended: dots alone would make lines out of texture.
         if (tracks[t].ymax - tracks[t].ymin + 1 < o.min_lane_span * roi_h) continue;
-        const double c = fitCost(f, tracks[t], pts, std::nan(""), o);
+        const double c = onLineCost(f, tracks[t], tw[t], pts, rs);
         if (c <= best) {
           best = c;
           best_t = static_cast<int>(t);
@@ -638,6 +707,17 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
   }
   for (size_t i = tracks.size(); i-- > 0;)
     if (drop[i]) tracks.erase(tracks.begin() + static_cast<long>(i));
+  if (small != nullptr && horizon != nullptr) {
+    // The horizon where the long lines meet: paint lies below it, so a line whose paint all lies next to
+    // it (signs, vegetation, cars far ahead) is not a lane line.
+    *horizon = horizonOf(f, tracks, o.min_lane_span * roi_h);
+    if (!std::isnan(*horizon)) {
+      const double yh = *horizon;
+      for (size_t i = tracks.size(); i-- > 0;)
+        if (tracks[i].ymax < yh + 0.1 * (f.bottom() - yh))
+          tracks.erase(tracks.begin() + static_cast<long>(i));
+    }
+  }
   std::stable_sort(tracks.begin(), tracks.end(),
                    [](const Track& a, const Track& c) { return a.area > c.area; });
   if (tracks.size() > static_cast<size_t>(o.max_lanes)) tracks.resize(static_cast<size_t>(o.max_lanes));
@@ -682,6 +762,8 @@ std::string LaneDetectorOptions::check() const {
   if (!(canny_high >= canny_low)) return "canny_high must be >= canny_low, got " + num(canny_high);
   if (canny_input != "mask" && canny_input != "gray")
     return "canny_input must be \"mask\" or \"gray\", got \"" + canny_input + "\"";
+  if (!(yellow_min_chroma >= 0 && yellow_min_chroma < 1))
+    return "yellow_min_chroma must be in [0, 1), got " + num(yellow_min_chroma);
   if (!(tophat_width >= 0 && tophat_width <= 0.5))
     return "tophat_width must be in [0, 0.5] (0 = off), got " + num(tophat_width);
   if (tophat_min_px < 1 || tophat_min_px > 255)
@@ -748,6 +830,7 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
     if (opt_.classify_markings) groups = classifyBlobs(blobs, runs, rs, y0, w, opt_);
     const Fitter fitter(y0, rh, opt_.poly_degree, w);
     std::vector<Track> tracks;
+    double horizon = std::nan("");  // where the lane lines meet (classify_markings), NaN when unknown
     std::vector<std::vector<cv::Point3d>> small;
     if (opt_.classify_markings && opt_.attach_far_paint) {
       small.resize(blobs.blobs.size());
@@ -757,22 +840,46 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
     }
     if (opt_.max_lanes > 0)
       tracks = groupLanes(fitter, blobs, rowCentres(blobs, runs), rh, static_cast<double>(w) * h, opt_,
-                          opt_.classify_markings ? &small : nullptr, rs.y_h);
+                          opt_.classify_markings ? &small : nullptr, rs, &horizon);
     for (const Track& t : tracks)
       for (int l : t.labels) blobs.blobs[static_cast<size_t>(l)].cls = MarkingClass::kLaneLine;
     if (opt_.classify_markings) {
+      // A marking is paint on the road: it lies below the horizon, and is flat, so that its rows span only
+      // part of its distance below the horizon (a car or a kerb stone standing on the road spans about as
+      // many rows above its base as its base lies below the horizon).
+      const double yh = std::isnan(horizon) ? rs.y_h : horizon;
+      for (MarkingGroup& g : groups) {
+        int gy0 = 1 << 30, gy1 = -1;
+        for (int l : g.labels) {
+          const Blob& b = blobs.blobs[static_cast<size_t>(l)];
+          if (b.cls != g.cls) continue;
+          gy0 = std::min(gy0, y0 + b.miny);
+          gy1 = std::max(gy1, y0 + b.maxy);
+        }
+        if (gy1 < 0) continue;
+        const double below = gy1 - yh;
+        if (gy0 >= yh + 0.02 * (y1 - 1 - yh) && gy1 - gy0 <= 0.7 * below) continue;
+        for (int l : g.labels)
+          if (blobs.blobs[static_cast<size_t>(l)].cls == g.cls)
+            blobs.blobs[static_cast<size_t>(l)].cls = MarkingClass::kNone;
+        g.cls = MarkingClass::kNone;
+      }
+      groups.erase(std::remove_if(groups.begin(), groups.end(),
+                                  [](const MarkingGroup& g) { return g.cls == MarkingClass::kNone; }),
+                   groups.end());
       // Far dashes (a few pixels) and lane pieces left out of every lane join the lane they lie on.
+      std::vector<double> tw(tracks.size());
+      for (size_t t = 0; t < tracks.size(); ++t) tw[t] = trackWidth(tracks[t], rs);
       for (size_t l = 1; l < blobs.blobs.size(); ++l) {
         const Blob& b = blobs.blobs[l];
         const bool piece = b.keep && b.cls == MarkingClass::kNone;
         if (!(piece || (b.small && b.cls == MarkingClass::kNone)) || runs[l].empty()) continue;
         std::vector<cv::Point3d> pts;
         for (const Run& r : runs[l]) pts.emplace_back(r.sum / r.cnt, r.y, r.cnt);
-        const double sl = slopeOf(pts);
         double best = 1.0;
         int best_t = -1;
         for (size_t t = 0; t < tracks.size(); ++t) {
-          const double c = fitCost(fitter, tracks[t], pts, sl, opt_);
+          const double c = onLineCost(fitter, tracks[t], tw[t], pts, rs);
           if (c <= best) {
             best = c;
             best_t = static_cast<int>(t);

@@ -21,7 +21,10 @@ struct LaneDetectorOptions {
   std::array<int, 3> white_hi{255, 255, 255};   ///< BGR upper bound of white paint
   std::array<int, 3> yellow_lo{0, 150, 170};    ///< BGR lower bound of yellow paint (paper)
   std::array<int, 3> yellow_hi{150, 255, 255};  ///< BGR upper bound of yellow paint
-  int blur_ksize = 3;                           ///< Gaussian blur before Canny (odd; 1 = none; paper: 3)
+  /// Yellow paint is saturated: (min(G, R) - B) / min(G, R) at least this (0 = off, as in the paper). Beige
+  /// concrete and dry grass fall inside the paper's yellow range at about 0.15.
+  double yellow_min_chroma = 0;
+  int blur_ksize = 3;       ///< Gaussian blur before Canny (odd; 1 = none; paper: 3)
   double blur_sigma = 2.0;  ///< sigma of that blur (0 = derived from blur_ksize; original code: 2)
   double canny_low = 50;    ///< Canny lower hysteresis threshold (paper: 50)
   double canny_high = 150;  ///< Canny upper hysteresis threshold (paper: 400, on the mask)
@@ -88,6 +91,7 @@ struct LaneDetectorOptions {
     v("white_hi", white_hi);
     v("yellow_lo", yellow_lo);
     v("yellow_hi", yellow_hi);
+    v("yellow_min_chroma", yellow_min_chroma);
     v("blur_ksize", blur_ksize);
     v("blur_sigma", blur_sigma);
     v("canny_low", canny_low);
