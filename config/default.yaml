@@ -133,6 +133,25 @@ road_plane:
   min_road_fraction: 0.05
   min_live_texture: 0.5
 
+lanes:
+  # the classifying lane detector of issue 7 (every key not named keeps its built-in default): paint stands
+  # out of the road within a square window that scales with the row (a quarter of the width at the bottom
+  # row); stop lines, crosswalks, arrows and words are classified and drawn, never lanes; far dashes join the
+  # line whose paint they lie on; one dash of a dashed line is a lane when it runs to the lines' vanishing
+  # point (test_sim_lanes: clear frames, lane lines F1 @3px 0.938 live, 0.960 database views)
+  tophat_width: 0.25
+  tophat_per_row: true
+  tophat_square: true
+  classify_markings: true
+  attach_far_paint: true
+  short_lines: true
+  # beige concrete and dry grass are inside the paper's yellow range, but far less saturated than yellow
+  # paint (real udacity-advanced test1/test5: precision 0.90 -> 0.97 against the hand-made truth)
+  yellow_min_chroma: 0.25
+  # a camera in its lane sees the edge lines at 75-81 deg from vertical
+  max_lane_angle_deg: 80
+  max_lanes: 8
+
 fusion:
   # check the projected lanes against the lanes the live frame still shows (fog, dusk, headlights): fit them
   # to the live paint (lateral offset, yaw, pitch), or reject an alignment that contradicts it, so the result

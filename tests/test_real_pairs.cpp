@@ -331,11 +331,12 @@ TEST_CASE("the default lane detector on the clear annotated frames, against the 
   table << buf;
   MESSAGE(table.str());
   std::printf("%s\n", table.str().c_str());
-  // Floors just under the figures measured on 2026-12-15: median F1 @3px 0.769, @5px 0.774, worst @5px 0.643
-  // (straight_lines1); precision at least 0.956 everywhere, recall about 0.6 (far dashes and the far ends of
-  // the lines are missed).
-  CHECK(median(f3) >= 0.75);
-  CHECK(median(f5) >= 0.75);
-  CHECK(*std::min_element(f5.begin(), f5.end()) >= 0.62);
-  CHECK(min_precision >= 0.94);
+  // Floors just under the figures measured on 2026-12-17 with the classifying detector as the default: median
+  // F1 @3px 0.791, @5px 0.796, worst @5px 0.662 (test3); precision at least 0.965 everywhere (test1, bright
+  // concrete, 0.37 before paint had to lie on a line and yellow had to be saturated). Recall is about 0.65
+  // (far dashes and the far ends of the lines are missed).
+  CHECK(median(f3) >= 0.77);
+  CHECK(median(f5) >= 0.78);
+  CHECK(*std::min_element(f5.begin(), f5.end()) >= 0.64);
+  CHECK(min_precision >= 0.95);
 }

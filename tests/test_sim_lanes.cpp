@@ -165,13 +165,11 @@ void scoreClearSeed(const LaneDetector& det, std::uint64_t seed, int n_live, dou
 }
 }  // namespace
 
-// The classifying detector is measured through config/lanes-classified.yaml: it is not the default yet (on
-// the real udacity-advanced test1 frame its precision against the hand-made truth falls to 0.37).
+// The default detector (config/default.yaml: the classifying detector of issue 7).
 TEST_CASE("sim lanes: the classifying detector finds every lane line on clear frames (issue 7)") {
   const int threads = cv::getNumThreads();
   cv::setNumThreads(1);  // the detection time is reported for one core
-  const LaneDetector det{
-      loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/lanes-classified.yaml").lanes};
+  const LaneDetector det{loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml").lanes};
   ClearScores live, db;
   for (std::uint64_t seed : {1, 2, 3}) scoreClearSeed(det, seed, 8, 16.0, live, db);
   cv::setNumThreads(threads);
@@ -186,13 +184,15 @@ TEST_CASE("sim lanes: the classifying detector finds every lane line on clear fr
             << ", arrow " << c->found[4] << ", word " << c->found[5] << "; detect " << c->detect_ms
             << " ms CPU per frame on one core");
   }
-  // The floors reached (issue 7 asks 0.95 for the lane lines; not reached on these frames yet, see the
-  // report): live frames over the whole drive (straight, intersection, curve) measured F1 0.870 (P 0.897);
-  // database views every 16 m measured 0.947 (the frames at the intersection see mostly the crossing
-  // street's lines, which are transverse and so not lane polylines).
-  CHECK(live.lane_f1 >= 0.85);
+  // Issue 7 asks 0.95 for the lane lines. Database views every 16 m measured F1 0.960 (P 0.979); live frames
+  // over the whole drive (straight, intersection, curve) 0.938 (P 0.990): the frames at the intersection see
+  // only the far lines beyond it and the crossing street's, of which the thin far white lines are missed
+  // (F1 0.62-0.73 there, 0.97-0.99 on the other frames).
+  CHECK(live.lane_f1 >= 0.92);
+  CHECK(live.lane_p >= 0.97);
+  CHECK(db.lane_f1 >= 0.95);
+  CHECK(db.lane_p >= 0.96);
   CHECK(live.all_f1 >= 0.95);
-  CHECK(db.lane_f1 >= 0.93);
   CHECK(db.all_f1 >= 0.97);
   CHECK(db.all_p >= 0.99);          // what is drawn is paint
   CHECK(db.marking_recall >= 0.8);  // stop lines, crosswalks, arrows and words are drawn, not dropped

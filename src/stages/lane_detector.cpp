@@ -491,7 +491,13 @@ std::vector<MarkingGroup> classifyBlobs(Blobs& b, const std::vector<std::vector<
       std::nth_element(sw.begin(), sw.begin() + static_cast<long>(sw.size() / 2), sw.end());
       const double med = sw[sw.size() / 2];
       const double mx = *std::max_element(widths.begin(), widths.end());
-      if (mx >= 2.2 * med && mx >= 3 * scale[l]) {
+      // Seen from close by, the head (far) and the shaft (near) differ in scale: their widths are compared
+      // at one scale, the head's widest row against the shaft's narrow quarter of rows (white arrows only).
+      std::vector<double> wn;
+      for (const Run& r : runs[l]) wn.push_back((r.maxx - r.minx + 1) / std::max(0.05, rs.at(r.y)));
+      std::sort(wn.begin(), wn.end());
+      const bool head = bl.yellow * 2 < bl.area && wn.back() >= 2.5 * wn[wn.size() / 4];
+      if ((mx >= 2.2 * med || head) && mx >= 3 * scale[l]) {
         bl.cls = MarkingClass::kArrow;
         groups.push_back({MarkingClass::kArrow, {static_cast<int>(l)}});
         continue;
@@ -694,8 +700,17 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
       drop[i] = 1;
     } else if (!long_enough(t)) {
       // ... and reaches well below the horizon (signs and poles stand next to it).
-      if (small == nullptr || !o.short_lines || t.pts.size() < 8 ||
-          t.ymax < y_h + 0.15 * (f.bottom() - y_h)) {
+      if (small == nullptr || !o.short_lines || t.pts.size() < 8) {
+        drop[i] = 1;
+      } else if (longs.size() < 2) {
+        // No long lines to show the vanishing point (beyond an intersection, whose box carries no paint,
+        // only the far lines are seen): a short line along the road reaches below the horizon and runs
+        // towards the point of it straight ahead.
+        const double yc = 0.5 * (t.ymin + t.ymax);
+        const double xh = f.x(t, yc) + (y_h - yc) * f.slope(t, yc);
+        drop[i] =
+            t.ymax < y_h + 0.05 * (f.bottom() - y_h) || !(std::abs(xh - 0.5 * f.width()) <= 0.1 * f.width());
+      } else if (t.ymax < y_h + 0.15 * (f.bottom() - y_h)) {
         drop[i] = 1;
       } else {
         const double yc = 0.5 * (t.ymin + t.ymax);
