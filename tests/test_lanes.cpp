@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "app/config_loader.h"
 #include "core/camera.h"
 #include "core/config.h"
 #include "core/lane_metrics.h"
@@ -82,6 +83,11 @@ overlay:                      # paper: "all pixels in the vicinity of the lane m
   border_px: 1
 )";
 
+// The default detector: config/default.yaml's lanes section (the classifying detector of issue 7).
+LaneDetectorOptions defaultLanes() {
+  return loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml").lanes;
+}
+
 cv::Mat load(const std::string& relative) {
   const std::string path = test::dataPath(relative);
   cv::Mat im = cv::imread(path, cv::IMREAD_COLOR);
@@ -110,7 +116,7 @@ LaneSides sides(const LaneDetection& d, cv::Size size) {
 }  // namespace
 
 TEST_CASE("lanes: every udacity-lanelines test image gives a left and a right lane line") {
-  LaneDetector det{LaneDetectorOptions{}};
+  LaneDetector det{defaultLanes()};
   // Measured with OpenCV 4.6 and the default options: paint pixels per image, in kLaneLines order.
   const std::vector<int> measured_paint = {3020, 2808, 2763, 4278, 3544, 3842};
   for (size_t i = 0; i < kLaneLines.size(); ++i) {
@@ -143,7 +149,7 @@ TEST_CASE("lanes: every frame of the solidWhiteRight video has both lane lines, 
   const std::string path = test::dataPath("udacity-lanelines/test_videos/solidWhiteRight.mp4");
   cv::VideoCapture cap(path);
   REQUIRE_MESSAGE(cap.isOpened(), "cannot open " << path);
-  LaneDetector det{LaneDetectorOptions{}};
+  LaneDetector det{defaultLanes()};
   cv::Mat frame;
   int frames = 0, both = 0;
   double prev_left = -1, prev_right = -1, jump_left = 0, jump_right = 0;
@@ -178,7 +184,7 @@ TEST_CASE("lanes: every frame of the solidWhiteRight video has both lane lines, 
 }
 
 TEST_CASE("lanes: yellow and white paint are told apart on udacity-lanelines") {
-  LaneDetector det{LaneDetectorOptions{}};
+  LaneDetector det{defaultLanes()};
   for (const std::string name : {"solidYellowCurve.jpg", "solidYellowLeft.jpg", "solidWhiteRight.jpg"}) {
     const LaneDetection d = det.detect(load("udacity-lanelines/test_images/" + name));
     bool yellow_left = false, white_right = false;
@@ -193,7 +199,7 @@ TEST_CASE("lanes: yellow and white paint are told apart on udacity-lanelines") {
 }
 
 TEST_CASE("lanes: udacity-advanced test images (shadows, concrete, curves)") {
-  LaneDetector det{LaneDetectorOptions{}};
+  LaneDetector det{defaultLanes()};
   int both = 0;
   for (const std::string& name : kAdvanced) {
     const cv::Mat im = load("udacity-advanced/test_images/" + name);
@@ -206,12 +212,12 @@ TEST_CASE("lanes: udacity-advanced test images (shadows, concrete, curves)") {
     both += s.left && s.right;
   }
   MESSAGE("advanced images with both lane lines: " << both << " of " << kAdvanced.size());
-  CHECK(both >= 7);  // measured 7 of 8: test4's right dashes are faint on concrete
+  CHECK(both >= 8);  // measured 8 of 8 (7 before issue 7: test4's right dashes are faint on concrete)
 }
 
 TEST_CASE("lanes: the road region bounds paint and polylines (hood excluded)") {
   const cv::Mat im = load("udacity-advanced/test_images/test3.jpg");  // 1280x720, hood below ~680
-  LaneDetectorOptions o;
+  LaneDetectorOptions o = defaultLanes();
   o.roi_top_fraction = 0.55;
   o.roi_bottom_fraction = 0.9;
   const LaneDetection d = LaneDetector(o).detect(im);
@@ -258,7 +264,7 @@ TEST_CASE("lanes: the paper's own settings keep every colour pixel of the road r
   cv::Canny(bw, ew, 50, 400, 3);
   cv::Canny(by, ey, 50, 400, 3);
   CHECK(cv::countNonZero((ew | ey) != d.edge_mask.rowRange(im.rows / 2, im.rows)) == 0);
-  const LaneDetection ours = LaneDetector(LaneDetectorOptions{}).detect(im);
+  const LaneDetection ours = LaneDetector(defaultLanes()).detect(im);
   MESSAGE("paper-mode paint px " << cv::countNonZero(d.marker_mask) << " vs default "
                                  << cv::countNonZero(ours.marker_mask));
   CHECK(cv::countNonZero(d.marker_mask) >
@@ -288,7 +294,7 @@ TEST_CASE("lanes: paper settings against ours under a known homography (turned v
     cv::Mat live;
     cv::warpPerspective(db, live, cv::Mat(H), db.size());
     for (int m = 0; m < 2; ++m) {
-      LaneDetector det(m == 0 ? paper : LaneDetectorOptions{});
+      LaneDetector det(m == 0 ? paper : defaultLanes());
       const ProjectedLanes p = proj.project(det.detect(db), H, live.size());
       f1[m] += scoreLanePixels(p.marker_mask, det.detect(live).marker_mask, 3.0).f1;
     }
@@ -301,7 +307,7 @@ TEST_CASE("lanes: paper settings against ours under a known homography (turned v
 }
 
 TEST_CASE("lanes: odd inputs give empty detections, never exceptions") {
-  LaneDetector det{LaneDetectorOptions{}};
+  LaneDetector det{defaultLanes()};
   LaneDetection d = det.detect(cv::Mat());
   CHECK(d.marker_mask.empty());
   CHECK(d.lanes.empty());
@@ -402,7 +408,7 @@ TEST_CASE("lanes: detect, project and render take a few milliseconds at 640x480"
   const cv::Mat big = load("udacity-lanelines/test_images/solidYellowCurve2.jpg");
   cv::Mat im;
   cv::resize(big, im, cv::Size(640, 480), 0, 0, cv::INTER_AREA);
-  LaneDetector det{LaneDetectorOptions{}};
+  LaneDetector det{defaultLanes()};
   LaneProjector proj{LaneProjectorOptions{}};
   OverlayRenderer ren{OverlayRendererOptions{}};
   const cv::Matx33d H(0.98, 0.02, 6, -0.01, 0.99, 4, 1e-5, 0, 1);
