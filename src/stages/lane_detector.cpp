@@ -63,6 +63,7 @@ struct Track {
   double ymin = 0, ymax = 0;
   long area = 0, yellow = 0;
   std::vector<int> labels;  // the blobs it is made of
+  bool alone = false;       // a short line kept without long lines beside it: not extended to the bottom
 };
 
 class Fitter {
@@ -161,7 +162,7 @@ double slopeOf(const std::vector<cv::Point3d>& pts) {
 LanePolyline sample(const Fitter& f, const Track& t, int w, int y_end, const LaneDetectorOptions& o) {
   LanePolyline pl;
   pl.color = 2 * t.yellow > t.area ? "yellow" : "white";
-  const double bottom = o.extend_to_bottom ? y_end - 1 : t.ymax;
+  const double bottom = o.extend_to_bottom && !t.alone ? y_end - 1 : t.ymax;
   std::vector<double> ys;
   for (double y = bottom; y > t.ymin; y -= o.polyline_step_px) ys.push_back(y);
   ys.push_back(t.ymin);
@@ -710,6 +711,8 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
         const double xh = f.x(t, yc) + (y_h - yc) * f.slope(t, yc);
         drop[i] =
             t.ymax < y_h + 0.05 * (f.bottom() - y_h) || !(std::abs(xh - 0.5 * f.width()) <= 0.1 * f.width());
+        // Its paint ends where the intersection box begins: it is drawn only where it is.
+        tracks[i].alone = true;
       } else if (t.ymax < y_h + 0.15 * (f.bottom() - y_h)) {
         drop[i] = 1;
       } else {
@@ -726,6 +729,9 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
     // The horizon where the long lines meet: paint lies below it, so a line whose paint all lies next to
     // it (signs, vegetation, cars far ahead) is not a lane line.
     *horizon = horizonOf(f, tracks, o.min_lane_span * roi_h);
+    // Only a horizon near the expected one is believed (a pitch of a few degrees): lines meeting far from
+    // it are not the road's.
+    if (!(std::abs(*horizon - y_h) <= 0.3 * roi_h)) *horizon = std::nan("");
     if (!std::isnan(*horizon)) {
       const double yh = *horizon;
       for (size_t i = tracks.size(); i-- > 0;)
