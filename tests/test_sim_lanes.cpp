@@ -1,8 +1,8 @@
 // Truth and the lane detector agree on clear frames, and worn paint is really gone (issue 3 acceptance).
 // Uses the real LaneDetector (stages/lane_detector.h) with the paper's settings (config/paper.yaml: every
 // paint pixel of the road region, as the truth holds every paint marking) and reports ours beside it
-// (config/default.yaml keeps only the paint of lane lines, so stop lines, crosswalks, arrows and words count
-// against its recall).
+// (config/default.yaml: lane lines and the markings it classifies; paint it cannot classify counts against
+// its recall).
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -198,7 +198,7 @@ TEST_CASE("sim lanes: the classifying detector finds every lane line on clear fr
   CHECK(db.marking_recall >= 0.8);  // stop lines, crosswalks, arrows and words are drawn, not dropped
   CHECK(db.found[static_cast<size_t>(MarkingClass::kStopLine)] >= 1);
   CHECK(db.found[static_cast<size_t>(MarkingClass::kCrosswalk)] >= 1);
-  // Measured 6.9 ms (live) and 13.5 ms (database views) of CPU per 640x480 frame; a generous ceiling, the
+  // Measured 6.1 ms (live) and 6.3 ms (database views) of CPU per 640x480 frame; a generous ceiling, the
   // machine is shared.
   CHECK(live.detect_ms < 40.0);
   CHECK(db.detect_ms < 40.0);
