@@ -82,7 +82,10 @@ matcher:
 
 search:
   grid_size: 3
-  grid_step_deg: 0.0001
+  # cells 10 m apart north and east at any latitude (the original code's 0.0001 deg is 11 m by 8 m at 45 deg N
+  # and shrinks east-west towards the poles)
+  grid_step_m: 10
+  grid_step_deg: 0
   # a folder source turns a stored image by a pure rotation, which adds no content the homography cannot
   # absorb: the angle search only pays where the source renders new content (panoramas, Street View)
   angle_search: none

@@ -78,6 +78,7 @@ matcher:
 
 search:
   grid_size: 3                 # Sec. "Performance": "The search grid size is 3x3"
+  grid_step_m: 0               # the original code's grid is in raw degrees, not metres
   grid_step_deg: 0.0001        # original code: +-0.0001 deg in latitude and longitude
   # Sec. "Feature-based Matching": binary search for heading, then pitch
   angle_search: bisection

@@ -2,8 +2,10 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <stdexcept>
 
 #include "core/geodesy.h"
@@ -13,7 +15,10 @@ namespace sd {
 std::string CandidateSearchOptions::check() const {
   if (grid_size < 1 || grid_size % 2 == 0)
     return "grid_size must be a positive odd number, got " + std::to_string(grid_size);
-  if (!(grid_step_deg > 0 && grid_step_deg < 0.01)) return "grid_step_deg must be in (0, 0.01)";
+  if (!(grid_step_m >= 0 && grid_step_m <= 1000)) return "grid_step_m must be in [0, 1000]";
+  if (!(grid_step_deg >= 0 && grid_step_deg < 0.01)) return "grid_step_deg must be in [0, 0.01)";
+  if ((grid_step_m > 0) == (grid_step_deg > 0))
+    return "exactly one of grid_step_m (metres) and grid_step_deg (degrees) must be > 0, the other 0";
   if (angle_search != "bisection" && angle_search != "none")
     return "angle_search must be \"bisection\" or \"none\", got \"" + angle_search + "\"";
   if (!(heading_range_deg >= 0 && heading_range_deg <= 90)) return "heading_range_deg must be in [0, 90]";
@@ -41,14 +46,28 @@ CandidateSearch::CandidateSearch(CandidateSearchOptions options, const FeatureMa
   if (auto err = opt_.check(); !err.empty()) throw std::invalid_argument("search: " + err);
 }
 
+namespace {
+// A longitude in [-180, 180), left bit for bit as it is when it already lies there.
+double wrapLon(double lon_deg) { return lon_deg >= -180.0 && lon_deg < 180.0 ? lon_deg : wrap180(lon_deg); }
+}  // namespace
+
 std::vector<ViewRequest> CandidateSearch::gridRequests(const GeoPose& guess, const ViewRequest& shape) const {
   std::vector<ViewRequest> out;
   const int half = opt_.grid_size / 2;
+  // Metres: offsets east and north in the plane tangent to the ellipsoid at the guess.
+  std::optional<LocalEnu> enu;
+  if (opt_.grid_step_m > 0) enu.emplace(guess.lat_deg, guess.lon_deg);
   for (int i = -half; i <= half; ++i)
     for (int j = -half; j <= half; ++j) {
       ViewRequest r = shape;
-      r.lat_deg = guess.lat_deg + i * opt_.grid_step_deg;
-      r.lon_deg = guess.lon_deg + j * opt_.grid_step_deg;
+      if (enu) {
+        const LatLon ll = enu->toGeo(Eigen::Vector3d(j * opt_.grid_step_m, i * opt_.grid_step_m, 0.0));
+        r.lat_deg = ll.lat_deg;
+        r.lon_deg = wrapLon(ll.lon_deg);
+      } else {
+        r.lat_deg = std::clamp(guess.lat_deg + i * opt_.grid_step_deg, -90.0, 90.0);
+        r.lon_deg = wrapLon(guess.lon_deg + j * opt_.grid_step_deg);
+      }
       r.heading_deg = wrap360(guess.heading_deg);
       r.pitch_deg = guess.pitch_deg;
       out.push_back(r);

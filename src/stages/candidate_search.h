@@ -16,9 +16,14 @@
 namespace sd {
 
 struct CandidateSearchOptions {
-  int grid_size = 3;  ///< n x n latitude/longitude cells (odd; paper: 3)
-  double grid_step_deg =
-      0.0001;  ///< spacing of the cells in degrees of latitude and longitude (original code)
+  int grid_size = 3;  ///< n x n cells around the guess (odd; paper: 3)
+  /// > 0: spacing of the cells in metres north and east of the guess (a local tangent plane), so that cells
+  /// are square and the same size at any latitude and the grid wraps across the antimeridian. 0: the
+  /// original code's grid in raw degrees (grid_step_deg). Exactly one of the two is > 0.
+  double grid_step_m = 10.0;
+  /// > 0: spacing of the cells in degrees of latitude and longitude (original code: 0.0001, about 11 m
+  /// north-south and 8 m east-west at 45 deg N; cells shrink east-west towards the poles)
+  double grid_step_deg = 0.0;
   std::string angle_search = "bisection";  ///< "bisection" (paper: heading, then pitch) or "none"
   double heading_range_deg = 5.0;          ///< heading bracket is guess +- this (paper: 5; original code: 10)
   int heading_steps = 5;                   ///< bisection steps for heading (paper: 5)
@@ -30,6 +35,7 @@ struct CandidateSearchOptions {
   template <class V>
   void visit(V& v) {
     v("grid_size", grid_size);
+    v("grid_step_m", grid_step_m);
     v("grid_step_deg", grid_step_deg);
     v("angle_search", angle_search);
     v("heading_range_deg", heading_range_deg);
@@ -103,7 +109,8 @@ class CandidateSearch {
   SearchResult search(const Features& live, const GeoPose& guess, const ViewRequest& shape,
                       const PreparedViewProvider& views) const;
 
-  /// The grid requests a search around `guess` starts with (what a prefetcher should fetch ahead).
+  /// The grid requests a search around `guess` starts with (what a prefetcher should fetch ahead), row by
+  /// row from south-west to north-east; longitudes wrapped into [-180, 180).
   std::vector<ViewRequest> gridRequests(const GeoPose& guess, const ViewRequest& shape) const;
 
   const CandidateSearchOptions& options() const { return opt_; }
