@@ -32,56 +32,6 @@ const std::vector<std::string> kAdvanced = {
     "straight_lines1.jpg", "straight_lines2.jpg", "test1.jpg", "test2.jpg",
     "test3.jpg",           "test4.jpg",           "test5.jpg", "test6.jpg"};
 
-// Proposed lanes / projector / overlay sections of config/paper.yaml (reported to the lead verbatim).
-const char* const kPaperYaml = R"(%YAML:1.0
-lanes:                        # paper "Lane Marker Detection"; original-code.md "Lane markers"
-  roi_top_fraction: 0.5       # bottom half of the image
-  roi_bottom_fraction: 1.0
-  white_lo: [180, 180, 190]   # BGR, as in the authors' inRange call
-  white_hi: [255, 255, 255]
-  yellow_lo: [0, 150, 170]
-  yellow_hi: [150, 255, 255]
-  blur_ksize: 3               # GaussianBlur(mask, Size(3,3), 2, 2) of each colour mask
-  blur_sigma: 2.0
-  canny_low: 50               # Canny(mask, 50, 400, 3)
-  canny_high: 400
-  canny_input: mask
-  tophat_width: 0             # the paper has no contrast test and no blob filtering:
-  tophat_per_row: false
-  tophat_square: false
-  # the paper keeps every colour blob as paint and classifies none
-  classify_markings: false
-  attach_far_paint: false
-  min_contrast: 20            #   (unused when tophat_width is 0)
-  support_radius_px: 2        #   (unused when min_edge_support is 0)
-  min_edge_support: 0
-  min_component_px: 0
-  max_marker_width: 0
-  min_elongation: 0
-  max_lane_angle_deg: 90
-  # every colour pixel of the road region is marker paint (cv::FileStorage keeps a comment after a word value)
-  mask_lanes_only: false
-  join_tolerance: 0.04        # polylines are not in the paper; these only shape the drawn lines
-  join_angle_deg: 15
-  poly_degree: 2
-  min_lane_span: 0.15
-  min_lane_area: 0.0002
-  max_lane_blobs: 100
-  max_lanes: 6
-  extend_to_bottom: true
-  polyline_step_px: 10
-projector:                    # original-code.md: paste warped pixels within a 10 px blur of the marker edges
-  vicinity_px: 5              # blur(edges, Size(10, 10)) is non-zero up to 5 px from an edge
-  # only the outline vicinity was pasted
-  paste_interior: false
-overlay:                      # paper: "all pixels in the vicinity of the lane marker outline are projected"
-  paste_pixels: true
-  # the paper shows pasted pixels only
-  draw_polylines: false
-  line_thickness: 2
-  border_px: 1
-)";
-
 cv::Mat load(const std::string& relative) {
   const std::string path = test::dataPath(relative);
   cv::Mat im = cv::imread(path, cv::IMREAD_COLOR);
@@ -234,16 +184,12 @@ TEST_CASE("lanes: the road region bounds paint and polylines (hood excluded)") {
 }
 
 TEST_CASE("lanes: the paper's own settings keep every colour pixel of the road region") {
-  // The lanes/projector/overlay sections proposed for config/paper.yaml: original-code.md "Lane markers" is
-  // inRange, a 3x3 Gaussian blur (sigma 2) of each mask, Canny(50, 400) on it, and no blob filtering.
-  auto cfg = ConfigReader::fromText(kPaperYaml, "paper.yaml");
-  LaneDetectorOptions o;
-  LaneProjectorOptions po;
-  OverlayRendererOptions ro;
-  cfg.section("lanes", o);
-  cfg.section("projector", po);
-  cfg.section("overlay", ro);
-  CHECK_NOTHROW(cfg.finish());
+  // The lanes/projector/overlay sections of config/paper.yaml: original-code.md "Lane markers" is inRange, a
+  // 3x3 Gaussian blur (sigma 2) of each mask, Canny(50, 400) on it, and no blob filtering.
+  const SafeDriveConfig paper = test::projectConfig("paper");
+  const LaneDetectorOptions& o = paper.lanes;
+  const LaneProjectorOptions& po = paper.projector;
+  const OverlayRendererOptions& ro = paper.overlay;
   const cv::Mat im = load("udacity-lanelines/test_images/solidYellowCurve2.jpg");
   const LaneDetection d = LaneDetector(o).detect(im);
   cv::Mat white, yellow;
@@ -275,9 +221,7 @@ TEST_CASE("lanes: paper settings against ours under a known homography (turned v
   // Detection on the view warped by H against the projection of the detection on the original: how stable
   // the marker mask is under the alignment the pipeline applies. The paper's mask keeps grass and verges,
   // whose threshold speckle does not survive resampling.
-  auto cfg = ConfigReader::fromText(kPaperYaml, "paper.yaml");
-  LaneDetectorOptions paper;
-  cfg.section("lanes", paper);
+  const LaneDetectorOptions paper = test::projectConfig("paper").lanes;
   LaneProjector proj{LaneProjectorOptions{}};
   double f1[2] = {0, 0};
   int n = 0;

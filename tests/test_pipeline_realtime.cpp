@@ -1,16 +1,17 @@
 // The real-time pipeline (`safedrive replay --realtime`, issue 4): frames paced by their time stamps as a
-// camera delivers them, latest frame wins. Under overload (scoring made 3x slower than the frame interval
-// with pipeline.inject_score_delay_ms) the latency stays bounded and does not grow, drops are counted, and no
-// costly stage starts on a frame older than pipeline.max_age_ms; alignments finished on earlier frames are
-// carried forward without blinking; SIGINT ends a real-time run cleanly.
+// camera delivers them, latest frame wins. With the frame path made slower than the frames arrive
+// (pipeline.inject_analyze_delay_ms), frames older than pipeline.max_age_ms are dropped and none reaches the
+// sink; under a slow scorer (pipeline.inject_score_delay_ms, off the frame path) drops are counted and no
+// costly stage starts on a stale frame; alignments finished on earlier frames are carried forward without
+// blinking; SIGINT ends a real-time run cleanly.
 // Concurrent: runs under ThreadSanitizer too (label "tsan"; the replays are children of this process).
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <map>
 #include <set>
 
 #include "app/config_loader.h"
-#include "core/latency_stats.h"
 #include "pipeline_test_util.h"
 
 using namespace sd;
@@ -19,15 +20,7 @@ using namespace sd::test;
 namespace {
 
 // The limits the replays run with: config/default.yaml, as `replayArgs` passes it.
-PipelineOptions projectPipelineOptions() {
-  return loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml").pipeline;
-}
-
-double meanOf(const std::vector<double>& v) {
-  double s = 0;
-  for (double x : v) s += x;
-  return v.empty() ? 0.0 : s / static_cast<double>(v.size());
-}
+PipelineOptions projectPipelineOptions() { return projectConfig("default").pipeline; }
 
 std::uint64_t dropsOf(const json& summary, const std::string& reason) {
   return summary["drops"].value(reason, std::uint64_t{0});
@@ -68,8 +61,54 @@ void checkOneLinePerFrame(const std::vector<json>& lines, const json& summary) {
 }  // namespace
 
 TEST_CASE(
-    "realtime: with scoring 3x slower than the frame interval, latency stays below max_age plus a frame "
-    "and does not grow, drops are counted, and no costly stage starts on a stale frame") {
+    "realtime: with the frame path made slower than the frames arrive, frames older than max_age are dropped "
+    "and none reaches the sink") {
+  // Analysis (on the frame path, serial) made 3x slower than the frame interval on purpose, inside the stage:
+  // frames queue behind it (up to max_in_flight), so without the age check before rendering the frames at the
+  // back of the queue would reach the sink older than max_age. The test counts them, from what the sink
+  // wrote: a frame's age when it reached the render stage is its end-to-end latency less its render time.
+  const Drive d = makeWornDrive("rt-stale", 45);
+  const double interval_ms = d.frameIntervalMs();
+  const double delay_ms = 3 * interval_ms;
+  // Two and a half delays: the first frame, which finds the path empty, is fresh even under ThreadSanitizer;
+  // one that waits behind two others is not.
+  const double max_age_ms = 2.5 * delay_ms;
+  const fs::path out = d.dir.parent_path() / "run";
+  const RunResult r = runSafedrive(shellJoin(d.replayArgs(
+      out, {"--realtime", "--set", "pipeline.inject_analyze_delay_ms=" + std::to_string(delay_ms), "--set",
+            "pipeline.max_age_ms=" + std::to_string(max_age_ms), "--set", "pipeline.max_in_flight=3"})));
+  {
+    INFO(r.output);
+    REQUIRE(r.exit_code == 0);
+  }
+  const json s = readJson(out / "summary.json");
+  CHECK(s["end_reason"] == "end of stream");
+  CHECK(s["frames_in"] == d.frames);
+  const std::vector<json> lines = readJsonl(out / "frames.jsonl");
+  checkOneLinePerFrame(lines, s);
+  const std::vector<json> done = processedByFrame(lines);
+  int too_old = 0;
+  double oldest = 0;
+  for (const auto& l : done) {
+    const auto& lat = l["latency_ms"];
+    const double age_at_render = lat["end_to_end"].get<double>() - lat["render"].get<double>();
+    oldest = std::max(oldest, age_at_render);
+    too_old += age_at_render > max_age_ms;
+  }
+  MESSAGE("analysis delay " << delay_ms << " ms, frame interval " << interval_ms << " ms, max_age "
+                            << max_age_ms << " ms: " << done.size() << "/" << d.frames
+                            << " frames drawn, oldest at render " << oldest << " ms; drops "
+                            << s["drops"].dump());
+  CHECK(too_old == 0);
+  // The premise: the slow stage did make frames stale, and some frames were still fresh enough to draw.
+  CHECK(dropsOf(s, "stale_at_render") >= 1);
+  CHECK(done.size() >= 1);
+  fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
+}
+
+TEST_CASE(
+    "realtime: with scoring 3x slower than the frame interval, the relocalizer skips frames while busy, no "
+    "costly stage starts on a stale frame, and every drop is counted") {
   const Drive d = makeWornDrive("rt-overload", 60);
   const PipelineOptions po = projectPipelineOptions();
   const double interval_ms = d.frameIntervalMs();
@@ -87,26 +126,12 @@ TEST_CASE(
   CHECK(s["frames_in"] == d.frames);
   const std::vector<json> lines = readJsonl(out / "frames.jsonl");
   checkOneLinePerFrame(lines, s);
-
-  // Latency of the frames drawn: bounded, and the same at the end of the run as at its start. (The summary's
-  // end_to_end also counts the frames dropped as stale at render, which have no output.)
   const std::vector<json> done = processedByFrame(lines);
   REQUIRE(done.size() >= static_cast<std::size_t>(d.frames) / 2);
-  std::vector<double> e2e;
-  for (const auto& l : done) e2e.push_back(l["latency_ms"]["end_to_end"].get<double>());
-  const double p99 = LatencyStats::percentile(e2e, 99);
-  const std::size_t third = e2e.size() / 3;
-  const std::vector<double> first(e2e.begin(), e2e.begin() + static_cast<std::ptrdiff_t>(third));
-  const std::vector<double> last(e2e.end() - static_cast<std::ptrdiff_t>(third), e2e.end());
-  MESSAGE("overload (score delay " << delay_ms << " ms, frame interval " << interval_ms
-                                   << " ms): " << done.size() << "/" << d.frames
-                                   << " frames drawn, end-to-end p99 " << p99 << " ms (summary "
-                                   << s["stages"]["end_to_end"]["p99_ms"].get<double>()
-                                   << "), mean first third " << meanOf(first) << " ms, last third "
-                                   << meanOf(last) << " ms; drops " << s["drops"].dump());
-  CHECK(p99 < po.max_age_ms + interval_ms);
-  CHECK(meanOf(last) <= meanOf(first) + interval_ms);  // a growing backlog would add a frame per frame
-  CHECK(LatencyStats::percentile(last, 99) < po.max_age_ms + interval_ms);
+  MESSAGE("overload (score delay " << delay_ms << " ms, frame interval " << interval_ms << " ms): "
+                                   << done.size() << "/" << d.frames << " frames drawn, end-to-end p99 "
+                                   << s["stages"]["end_to_end"]["p99_ms"].get<double>() << " ms; drops "
+                                   << s["drops"].dump());
 
   // Drops: every frame with a pose that went through analysis was offered to the relocalizer, which took
   // it, found it stale, or was busy. A scoring run takes at least the injected delay, so the scorer started

@@ -28,9 +28,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string configPath(const std::string& name) {
-  return std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + name + ".yaml";
-}
+using test::configPath;
 
 const cv::Mat& graf(int k) {
   static const cv::Mat img[4] = {cv::Mat(), cv::imread(test::dataPath("oxford-graf/img1.ppm")),

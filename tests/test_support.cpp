@@ -17,6 +17,12 @@ std::string dataPath(const std::string& relative) {
   return p.string();
 }
 
+std::string configPath(const std::string& name) {
+  return (std::filesystem::path(SAFEDRIVE_SOURCE_DIR) / "config" / (name + ".yaml")).string();
+}
+
+SafeDriveConfig projectConfig(const std::string& name) { return loadConfig(configPath(name)); }
+
 std::filesystem::path tempDir(const std::string& tag) {
   static std::atomic<int> counter{0};
   const auto p =

@@ -61,6 +61,9 @@ void Pipeline::stepPose(FrameJob& job) {
 void Pipeline::stepAnalyze(FrameJob& job) {
   TraceScope t("analyze");
   Stopwatch sw;
+  if (cfg_.pipeline.inject_analyze_delay_ms > 0)  // overload testing: a slower frame path, on purpose
+    std::this_thread::sleep_for(
+        std::chrono::duration<double, std::milli>(cfg_.pipeline.inject_analyze_delay_ms));
   job.motion = motion_.track(job.frame->image);
   job.live_lanes = reloc_.laneDetector().detect(job.frame->image);
   job.latency_ms["analyze"] = sw.ms();

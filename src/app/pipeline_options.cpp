@@ -7,6 +7,7 @@ std::string PipelineOptions::check() const {
   if (!(max_age_ms > 0)) return "max_age_ms must be > 0";
   if (relocalize_every < 1) return "relocalize_every must be >= 1";
   if (!(inject_score_delay_ms >= 0)) return "inject_score_delay_ms must be >= 0";
+  if (!(inject_analyze_delay_ms >= 0)) return "inject_analyze_delay_ms must be >= 0";
   if (lossless_reloc_concurrency < 1 || lossless_reloc_concurrency > 16)
     return "lossless_reloc_concurrency must be in [1, 16]";
   return {};

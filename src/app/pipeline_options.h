@@ -9,6 +9,8 @@ struct PipelineOptions {
   double max_age_ms = 250;           ///< real-time: no costly stage starts on a frame older than this
   int relocalize_every = 1;          ///< lossless: relocalize every n-th frame with a pose (others propagate)
   double inject_score_delay_ms = 0;  ///< testing: extra time spent in the scoring stage, per frame
+  /// testing: extra time spent in the analysis stage (on the frame path), per frame: makes frames queue
+  double inject_analyze_delay_ms = 0;
   int lossless_reloc_concurrency = 2;  ///< lossless graph: frames relocalized at once
   bool merge_live_lanes = true;  ///< also draw the lanes detected on the live frame where it shows paint
   bool write_masks = true;       ///< write each frame's drawn lane mask (PNG) for `safedrive eval`
@@ -19,6 +21,7 @@ struct PipelineOptions {
     v("max_age_ms", max_age_ms);
     v("relocalize_every", relocalize_every);
     v("inject_score_delay_ms", inject_score_delay_ms);
+    v("inject_analyze_delay_ms", inject_analyze_delay_ms);
     v("lossless_reloc_concurrency", lossless_reloc_concurrency);
     v("merge_live_lanes", merge_live_lanes);
     v("write_masks", write_masks);
