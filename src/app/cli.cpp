@@ -13,6 +13,11 @@ namespace sd {
 int runCli(int argc, char** argv) {
   CLI::App app{"SafeDrive: lane markers from earlier clear imagery when the camera cannot see them"};
   app.require_subcommand(1);
+  // A bad flag is one line, like every other error (CLI11's default adds a second line about --help).
+  // Set before the subcommands are added: they copy it.
+  app.failure_message([](const CLI::App*, const CLI::Error& e) {
+    return std::string("safedrive: ") + e.what() + " (see --help)\n";
+  });
   addAlignCommand(app);
   addSynthCommand(app);
   addEvalCommand(app);

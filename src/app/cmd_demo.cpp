@@ -78,7 +78,9 @@ void addDemoCommand(CLI::App& app) {
       "demo", "Synthesize a drive (cached), replay it through the pipeline and score it against the truth");
   cmd->add_option("--scenario", a->scenario, "scenario name (config/scenarios/NAME.yaml) or a .yaml path")
       ->capture_default_str();
-  cmd->add_option("--seed", a->seed, "random seed of the drive")->capture_default_str();
+  cmd->add_option("--seed", a->seed, "random seed of the drive")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--realtime", a->realtime, "pace by the time stamps and drop stale frames, as a live camera");
   cmd->add_option("--config", a->config, "YAML config of the pipeline (default: built-in defaults)");
   cmd->add_option("--out", a->out, "output folder")->capture_default_str();

@@ -55,6 +55,11 @@ void addEvalCommand(CLI::App& app) {
     const std::string out = a->out.empty() ? a->run : a->out;
     const nlohmann::json m = sim::evaluateRun(truth, a->run, baseline, out, opt);
     const auto& s = m["summary"];
+    // Empty or unusable input is an error, never an empty success (a run of no frames scores NaN).
+    if (s["frames_scored"].get<int>() == 0)
+      throw std::runtime_error(a->run +
+                               ": no frame of the run to score (empty frames.jsonl, or no frame of " +
+                               a->truth + " in it)");
     auto num = [](const nlohmann::json& j) { return j.is_number() ? j.get<double>() : -1.0; };
     std::printf(
         "eval: %d frames; run F1@3px %.3f F1@5px %.3f; baseline F1@3px %.3f F1@5px %.3f -> %s/metrics.json\n",

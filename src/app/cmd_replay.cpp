@@ -84,6 +84,9 @@ RunSummary runReplay(const ReplayArgs& a) {
   opt.stop = &g_stop;
   SigintScope sigint;
   RunSummary s = runPipeline(pipeline, source, opt);
+  // Empty or unusable input is an error, never an empty success (one line, no summary of nothing).
+  if (s.frames_in == 0 && s.end_reason != "stopped")
+    throw std::runtime_error(s.end_reason == "end of stream" ? a.video + ": no frames" : s.end_reason);
   s.json["video"] = a.video;
   s.json["config"] = a.config.empty() ? "<defaults>" : a.config;
   writeJsonFile((std::filesystem::path(a.out) / "summary.json").string(), s.json);
@@ -105,7 +108,8 @@ void addReplayCommand(CLI::App& app) {
   cmd->add_option("--trace", a->trace, "write a Chrome trace-event JSON (Perfetto, chrome://tracing)");
   cmd->add_option("--config", a->config, "YAML config (default: built-in defaults = config/default.yaml)");
   cmd->add_option("--set", a->sets, "override a config value: section.key=value (repeatable)");
-  cmd->add_option("--fov", a->fov_deg, "horizontal field of view of the camera in degrees");
+  cmd->add_option("--fov", a->fov_deg, "horizontal field of view of the camera in degrees")
+      ->check(CLI::Range(1.0, 179.0));
   cmd->add_flag("--sequential", a->sequential,
                 "run the stages in order on one thread (deterministic, lossless)");
   cmd->add_flag("--no-progress{false}", a->progress, "no progress bar");

@@ -60,9 +60,12 @@ void addSynthCommand(CLI::App& app) {
   cmd->add_option("--scenario", a->scenario, "scenario name (config/scenarios/NAME.yaml) or a .yaml path")
       ->capture_default_str();
   cmd->add_option("--out", a->out, "output folder")->required();
+  // Out-of-range numbers are errors naming the flag (a negative --frames used to fall back to the
+  // scenario's).
   cmd->add_option("--seed", a->seed, "random seed: same seed and settings give byte-identical files")
-      ->capture_default_str();
-  cmd->add_option("--frames", a->frames, "live frames (overrides live.frames)");
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--frames", a->frames, "live frames (overrides live.frames)")->check(CLI::Range(1, 100000));
   cmd->add_option("--set", a->sets, "section.key=value override, repeatable (e.g. conditions.fog=0.5)");
   cmd->add_flag("--quiet", a->quiet, "no progress bar");
   cmd->callback([a]() {

@@ -62,11 +62,15 @@ ConfigReader::ConfigReader(const std::string& path) : file_(path) {
   try {
     fs_.open(path, cv::FileStorage::READ);
   } catch (const cv::Exception& e) {
-    throw ConfigError(path + ": cannot parse YAML: " + e.msg);
+    throw ConfigError(path + ": cannot parse YAML: " + trim(e.err));
   }
   if (!fs_.isOpened()) throw ConfigError(path + ": cannot open config file");
   if (!fs_.root().isMap() && !fs_.root().empty())
     throw ConfigError(path + ": top level must be a map of sections");
+  // Empty or unusable input is an error, never an empty success: a file that parses to nothing (a header,
+  // comments, garbage after a comment sign) would otherwise run on the defaults without a word.
+  if (fs_.root().empty() || fs_.root().size() == 0)
+    throw ConfigError(path + ": no sections (an empty config file; leave out --config for the defaults)");
 }
 
 ConfigReader ConfigReader::fromText(const std::string& yaml, const std::string& name) {
@@ -75,7 +79,7 @@ ConfigReader ConfigReader::fromText(const std::string& yaml, const std::string& 
   try {
     r.fs_.open(yaml, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
   } catch (const cv::Exception& e) {
-    throw ConfigError(name + ": cannot parse YAML: " + e.msg);
+    throw ConfigError(name + ": cannot parse YAML: " + trim(e.err));
   }
   return r;
 }

@@ -39,6 +39,14 @@ double longitude(const CsvReader& csv, int col) {
   return v;
 }
 
+// Empty or unusable input is an error, never an empty success: a log with a header and no rows would
+// replay a whole drive with no pose (or no IMU) and say nothing.
+template <class Log>
+Log requireRows(Log log, const std::string& what) {
+  if (log.samples.empty()) throw CsvError(log.source + ": " + what);
+  return log;
+}
+
 std::optional<double> optionalCol(const CsvReader& csv, std::optional<int> col) {
   if (!col) return std::nullopt;
   return csv.optionalNumber(*col);
@@ -117,7 +125,7 @@ PoseLog readPoseLog(const std::string& path) {
     times.push_back(s.t_s);
     log.samples.push_back(s);
   }
-  return log;
+  return requireRows(std::move(log), "no pose rows after the header");
 }
 
 ImuLog readImuLog(const std::string& path) {
@@ -138,7 +146,7 @@ ImuLog readImuLog(const std::string& path) {
     times.push_back(s.t_s);
     log.samples.push_back(s);
   }
-  return log;
+  return requireRows(std::move(log), "no IMU rows after the header");
 }
 
 void writePoseLog(const std::string& path, const PoseLog& log) {
@@ -186,7 +194,7 @@ PoseLog poseLogFromComma2k19Gnss(const std::string& gnss_csv) {
     times.push_back(s.t_s);
     log.samples.push_back(s);
   }
-  return log;
+  return requireRows(std::move(log), "no GNSS rows after the header");
 }
 
 std::vector<FusedFramePose> readComma2k19FramesPose(const std::string& frames_pose_csv) {
@@ -300,7 +308,7 @@ PoseLog poseLogFromGoProGps5(const std::string& gps5_csv) {
     times.push_back(s.t_s);
     log.samples.push_back(s);
   }
-  return log;
+  return requireRows(std::move(log), "no rows with a GPS fix (gps_fix >= 2)");
 }
 
 }  // namespace sd

@@ -5,7 +5,7 @@
 // same clock as the frame times' pts_time_s, an empty cell = not known (heading empty -> derived from
 // motion). IMU log: `t_s,pitch_deg,roll_deg` (+ further columns, ignored). Readers check what the
 // interpolator relies on: t_s strictly increasing, latitude in [-90, 90], longitude in
-// [-180, 180], speed and accuracy not negative; every error names file:line:column.
+// [-180, 180], speed and accuracy not negative, at least one row; every error names file:line:column.
 #include <Eigen/Core>
 #include <optional>
 #include <string>

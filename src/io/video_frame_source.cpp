@@ -99,6 +99,8 @@ FrameRead VideoFrameSource::read() {
   }
   const Nanos t_capture = steadyNowNs();
   if (!got || img.empty()) {
+    // Empty or unusable input is an error, never an empty success.
+    if (seq_ == 0) return failOnce(path_ + ": no frame could be decoded (empty or unsupported video)");
     if (!times_s_.empty() && seq_ != times_s_.size()) {
       return failOnce(path_ + ": the video ended after " + std::to_string(seq_) + " frames, but " +
                       times_path_ + " has " + std::to_string(times_s_.size()) + " frame rows");
