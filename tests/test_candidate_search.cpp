@@ -253,7 +253,7 @@ TEST_CASE(
 
 TEST_CASE(
     "candidate search: grid, then heading bracket from the best cell, then pitch bracket from the best "
-    "heading; each bracket scores both ends, then the midpoint, moving the worse end") {
+    "heading, each bracket scores both ends, then the midpoint, moving the worse end") {
   const Features live = randomLiveFeatures(11);
   const FeatureMatcher matcher{FeatureMatcherOptions{}};
   const GeoPose guess = poseAt(60.0, 24.9, 100.0, 2.0);

@@ -105,7 +105,8 @@ TEST_CASE("cli: synth refuses a frame count or seed out of range, naming the fla
 }
 
 TEST_CASE(
-    "cli: replay refuses pose and IMU logs with a header and no rows, a video of no frames, a bad --fov") {
+    "cli: replay refuses pose and IMU logs with a header and no rows or no overlap, a video of no frames, a "
+    "bad --fov") {
   const Drive d = makeWornDrive("cli-replay", 6);
   const fs::path dir = d.dir.parent_path();
   const fs::path out = dir / "run";
@@ -127,6 +128,21 @@ TEST_CASE(
   const fs::path no_imu = dir / "no-imu.csv";
   writeFile(no_imu, headerOf(imu));
   checkOneLineError(replay(video.string(), gps.string(), no_imu.string()), no_imu.string() + ": no IMU rows");
+
+  // A pose log on another clock: rows, but none of them near the frames' times.
+  const fs::path elsewhere = dir / "other-clock.csv";
+  {
+    std::ifstream in(gps);
+    std::ofstream o(elsewhere);
+    std::string line;
+    std::getline(in, line);
+    o << line << "\n";
+    while (std::getline(in, line)) {
+      const auto comma = line.find(',');
+      o << std::stod(line.substr(0, comma)) + 1000.0 << line.substr(comma) << "\n";
+    }
+  }
+  checkOneLineError(replay(video.string(), elsewhere.string(), ""), elsewhere.string() + ": no frame of");
 
   const fs::path no_times = dir / "no-times.csv";
   writeFile(no_times, headerOf(d.dir / "live" / "frame_times.csv"));

@@ -87,6 +87,16 @@ RunSummary runReplay(const ReplayArgs& a) {
   // Empty or unusable input is an error, never an empty success (one line, no summary of nothing).
   if (s.frames_in == 0 && s.end_reason != "stopped")
     throw std::runtime_error(s.end_reason == "end of stream" ? a.video + ": no frames" : s.end_reason);
+  // A pose log that covers none of the frames (another clock, another drive) is as unusable as an empty one.
+  std::uint64_t gate_full = 0, no_pose = 0;
+  for (const auto& [reason, n] : pipeline.stats().drops()) {
+    if (reason == "gate_full") gate_full += n;
+    if (reason.rfind("no_pose_", 0) == 0) no_pose += n;
+  }
+  const auto posed = static_cast<std::uint64_t>(s.frames_in) - gate_full;
+  if (s.end_reason == "end of stream" && posed > 0 && no_pose == posed)
+    throw std::runtime_error(a.poses + ": no frame of " + a.video +
+                             " has a pose (the log's times do not overlap the frames')");
   s.json["video"] = a.video;
   s.json["config"] = a.config.empty() ? "<defaults>" : a.config;
   writeJsonFile((std::filesystem::path(a.out) / "summary.json").string(), s.json);

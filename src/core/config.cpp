@@ -62,7 +62,9 @@ ConfigReader::ConfigReader(const std::string& path) : file_(path) {
   try {
     fs_.open(path, cv::FileStorage::READ);
   } catch (const cv::Exception& e) {
-    throw ConfigError(path + ": cannot parse YAML: " + trim(e.err));
+    // OpenCV asserts on "buf" when the text is empty or starts with a NUL byte.
+    const std::string why = trim(e.err) == "buf" ? "empty, or binary data" : trim(e.err);
+    throw ConfigError(path + ": cannot parse YAML: " + why);
   }
   if (!fs_.isOpened()) throw ConfigError(path + ": cannot open config file");
   if (!fs_.root().isMap() && !fs_.root().empty())
