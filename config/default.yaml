@@ -82,10 +82,11 @@ matcher:
 
 search:
   grid_size: 3
-  # cells 10 m apart north and east at any latitude (the original code's 0.0001 deg is 11 m by 8 m at 45 deg N
-  # and shrinks east-west towards the poles)
-  grid_step_m: 10
-  grid_step_deg: 0
+  # the original code's 0.0001 deg steps (11 m by 8 m at 45 deg N, narrower east-west towards the poles);
+  # grid_step_m > 0 (and grid_step_deg: 0) lays square cells out in metres instead, but 8 and 10 m cells lost
+  # lane F1 on the worn drive (test_sim_align 0.861 -> 0.697 / 0.658 @5px) and need tuning across seeds first
+  grid_step_m: 0
+  grid_step_deg: 0.0001
   # a folder source turns a stored image by a pure rotation, which adds no content the homography cannot
   # absorb: the angle search only pays where the source renders new content (panoramas, Street View)
   angle_search: none
