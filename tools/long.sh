@@ -13,5 +13,7 @@ for f in tests/test_long_*.cpp; do targets+=("$(basename "$f" .cpp)"); done
 cmake --build --preset release -j"$(nproc)" --target "${targets[@]}"
 # One at a time: their times are the figures, and two long runs on two cores would slow each other down.
 start=$(date +%s)
-ctest --test-dir build/release -L long --output-on-failure "$@" | tee build/release/long.log
+status=0
+ctest --test-dir build/release -L long --output-on-failure "$@" | tee build/release/long.log || status=$?
 echo "long.sh: each test's time is above (also in build/release/long.log); all in $(($(date +%s) - start)) s"
+exit "$status"
