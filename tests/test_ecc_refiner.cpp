@@ -13,6 +13,7 @@
 #include "core/homography.h"
 #include "stages/ecc_refiner.h"
 #include "stages/feature_matcher.h"
+#include "stages/shared_content.h"
 #include "test_support.h"
 
 using namespace sd;
@@ -411,4 +412,100 @@ TEST_CASE(
 TEST_CASE("acceptance: graf img1->img2 and img1->img3 within 2 px, fast settings") {
   checkAcceptance("fast", fastMatcher(), fastEcc(), 1.0);
   checkAcceptance("fast", fastMatcher(), fastEcc(), 0.8);  // 640x512, the benchmark's size
+}
+
+TEST_CASE("SharedContentOptions: grid_step_px is checked") {
+  SharedContentOptions o;
+  CHECK(o.check().empty());
+  o.grid_step_px = -1;
+  CHECK(o.check().find("grid_step_px") != std::string::npos);
+  CHECK_THROWS_AS(SharedContentFilter{o}, std::invalid_argument);
+  // The grid's windows are kept by their NCC: without the test (min_ncc 0) the grid has no meaning.
+  o.grid_step_px = 40;
+  o.min_ncc = 0.0;
+  CHECK(o.check().find("min_ncc") != std::string::npos);
+  o.min_ncc = 0.9;
+  CHECK(o.check().empty());
+}
+
+TEST_CASE("SharedContentFilter: grid windows cover the shared content beyond the inliers, not what differs") {
+  // The live frame is graf img1 seen through H1to2p, with its lower right quarter replaced by noise; the
+  // inlier points lie in the upper left part only.
+  const cv::Mat db = graf().img[1];
+  const cv::Matx33d H = graf().H12;
+  cv::Mat live;
+  cv::warpPerspective(db, live, cv::Mat(H), db.size(), cv::INTER_LINEAR);
+  const cv::Rect changed(live.cols / 2, live.rows / 2, live.cols - live.cols / 2, live.rows - live.rows / 2);
+  cv::randu(live(changed), cv::Scalar::all(0), cv::Scalar::all(255));
+  const std::vector<cv::Point2f> inliers = corners(db, 40, cv::Rect(150, 150, 200, 150));
+  REQUIRE(inliers.size() >= 20);
+
+  SharedContentOptions o;
+  o.min_ncc = 0.9;
+  o.window_px = 41;
+  const std::vector<cv::Point2f> only = SharedContentFilter(o).filter(db, live, H, inliers);
+  CHECK(only.size() >= inliers.size() * 3 / 4);  // the inliers' own windows are shared
+
+  o.grid_step_px = 40;
+  const std::vector<cv::Point2f> all = SharedContentFilter(o).filter(db, live, H, inliers);
+  REQUIRE(all.size() > only.size() + 50);
+  // The inliers that pass come first, unchanged; then grid points.
+  for (size_t i = 0; i < only.size(); ++i) CHECK(all[i] == only[i]);
+  float max_x = 0, max_y = 0;
+  int in_changed = 0;
+  for (size_t i = only.size(); i < all.size(); ++i) {
+    const cv::Point2f& p = all[i];
+    CHECK(static_cast<int>(p.x) % 40 == 20);
+    CHECK(static_cast<int>(p.y) % 40 == 20);
+    max_x = std::max(max_x, p.x);
+    max_y = std::max(max_y, p.y);
+    // The window's centre lands in the live frame, and (with a window's margin) not in the noise.
+    const cv::Point2d q = applyH(H, p);
+    CHECK(q.x >= 0);
+    CHECK(q.y >= 0);
+    CHECK(q.x < live.cols);
+    CHECK(q.y < live.rows);
+    if (q.x > changed.x + 30 && q.y > changed.y + 30) ++in_changed;
+  }
+  CHECK(in_changed == 0);
+  // The support reaches far beyond the inliers' box (x < 350, y < 300).
+  CHECK(max_x > 600);
+  CHECK(max_y > 450);
+
+  // Flat images show no structure to align: no grid window joins (OpenCV's NCC of two flat windows is 1).
+  const cv::Mat flat(db.size(), CV_8UC3, cv::Scalar::all(128));
+  CHECK(SharedContentFilter(o).filter(flat, flat, cv::Matx33d::eye(), {{400.f, 300.f}}).size() <= 1);
+}
+
+TEST_CASE(
+    "ECC with the shared grid on graf: features from one part of the image, the whole overlap refines") {
+  // Real features, but only those of the left half of img1 kept, as when matches cluster where the views
+  // agree best: ECC on their windows alone extrapolates to the rest of the image; with the grid windows it
+  // weighs the whole overlap.
+  const Graf& g = graf();
+  const FeatureMatcher fm(fastMatcher());
+  const EccRefiner ecc(fastEcc());
+  const Features f1 = fm.extract(g.img[1]);
+  for (int k : {2, 3}) {
+    const cv::Matx33d& T = k == 2 ? g.H12 : g.H13;
+    const MatchResult m = fm.match(f1, fm.extract(g.img[k]));
+    REQUIRE(m.ok);
+    std::vector<cv::Point2f> left;
+    for (const auto& p : m.db_points)
+      if (p.x < g.img[1].cols / 2) left.push_back(p);
+    REQUIRE(left.size() >= 20);
+    SharedContentOptions so;
+    so.min_ncc = 0.9;
+    const std::vector<cv::Point2f> pts_only = SharedContentFilter(so).filter(g.img[1], g.img[k], m.H, left);
+    so.grid_step_px = 40;
+    const std::vector<cv::Point2f> pts_grid = SharedContentFilter(so).filter(g.img[1], g.img[k], m.H, left);
+    const EccResult a = ecc.refine(g.img[1], g.img[k], m.H, pts_only);
+    const EccResult b = ecc.refine(g.img[1], g.img[k], m.H, pts_grid);
+    const double ea = meanCornerError(a.H, T, g.img[1].size()), eb = meanCornerError(b.H, T, g.img[1].size());
+    MESSAGE("graf img1->img" << k << ", left-half inliers: feature "
+                             << meanCornerError(m.H, T, g.img[1].size()) << " px, ECC on their windows " << ea
+                             << " px, with the grid " << eb << " px (" << pts_grid.size() << " windows)");
+    REQUIRE(b.refined);
+    CHECK(eb < 1.5);
+  }
 }

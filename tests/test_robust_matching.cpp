@@ -323,11 +323,9 @@ TEST_CASE("robust tier: runs only when the fast tier finds too few inliers, and 
   CHECK(db.robust->points.size() == n);
 }
 
-// Issue 7's target of 1.5 px is NOT reached by the default config (measured 2.16 px, the same as before the
-// robust tier): with the normalisation on the fast tier it was 1.44 px, but that broke the real
-// solidWhiteRight pairs (test_align) and the sim worn floor, so the fast tier keeps the raw images. The
-// check asserts the floor reached (a regression fails it) and prints the figure; the README and the
-// issue's closing note say the target is open.
+// Issue 7's target: 1.5 px. The fast tier's inliers cover only x < 640 of img1's 800 columns (the right
+// side is foreshortened in img3), and ECC on their windows alone extrapolated to 2.16 px; with the shared
+// grid windows (shared.grid_step_px) ECC weighs the whole overlap: measured 1.317 px.
 TEST_CASE("safedrive align, default config, graf img1 -> img3: mean corner error, tier in result.json") {
   const fs::path out = test::tempDir("robust-graf13");
   const auto run =
@@ -351,7 +349,7 @@ TEST_CASE("safedrive align, default config, graf img1 -> img3: mean corner error
   const double e = cornerError(H, H13, graf(1).size());
   MESSAGE("graf img1 -> img3, safedrive align, default config: mean corner error "
           << e << " px, tier " << m["tier"].get<std::string>());
-  CHECK(e <= 2.3);  // measured 2.16 px; the issue's target is 1.5 px
+  CHECK(e <= 1.4);  // measured 1.317 px (2.16 px without the grid windows); the issue's target is 1.5 px
   fs::remove_all(out);
 }
 

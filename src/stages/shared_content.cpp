@@ -7,9 +7,17 @@
 
 namespace sd {
 
+namespace {
+// Grey-level standard deviation a grid window needs in both images (above sensor noise and JPEG blocking).
+constexpr double kMinGridStdDev = 4.0;
+}  // namespace
+
 std::string SharedContentOptions::check() const {
   if (!(min_ncc >= 0 && min_ncc <= 1)) return "min_ncc must be in [0, 1]";
   if (window_px < 3 || window_px % 2 == 0) return "window_px must be an odd number >= 3";
+  if (grid_step_px < 0 || grid_step_px > 10000) return "grid_step_px must be in [0, 10000] (0 = off)";
+  if (grid_step_px > 0 && !(min_ncc > 0))
+    return "grid_step_px needs min_ncc > 0 (the grid windows are tested)";
   return {};
 }
 
@@ -31,16 +39,34 @@ std::vector<cv::Point2f> SharedContentFilter::filter(const cv::Mat& db_bgr, cons
                         cv::INTER_NEAREST | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, cv::Scalar(0));
     const int half = opt_.window_px / 2;
     const cv::Rect bounds(0, 0, db.cols, db.rows);
-    std::vector<cv::Point2f> kept;
-    for (const auto& p : db_points) {
+    auto shared = [&](const cv::Point2f& p, bool need_texture) {
       const cv::Rect w =
           cv::Rect(cvRound(p.x) - half, cvRound(p.y) - half, opt_.window_px, opt_.window_px) & bounds;
-      if (w.width < 3 || w.height < 3) continue;
-      if (cv::countNonZero(valid(w)) < w.area()) continue;  // partly outside the live frame
+      if (w.width < 3 || w.height < 3) return false;
+      if (cv::countNonZero(valid(w)) < w.area()) return false;  // partly outside the live frame
+      if (need_texture) {
+        // A grid window may fall on flat content (sky, a plain wall), whose NCC says nothing (OpenCV gives a
+        // flat pair 1): it must show structure in both images.
+        cv::Scalar mean, sd_db, sd_live;
+        cv::meanStdDev(db(w), mean, sd_db);
+        cv::meanStdDev(live_in_db(w), mean, sd_live);
+        if (!(sd_db[0] >= kMinGridStdDev && sd_live[0] >= kMinGridStdDev)) return false;
+      }
       cv::Mat score;
       cv::matchTemplate(live_in_db(w), db(w), score, cv::TM_CCOEFF_NORMED);
       const float ncc = score.at<float>(0, 0);
-      if (ncc >= opt_.min_ncc) kept.push_back(p);  // NaN (a flat window) fails this test
+      return ncc >= opt_.min_ncc;  // NaN (a flat window) fails this test
+    };
+    std::vector<cv::Point2f> kept;
+    for (const auto& p : db_points)
+      if (shared(p, false)) kept.push_back(p);
+    if (opt_.grid_step_px > 0) {
+      const int step = opt_.grid_step_px;
+      for (int y = step / 2; y < db.rows; y += step)
+        for (int x = step / 2; x < db.cols; x += step) {
+          const cv::Point2f p(static_cast<float>(x), static_cast<float>(y));
+          if (shared(p, true)) kept.push_back(p);
+        }
     }
     return kept;
   } catch (const cv::Exception&) {

@@ -15,11 +15,17 @@ namespace sd {
 struct SharedContentOptions {
   double min_ncc = 0.0;  ///< keep a window when NCC(db, warped live) >= this; 0 = keep all (the paper)
   int window_px = 41;    ///< window side, pixels of the database image (the ECC mask window)
+  /// > 0 (needs min_ncc > 0): windows centred on a grid of this step over the database image are tested as
+  /// well, and those that pass join the inlier windows, so that ECC weighs all the content the two images
+  /// share, not only where features happened to match: a homography fitted to one part of the overlap is
+  /// extrapolated to the rest (graf img1->img3: inliers on x < 640 of 800, corner error 2.2 px). 0 = off.
+  int grid_step_px = 0;
 
   template <class V>
   void visit(V& v) {
     v("min_ncc", min_ncc);
     v("window_px", window_px);
+    v("grid_step_px", grid_step_px);
   }
   std::string check() const;
 };
@@ -27,8 +33,9 @@ struct SharedContentOptions {
 class SharedContentFilter {
  public:
   explicit SharedContentFilter(SharedContentOptions options);
-  /// The subset of db_points whose windows agree; all of them when min_ncc is 0. H maps database pixels to
-  /// live pixels. Never throws (on failure the points are returned unfiltered).
+  /// The subset of db_points whose windows agree, then the grid points whose windows agree (grid_step_px);
+  /// db_points unchanged when min_ncc is 0. H maps database pixels to live pixels. Never throws (on failure
+  /// the points are returned unfiltered).
   std::vector<cv::Point2f> filter(const cv::Mat& db_bgr, const cv::Mat& live_bgr, const cv::Matx33d& H,
                                   const std::vector<cv::Point2f>& db_points) const;
   const SharedContentOptions& options() const { return opt_; }
