@@ -148,10 +148,17 @@ int main(int argc, char** argv) {
         const cv::Mat truth = reloc.laneDetector().detect(clean[i]).marker_mask;
         f.udacity_min_f1 = std::min(f.udacity_min_f1, scoreLanePixels(a.lanes.marker_mask, truth, 1.0).f1);
       }
-    for (const auto& [img, H_true] : graf) {
+    for (size_t k = 0; k < graf.size(); ++k) {
+      const auto& [img, H_true] = graf[k];
       AlignOutput a = reloc.alignDirect(img, g1s);
       const double err = a.ok ? meanCornerError(a.H_refined, H_true, g1s.size()) : 1e9;
       f.graf_worst_px = std::max(f.graf_worst_px, err);
+      if (verbose)
+        std::printf("  %s graf img1->img%zu: corner error features %.3f px, after ECC %.3f px (%s)\n",
+                    name.c_str(), k + 2, a.ok ? meanCornerError(a.H_feature, H_true, g1s.size()) : 1e9, err,
+                    !a.ok           ? a.reason.c_str()
+                    : a.ecc.refined ? "refined"
+                                    : a.ecc.reason.c_str());
     }
     std::printf(
         "%-8s median %8.1f ms  (n=%zu, min %.1f, max %.1f)  graf worst corner err %.3f px  "
