@@ -506,6 +506,7 @@ TEST_CASE(
                              << meanCornerError(m.H, T, g.img[1].size()) << " px, ECC on their windows " << ea
                              << " px, with the grid " << eb << " px (" << pts_grid.size() << " windows)");
     REQUIRE(b.refined);
-    CHECK(eb < 1.5);
+    CHECK(eb < 1.5);  // measured 0.51 (img2) and 0.67 px (img3)
+    CHECK(eb < ea);   // measured 1.32 and 2.94 px on the left half's windows alone
   }
 }
