@@ -1,5 +1,8 @@
 #include "stages/shared_content.h"
 
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
@@ -10,6 +13,36 @@ namespace sd {
 namespace {
 // Grey-level standard deviation a grid window needs in both images (above sensor noise and JPEG blocking).
 constexpr double kMinGridStdDev = 4.0;
+
+struct WindowNcc {
+  double ncc = 0, sd_a = 0, sd_b = 0;
+};
+
+/// Normalised cross-correlation of two CV_8U windows of one size, and their grey-level standard deviations.
+WindowNcc windowNcc(const cv::Mat& a, const cv::Mat& b) {
+  std::int64_t sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+  for (int y = 0; y < a.rows; ++y) {
+    const uchar* pa = a.ptr<uchar>(y);
+    const uchar* pb = b.ptr<uchar>(y);
+    for (int x = 0; x < a.cols; ++x) {
+      const int u = pa[x], v = pb[x];
+      sa += u;
+      sb += v;
+      saa += u * u;
+      sbb += v * v;
+      sab += u * v;
+    }
+  }
+  const double n = static_cast<double>(a.total());
+  const double va = static_cast<double>(saa) - static_cast<double>(sa) * sa / n;
+  const double vb = static_cast<double>(sbb) - static_cast<double>(sb) * sb / n;
+  const double cab = static_cast<double>(sab) - static_cast<double>(sa) * sb / n;
+  WindowNcc r;
+  r.sd_a = std::sqrt(std::max(0.0, va) / n);
+  r.sd_b = std::sqrt(std::max(0.0, vb) / n);
+  r.ncc = va > 0 && vb > 0 ? cab / std::sqrt(va * vb) : 0.0;
+  return r;
+}
 }  // namespace
 
 std::string SharedContentOptions::check() const {
@@ -46,11 +79,10 @@ std::vector<cv::Point2f> SharedContentFilter::filter(const cv::Mat& db_bgr, cons
       if (cv::countNonZero(valid(w)) < w.area()) return false;  // partly outside the live frame
       if (need_texture) {
         // A grid window may fall on flat content (sky, a plain wall), whose NCC says nothing (OpenCV gives a
-        // flat pair 1): it must show structure in both images.
-        cv::Scalar mean, sd_db, sd_live;
-        cv::meanStdDev(db(w), mean, sd_db);
-        cv::meanStdDev(live_in_db(w), mean, sd_live);
-        if (!(sd_db[0] >= kMinGridStdDev && sd_live[0] >= kMinGridStdDev)) return false;
+        // flat pair 1): it must show structure in both images. The NCC from the same sums (a fifth of what
+        // matchTemplate costs on a window this size).
+        const WindowNcc n = windowNcc(db(w), live_in_db(w));
+        return n.sd_a >= kMinGridStdDev && n.sd_b >= kMinGridStdDev && n.ncc >= opt_.min_ncc;
       }
       cv::Mat score;
       cv::matchTemplate(live_in_db(w), db(w), score, cv::TM_CCOEFF_NORMED);
