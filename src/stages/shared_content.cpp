@@ -1,5 +1,8 @@
 #include "stages/shared_content.h"
 
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
@@ -7,9 +10,47 @@
 
 namespace sd {
 
+namespace {
+// Grey-level standard deviation a grid window needs in both images (above sensor noise and JPEG blocking).
+constexpr double kMinGridStdDev = 4.0;
+
+struct WindowNcc {
+  double ncc = 0, sd_a = 0, sd_b = 0;
+};
+
+/// Normalised cross-correlation of two CV_8U windows of one size, and their grey-level standard deviations.
+WindowNcc windowNcc(const cv::Mat& a, const cv::Mat& b) {
+  std::int64_t sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+  for (int y = 0; y < a.rows; ++y) {
+    const uchar* pa = a.ptr<uchar>(y);
+    const uchar* pb = b.ptr<uchar>(y);
+    for (int x = 0; x < a.cols; ++x) {
+      const int u = pa[x], v = pb[x];
+      sa += u;
+      sb += v;
+      saa += u * u;
+      sbb += v * v;
+      sab += u * v;
+    }
+  }
+  const double n = static_cast<double>(a.total());
+  const double va = static_cast<double>(saa) - static_cast<double>(sa) * sa / n;
+  const double vb = static_cast<double>(sbb) - static_cast<double>(sb) * sb / n;
+  const double cab = static_cast<double>(sab) - static_cast<double>(sa) * sb / n;
+  WindowNcc r;
+  r.sd_a = std::sqrt(std::max(0.0, va) / n);
+  r.sd_b = std::sqrt(std::max(0.0, vb) / n);
+  r.ncc = va > 0 && vb > 0 ? cab / std::sqrt(va * vb) : 0.0;
+  return r;
+}
+}  // namespace
+
 std::string SharedContentOptions::check() const {
   if (!(min_ncc >= 0 && min_ncc <= 1)) return "min_ncc must be in [0, 1]";
   if (window_px < 3 || window_px % 2 == 0) return "window_px must be an odd number >= 3";
+  if (grid_step_px < 0 || grid_step_px > 10000) return "grid_step_px must be in [0, 10000] (0 = off)";
+  if (grid_step_px > 0 && !(min_ncc > 0))
+    return "grid_step_px needs min_ncc > 0 (the grid windows are tested)";
   return {};
 }
 
@@ -31,16 +72,33 @@ std::vector<cv::Point2f> SharedContentFilter::filter(const cv::Mat& db_bgr, cons
                         cv::INTER_NEAREST | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, cv::Scalar(0));
     const int half = opt_.window_px / 2;
     const cv::Rect bounds(0, 0, db.cols, db.rows);
-    std::vector<cv::Point2f> kept;
-    for (const auto& p : db_points) {
+    auto shared = [&](const cv::Point2f& p, bool need_texture) {
       const cv::Rect w =
           cv::Rect(cvRound(p.x) - half, cvRound(p.y) - half, opt_.window_px, opt_.window_px) & bounds;
-      if (w.width < 3 || w.height < 3) continue;
-      if (cv::countNonZero(valid(w)) < w.area()) continue;  // partly outside the live frame
+      if (w.width < 3 || w.height < 3) return false;
+      if (cv::countNonZero(valid(w)) < w.area()) return false;  // partly outside the live frame
+      if (need_texture) {
+        // A grid window may fall on flat content (sky, a plain wall), whose NCC says nothing (OpenCV gives a
+        // flat pair 1): it must show structure in both images. The NCC from the same sums (a fifth of what
+        // matchTemplate costs on a window this size).
+        const WindowNcc n = windowNcc(db(w), live_in_db(w));
+        return n.sd_a >= kMinGridStdDev && n.sd_b >= kMinGridStdDev && n.ncc >= opt_.min_ncc;
+      }
       cv::Mat score;
       cv::matchTemplate(live_in_db(w), db(w), score, cv::TM_CCOEFF_NORMED);
       const float ncc = score.at<float>(0, 0);
-      if (ncc >= opt_.min_ncc) kept.push_back(p);  // NaN (a flat window) fails this test
+      return ncc >= opt_.min_ncc;  // NaN (a flat window) fails this test
+    };
+    std::vector<cv::Point2f> kept;
+    for (const auto& p : db_points)
+      if (shared(p, false)) kept.push_back(p);
+    if (opt_.grid_step_px > 0) {
+      const int step = opt_.grid_step_px;
+      for (int y = step / 2; y < db.rows; y += step)
+        for (int x = step / 2; x < db.cols; x += step) {
+          const cv::Point2f p(static_cast<float>(x), static_cast<float>(y));
+          if (shared(p, true)) kept.push_back(p);
+        }
     }
     return kept;
   } catch (const cv::Exception&) {
