@@ -253,24 +253,25 @@ TEST_CASE(
     return median(s.f1[oi][static_cast<size_t>(std::find(kDegradations.begin(), kDegradations.end(), d) -
                                                kDegradations.begin())]);
   };
-  // default: over all degradations (measured 0.564, 0.660, 0.046)
-  CHECK(median(def.offsetAll(0)) >= 0.54);
-  CHECK(median(def.offsetAll(1)) >= 0.63);
-  CHECK(median(def.offsetAll(2)) >= 0.03);
-  // default, per degradation (measured: 5 frames dark 0.600, blackout 0.592, blur 0.565; 12 frames 0.769,
-  // 0.662, 0.705; 25 frames dark 0.496)
-  CHECK(cell(def, 0, Degradation::Dark) >= 0.57);
-  CHECK(cell(def, 0, Degradation::Blackout) >= 0.56);
-  CHECK(cell(def, 0, Degradation::Blur) >= 0.53);
-  CHECK(cell(def, 1, Degradation::Dark) >= 0.74);
-  CHECK(cell(def, 1, Degradation::Blackout) >= 0.63);
-  CHECK(cell(def, 1, Degradation::Blur) >= 0.67);
-  CHECK(cell(def, 2, Degradation::Dark) >= 0.46);
-  CHECK(def.no_alignment <= 53);  // measured 53 of 168: all 42 fog pairs and 11 others
-  // live-only detection (measured fog 0.784, blur 0.777; nothing found in the dark or on the blacked-out
+  // default: over all degradations (measured 2026-12-17: 0.672, 0.778, 0.635; at the start of issue 7
+  // 0.564, 0.660, 0.046)
+  CHECK(median(def.offsetAll(0)) >= 0.64);
+  CHECK(median(def.offsetAll(1)) >= 0.75);
+  CHECK(median(def.offsetAll(2)) >= 0.60);
+  // default, per degradation (measured: 5 frames dark 0.624, blackout 0.632, blur 0.761; 12 frames 0.785,
+  // 0.729, 0.783; 25 frames dark 0.554)
+  CHECK(cell(def, 0, Degradation::Dark) >= 0.59);
+  CHECK(cell(def, 0, Degradation::Blackout) >= 0.60);
+  CHECK(cell(def, 0, Degradation::Blur) >= 0.73);
+  CHECK(cell(def, 1, Degradation::Dark) >= 0.75);
+  CHECK(cell(def, 1, Degradation::Blackout) >= 0.70);
+  CHECK(cell(def, 1, Degradation::Blur) >= 0.75);
+  CHECK(cell(def, 2, Degradation::Dark) >= 0.52);
+  CHECK(def.no_alignment <= 16);  // measured 13 of 168 (fog at 25 frames and a few others)
+  // live-only detection (measured fog 0.801, blur 0.785; nothing found in the dark or on the blacked-out
   // road)
-  CHECK(cell(live_only, 0, Degradation::Fog) >= 0.75);
-  CHECK(cell(live_only, 0, Degradation::Blur) >= 0.74);
+  CHECK(cell(live_only, 0, Degradation::Fog) >= 0.77);
+  CHECK(cell(live_only, 0, Degradation::Blur) >= 0.75);
   // the paper's parameters, frames 75 and 180 (measured 0.131 and 0.187 over all degradations at 5 and 12
   // frames)
   if (!full) {
