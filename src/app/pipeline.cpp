@@ -235,18 +235,16 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     const LaneFusion& fusion = current_->from_prior ? prior_fusion_ : fusion_;
     job.fusion = fusion.fuse(*current_->db_lanes, current_->H, job.live_lanes,
                              CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height), pitch, roll);
-    if (current_->from_prior && job.fusion.decision != FusionDecision::kConfirmed) {
+    // Dropped: an alignment that contradicts the live lanes, or one from the poses they do not confirm.
+    std::string drop;
+    if (current_->from_prior && job.fusion.decision != FusionDecision::kConfirmed)
+      drop = "alignment from the poses not confirmed by the live lanes (" +
+             std::string(toString(job.fusion.decision)) + ", agreement ";
+    else if (job.fusion.decision == FusionDecision::kRejected)
+      drop = "alignment contradicts the live lanes (agreement ";
+    if (!drop.empty()) {
       job.source = "none";
-      job.source_reason = "alignment from the poses not confirmed by the live lanes (" +
-                          std::string(toString(job.fusion.decision)) + ", agreement " +
-                          std::to_string(job.fusion.agreement_after) + ")";
-      current_.reset();
-      job.overlay = job.frame->image.clone();
-      job.visibility = gate_.assess(job.live_lanes, {}, 0.0);
-    } else if (job.fusion.decision == FusionDecision::kRejected) {
-      job.source = "none";
-      job.source_reason = "alignment contradicts the live lanes (agreement " +
-                          std::to_string(job.fusion.agreement_after) + ")";
+      job.source_reason = drop + std::to_string(job.fusion.agreement_after) + ")";
       current_.reset();
       job.overlay = job.frame->image.clone();
       job.visibility = gate_.assess(job.live_lanes, {}, 0.0);

@@ -91,16 +91,17 @@ AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out, double
   out.db_lanes = lanes_.detect(out.db->view.image);
   out.timings_ms.emplace_back("lanes", sw.ms());
   sw.reset();
-  const CameraIntrinsics live_camera = CameraIntrinsics::fromFov(live_fov_deg, live_bgr.cols, live_bgr.rows);
-  if (fusion_.options().enabled) {
-    out.live_lanes = lanes_.detect(live_bgr);
-    out.road =
-        checkRoadAgainstLive(std::move(out.road), out.H_refined, out.db_lanes, out.live_lanes, live_camera);
-  }
   out.H_road = out.road.H;
   cv::Matx33d H_draw = out.H_road;
   if (fusion_.options().enabled) {
-    out.fusion = fusion_.fuse(out.db_lanes, out.H_road, out.live_lanes, live_camera);
+    const CameraIntrinsics live_camera =
+        CameraIntrinsics::fromFov(live_fov_deg, live_bgr.cols, live_bgr.rows);
+    out.live_lanes = lanes_.detect(live_bgr);
+    std::optional<LaneFusionResult> fused;
+    out.road = checkRoadAgainstLive(std::move(out.road), out.H_refined, out.db_lanes, out.live_lanes,
+                                    live_camera, 0, 0, &fused);
+    out.H_road = out.road.H;
+    out.fusion = fused ? *fused : fusion_.fuse(out.db_lanes, out.H_road, out.live_lanes, live_camera);
     out.timings_ms.emplace_back("fusion", sw.ms());
     sw.reset();
     H_draw = out.fusion.H;
@@ -158,22 +159,28 @@ RoadPlaneResult Relocalizer::checkRoadAgainstLive(RoadPlaneResult road, const cv
                                                   const LaneDetection& db_lanes,
                                                   const LaneDetection& live_lanes,
                                                   const CameraIntrinsics& live_camera, double live_pitch_deg,
-                                                  double live_roll_deg) const {
+                                                  double live_roll_deg,
+                                                  std::optional<LaneFusionResult>* fused) const {
   if (!fusion_.options().enabled || road.H == H_start) return road;
-  const LaneFusionResult by_road =
+  LaneFusionResult by_road =
       fusion_.fuse(db_lanes, road.H, live_lanes, live_camera, live_pitch_deg, live_roll_deg);
-  if (by_road.agreement_after < 0) return road;  // too little live paint to judge by
-  const LaneFusionResult by_start =
-      fusion_.fuse(db_lanes, H_start, live_lanes, live_camera, live_pitch_deg, live_roll_deg);
-  if (by_start.agreement_after < by_road.agreement_after + fusion_.options().prefer_start_margin) return road;
-  RoadPlaneResult kept;
-  kept.H = H_start;
-  kept.ncc_start = road.ncc_start;
-  kept.ncc_final = road.ncc_start;
-  kept.reason = "the live lanes agree better with the start homography (" +
-                std::to_string(by_start.agreement_after) + ") than with the road fit (" +
-                std::to_string(by_road.agreement_after) + ")";
-  return kept;
+  if (by_road.agreement_after >= 0) {  // else too little live paint to judge by
+    LaneFusionResult by_start =
+        fusion_.fuse(db_lanes, H_start, live_lanes, live_camera, live_pitch_deg, live_roll_deg);
+    if (by_start.agreement_after >= by_road.agreement_after + fusion_.options().prefer_start_margin) {
+      RoadPlaneResult kept;
+      kept.H = H_start;
+      kept.ncc_start = road.ncc_start;
+      kept.ncc_final = road.ncc_start;
+      kept.reason = "the live lanes agree better with the start homography (" +
+                    std::to_string(by_start.agreement_after) + ") than with the road fit (" +
+                    std::to_string(by_road.agreement_after) + ")";
+      if (fused) *fused = std::move(by_start);
+      return kept;
+    }
+  }
+  if (fused) *fused = std::move(by_road);
+  return road;
 }
 
 RelativePoseResult Relocalizer::relativePose(const PreparedView& db, const Features& live, cv::Size live_size,

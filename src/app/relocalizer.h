@@ -3,6 +3,7 @@
 // on the chosen database view -> projection into the live frame -> overlay. Built from the stage classes;
 // used by `safedrive align`, the benchmarks and the sequential runner.
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -51,11 +52,13 @@ class Relocalizer {
   /// The road homography checked against the lanes the live frame shows: where they are seen, the road fit's
   /// start H_start is drawn instead when its projection, fitted to them, agrees clearly better (by
   /// fusion.prefer_start_margin). `road` is returned as it is when fusion is off, when the live frame shows
-  /// too little paint to judge by, or when the road fit did not move the start.
+  /// too little paint to judge by, or when the road fit did not move the start. `fused`, when given, receives
+  /// the fusion of the returned homography when it was computed here (else it is left empty).
   RoadPlaneResult checkRoadAgainstLive(RoadPlaneResult road, const cv::Matx33d& H_start,
                                        const LaneDetection& db_lanes, const LaneDetection& live_lanes,
                                        const CameraIntrinsics& live_camera, double live_pitch_deg = 0,
-                                       double live_roll_deg = 0) const;
+                                       double live_roll_deg = 0,
+                                       std::optional<LaneFusionResult>* fused = nullptr) const;
   /// Metric pose of the live camera against `db`, triangulating with a neighbour view fetched from `views`.
   RelativePoseResult relativePose(const PreparedView& db, const Features& live, cv::Size live_size,
                                   double live_fov_deg, const PreparedViewProvider& views) const;

@@ -2,21 +2,17 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
-#include <sstream>
 #include <stdexcept>
 
 #include "core/geodesy.h"
 #include "core/homography.h"
+#include "core/image_util.h"
 #include "core/rotation.h"
 
 namespace sd {
 
 namespace {
-std::string num(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
+std::string num(double v) { return formatNumber(v); }
 }  // namespace
 
 std::string PriorAlignmentOptions::check() const {
@@ -76,7 +72,7 @@ PriorAlignmentResult PriorAligner::align(const View& db, const GeoPose& live,
       r.reason = "no database image or live camera";
       return r;
     }
-    r.heading_diff_deg = std::remainder(live.heading_deg - db.pose.heading_deg, 360.0);
+    r.heading_diff_deg = angleDiffDeg(db.pose.heading_deg, live.heading_deg);
     if (std::abs(r.heading_diff_deg) > opt_.max_heading_diff_deg) {
       r.reason = "database view heading differs by " + num(r.heading_diff_deg) + " deg";
       return r;
