@@ -177,3 +177,16 @@ relative_pose:
   # the facades; PnP places the live camera; the road plane at the camera height then gives the lanes, also
   # where the road shows no texture (snow) and when the database view is far ahead or behind
   enabled: true
+  # a view ahead of the live camera starts beyond its near road (the nearest lanes are lost); the search picks
+  # the best-matching view, often 1-2 m ahead: the view 1 m behind the live camera (by the pose) replaces it
+  # when it matches (worn seeds 1/2, with road_best_of_starts: F1@3px 0.835/0.748 -> 0.896/0.907)
+  reanchor_back_m: 1.0
+  # the road plane is fitted from the feature homography and from the pose's, the higher road ZNCC kept
+  # (the feature homography's rotation can lead the fit astray: lanes 100+ px off, the pose within 5 cm)
+  road_best_of_starts: true
+
+pose:
+  # how far past the newest fix the pose is extrapolated (speed and heading): a 1 Hz receiver needs at least
+  # its fix interval, and a GPS log that ends before the video, or a dropout, leaves frames with no pose and no
+  # relocalization (60-frame drives whose 1 Hz log ends at 3 s, seed 1: night 0.782 -> 0.805, snow 0.649 -> 0.691)
+  extrapolation_horizon_s: 1.2

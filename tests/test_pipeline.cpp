@@ -46,7 +46,10 @@ TEST_CASE(
   for (int k = 0; k < 2; ++k) {
     CAPTURE(k);
     const fs::path out = d.dir.parent_path() / ("run" + std::to_string(k));
-    const RunResult r = runSafedrive(shellJoin(d.replayArgs(out)));
+    // The horizon of paper.yaml (0.5 s) so that the drive's last frames have no pose (the default's 1.2 s
+    // bridges them): the path under test below.
+    const RunResult r =
+        runSafedrive(shellJoin(d.replayArgs(out, {"--set", "pose.extrapolation_horizon_s=0.5"})));
     INFO(r.output);
     REQUIRE(r.exit_code == 0);
     // End of file: the summary is printed and written, every frame has its line, the video is finalised.

@@ -33,10 +33,13 @@ double median(std::vector<double> v) {
 struct PoseScores {
   std::vector<double> lateral_err, forward_err, f1_3;
   int frames = 0, with_pose = 0;
+  int behind_view = 0;  ///< frames whose chosen view is more than 0.3 m ahead of the live camera (truth)
 };
 
-PoseScores run(const fs::path& drive, const sim::TruthSet& truth, const std::string& config) {
-  const SafeDriveConfig cfg = loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + config + ".yaml");
+PoseScores run(const fs::path& drive, const sim::TruthSet& truth, const std::string& config,
+               const std::vector<std::string>& overrides = {}, int every = 4) {
+  const SafeDriveConfig cfg =
+      loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + config + ".yaml", overrides);
   const Relocalizer reloc(cfg);
   const FolderViewSource source((drive / "db").string(), cfg.folder);
   const DirectViewProvider provider(source, reloc.matcher());
@@ -45,7 +48,7 @@ PoseScores run(const fs::path& drive, const sim::TruthSet& truth, const std::str
   for (const auto& d : truth.db()) db_by_file[fs::path(d.image).filename().string()] = &d;
   PoseScores s;
   for (const auto& f : truth.live()) {
-    if (f.frame % 4 != 0) continue;
+    if (f.frame % every != 0) continue;
     const PoseLookup p = gps.at(f.t_s);
     REQUIRE_MESSAGE(p.ok(), "no GPS pose at frame " << f.frame << ": " << p.reason);
     const cv::Mat live = cv::imread(truth.path(f.image), cv::IMREAD_COLOR);
@@ -63,6 +66,7 @@ PoseScores run(const fs::path& drive, const sim::TruthSet& truth, const std::str
     const auto it = db_by_file.find(fs::path(a.db->view.source).filename().string());
     REQUIRE_MESSAGE(it != db_by_file.end(), "chosen view " << a.db->view.source << " is not in the truth");
     const sim::TruthFrame& d = *it->second;
+    if (d.station_m - f.station_m > 0.3) ++s.behind_view;
     s.lateral_err.push_back(std::abs(a.pose.lateral_m - (f.lateral_m - d.lateral_m)));
     s.forward_err.push_back(std::abs(a.pose.forward_m - (f.station_m - d.station_m)));
   }
@@ -86,14 +90,43 @@ TEST_CASE("relative pose: metric live offset against the exact truth on a snowy 
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
   const PoseScores ours = run(drive, truth, "default");
   const PoseScores paper = run(drive, truth, "paper");
-  MESSAGE("snow, default: metric pose on " << ours.with_pose << "/" << ours.frames << " frames, lateral error median "
-                                           << median(ours.lateral_err) << " m, forward error median "
-                                           << median(ours.forward_err) << " m; lane F1@3px " << mean(ours.f1_3)
-                                           << " (paper config " << mean(paper.f1_3) << ")");
+  MESSAGE("snow, default: metric pose on "
+          << ours.with_pose << "/" << ours.frames << " frames, lateral error median "
+          << median(ours.lateral_err) << " m, forward error median " << median(ours.forward_err)
+          << " m; lane F1@3px " << mean(ours.f1_3) << " (paper config " << mean(paper.f1_3) << ")");
   CHECK(ours.with_pose >= ours.frames * 3 / 4);
   CHECK(median(ours.lateral_err) < 0.15);
   CHECK(median(ours.forward_err) < 0.4);
   CHECK(paper.with_pose == 0);  // the paper's configuration has no metric pose
   CHECK(mean(ours.f1_3) > mean(paper.f1_3));
+  fs::remove_all(drive);
+}
+
+TEST_CASE(
+    "relative pose: the view just behind the live camera replaces one ahead of it, and the better road fit "
+    "is kept") {
+  // Worn paint: the road shows texture, the live frame no paint. A database view ahead of the live camera
+  // starts beyond the live near road (the lanes nearest the car are lost); the search picks whichever view
+  // matches best, often 1-2 m ahead. Scored against the exact truth (stations, lane pixels).
+  const fs::path drive = test::tempDir("reanchor");
+  sim::SynthConfig cfg = sim::loadScenario(
+      std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
+      {"live.frames=36", "live.video=false", "panoramas.enabled=false", "database.end_m=70"}, 7);
+  sim::synthesize(cfg, drive.string());
+  const sim::TruthSet truth = sim::TruthSet::load(drive.string());
+  const PoseScores ours = run(drive, truth, "default", {}, 2);
+  const PoseScores no_reanchor = run(drive, truth, "default", {"relative_pose.reanchor_back_m=0"}, 2);
+  const PoseScores one_start = run(drive, truth, "default", {"relative_pose.road_best_of_starts=false"}, 2);
+  MESSAGE("worn, default: " << ours.behind_view << "/" << ours.with_pose
+                            << " frames with the view ahead of the "
+                            << "live camera, lane F1@3px " << mean(ours.f1_3) << "; without re-anchoring "
+                            << no_reanchor.behind_view << "/" << no_reanchor.with_pose << ", F1 "
+                            << mean(no_reanchor.f1_3) << "; road fit from the feature homography only: F1 "
+                            << mean(one_start.f1_3));
+  CHECK(ours.with_pose >= ours.frames * 3 / 4);
+  CHECK(no_reanchor.behind_view >= 3);  // the situation the step is for does occur on this drive
+  CHECK(ours.behind_view * 3 <= no_reanchor.behind_view);
+  CHECK(mean(ours.f1_3) > mean(no_reanchor.f1_3));
+  CHECK(mean(ours.f1_3) >= mean(one_start.f1_3));
   fs::remove_all(drive);
 }

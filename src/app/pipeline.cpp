@@ -152,15 +152,22 @@ void Pipeline::stepRefine(FrameJob& job) {
   Stopwatch sw;
   Alignment& a = *job.alignment;
   a.age_at_start_ms = job.age_at_start_ms;
-  const EccResult e = reloc_.refine(a.db->view.image, job.frame->image, job.score_match);
-  a.ecc_refined = e.refined;
   // Lanes lie on the road: draw them with the road-plane homography, from the metric pose against the
   // database view and a neighbour when there is one, else refined from the ECC one.
   if (cfg_.relative_pose.enabled) {
     a.pose =
         reloc_.relativePose(*a.db, job.live_features, job.frame->image.size(), shape_.fov_deg, *provider_);
     job.latency_ms["relative_pose"] = a.pose.time_ms;
+    Stopwatch rw;
+    if (reloc_.reanchor(a.db, job.score_match, a.pose, job.live_features, job.frame->image.size(),
+                        shape_.fov_deg, *provider_)) {
+      a.inliers = job.score_match.inliers;
+      a.reanchored = true;
+      job.latency_ms["reanchor"] = rw.ms();
+    }
   }
+  const EccResult e = reloc_.refine(a.db->view.image, job.frame->image, job.score_match);
+  a.ecc_refined = e.refined;
   a.db_lanes = lanesOf(*a.db, reloc_.laneDetector());
   RoadPlaneResult road = reloc_.refineRoad(a.db->view, job.frame->image, e.H, shape_.fov_deg, &a.pose);
   const cv::Size size = job.frame->image.size();

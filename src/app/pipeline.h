@@ -38,6 +38,8 @@ struct Alignment {
   RelativePoseResult pose;  ///< metric pose of frame `seq` against the view (ok = false when none)
   /// From the poses alone (no database view matched): drawn only once the live lanes confirm it.
   bool from_prior = false;
+  /// The search's view was replaced by the one just behind the live camera (relative_pose.reanchor_back_m).
+  bool reanchored = false;
   /// Real time: the age of frame `seq` when scoring and ECC started on it (empty in lossless runs).
   std::map<std::string, double> age_at_start_ms;
 };

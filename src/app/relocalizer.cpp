@@ -50,6 +50,9 @@ AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& gue
   if (pose_.options().enabled) {
     out.pose = relativePose(*out.db, live, live_bgr.size(), shape.fov_deg, views);
     out.timings_ms.emplace_back("relative_pose", out.pose.time_ms);
+    sw.reset();
+    if (reanchor(out.db, out.match, out.pose, live, live_bgr.size(), shape.fov_deg, views))
+      out.timings_ms.emplace_back("reanchor", sw.ms());
   }
   return finish(live_bgr, std::move(out), shape.fov_deg);
 }
@@ -146,13 +149,19 @@ RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr,
   RoadPlaneResult photometric = road_.refine(db.image, live_bgr, H, g);
   // Where the road shows texture, the photometric fit from the feature homography is the sharper
   // measurement (a PnP on 15-30 facade points can be a few decimetres off; measured on the worn drive).
-  if (photometric.refined || !pose || !pose->ok) return photometric;
+  if (!pose || !pose->ok) return photometric;
+  if (photometric.refined && !pose_.options().road_best_of_starts) return photometric;
   // Where it could not fit (snow, a road the live camera does not show), the metric pose gives the road
   // plane, refined photometrically only nearby so repeated texture cannot pull the lanes sideways.
   RoadPlaneResult near_pose = road_near_pose_.refine(db.image, live_bgr, pose->H_road, g);
   if (!near_pose.refined)
     near_pose.reason = "metric pose's road homography (photometric refit: " + near_pose.reason + ")";
-  return near_pose;
+  if (!photometric.refined) return near_pose;
+  // Both starts: the feature homography's rotation comes from facades a few metres off and can lead the fit
+  // to a wrong optimum (measured on the worn drives: lanes 100+ px off with the metric pose within 5 cm);
+  // the two fits score the same road pixels, so the higher road ZNCC is the better alignment.
+  const double near_score = near_pose.refined ? near_pose.ncc_final : near_pose.ncc_start;
+  return near_score > photometric.ncc_final ? near_pose : photometric;
 }
 
 RoadPlaneResult Relocalizer::checkRoadAgainstLive(RoadPlaneResult road, const cv::Matx33d& H_start,
@@ -214,6 +223,51 @@ RelativePoseResult Relocalizer::relativePose(const PreparedView& db, const Featu
     if (best.reason == "no neighbour database view" || r.structure_points > best.structure_points) best = r;
   }
   return best;
+}
+
+bool Relocalizer::reanchor(PreparedViewPtr& db, MatchResult& match, RelativePoseResult& pose,
+                           const Features& live, cv::Size live_size, double live_fov_deg,
+                           const PreparedViewProvider& views) const {
+  const RelativePoseOptions& o = pose_.options();
+  if (!(o.reanchor_back_m > 0) || !pose.ok || !db) return false;
+  // How badly placed a view is: the live camera behind it (its image starts beyond the live near road), or
+  // far ahead of it (small, far-off lanes).
+  const auto misplaced = [&o](double forward_m) {
+    return forward_m < 0 ? -forward_m : std::max(0.0, forward_m - o.reanchor_ahead_m);
+  };
+  if (misplaced(pose.forward_m) <= 0) return false;
+  try {
+    const View& v0 = db->view;
+    const LocalEnu enu(v0.pose.lat_deg, v0.pose.lon_deg);
+    const double hd = v0.pose.heading_deg * 3.14159265358979323846 / 180.0;
+    const double along = pose.forward_m - o.reanchor_back_m;
+    const double right = pose.lateral_m;
+    const LatLon p = enu.toGeo(Eigen::Vector3d(along * std::sin(hd) + right * std::cos(hd),
+                                               along * std::cos(hd) - right * std::sin(hd), 0.0));
+    ViewRequest req;
+    req.lat_deg = p.lat_deg;
+    req.lon_deg = p.lon_deg;
+    req.heading_deg = v0.pose.heading_deg;
+    req.pitch_deg = v0.pose.pitch_deg;
+    req.fov_deg = v0.fov_deg;
+    req.width = v0.image.cols;
+    req.height = v0.image.rows;
+    const std::string key = views.key(req);
+    if (key.empty() || key == v0.key) return false;
+    std::string why;
+    const PreparedViewPtr v1 = views.get(req, &why);
+    if (!v1) return false;
+    MatchResult m1 = matcher_.match(v1->features, live);
+    if (!m1.ok || m1.inliers < search_.options().min_inliers) return false;
+    RelativePoseResult p1 = relativePose(*v1, live, live_size, live_fov_deg, views);
+    if (!p1.ok || misplaced(p1.forward_m) >= misplaced(pose.forward_m)) return false;
+    db = v1;
+    match = std::move(m1);
+    pose = std::move(p1);
+    return true;
+  } catch (const std::exception&) {
+    return false;
+  }
 }
 
 cv::Mat Relocalizer::renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const {

@@ -62,6 +62,11 @@ class Relocalizer {
   /// Metric pose of the live camera against `db`, triangulating with a neighbour view fetched from `views`.
   RelativePoseResult relativePose(const PreparedView& db, const Features& live, cv::Size live_size,
                                   double live_fov_deg, const PreparedViewProvider& views) const;
+  /// relative_pose.reanchor_back_m: when `pose` places the live camera behind `db` (or far ahead of it), the
+  /// view nearest to reanchor_back_m behind the live camera is matched; when it matches, has a metric pose
+  /// and is better placed, db, match and pose are replaced by it and true is returned. Never throws.
+  bool reanchor(PreparedViewPtr& db, MatchResult& match, RelativePoseResult& pose, const Features& live,
+                cv::Size live_size, double live_fov_deg, const PreparedViewProvider& views) const;
   /// Overlay image and the paper's difference image of an alignment.
   cv::Mat renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const;
 

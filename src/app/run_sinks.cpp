@@ -44,6 +44,7 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
     j["candidate"] = c;
     j["aligned_on_frame"] = a.seq;
     j["aligned_by"] = a.from_prior ? "poses" : "features";
+    j["reanchored"] = a.reanchored;
     j["H"] = toJson(job.fusion.H);  // as drawn: after the fit to the live lanes
     j["inliers"] = a.inliers;
     if (!a.pose.reason.empty() || a.pose.ok) {

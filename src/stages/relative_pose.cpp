@@ -127,6 +127,10 @@ std::string RelativePoseOptions::check() const {
     return "'camera_height_m' must be in (0.1, 10) m, got " + num(camera_height_m);
   if (!(refine_lateral_m >= 0 && refine_lateral_m <= 5))
     return "'refine_lateral_m' must be in [0, 5] m, got " + num(refine_lateral_m);
+  if (!(reanchor_back_m >= 0 && reanchor_back_m <= 20))
+    return "'reanchor_back_m' must be in [0, 20] m, got " + num(reanchor_back_m);
+  if (!(reanchor_ahead_m >= 0 && reanchor_ahead_m <= 50))
+    return "'reanchor_ahead_m' must be in [0, 50] m, got " + num(reanchor_ahead_m);
   if (!(refine_min_gain >= 0 && refine_min_gain < 2))
     return "'refine_min_gain' must be in [0, 2), got " + num(refine_min_gain);
   if (!(refine_longitudinal_m >= 0 && refine_longitudinal_m <= 20))

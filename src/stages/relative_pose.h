@@ -38,6 +38,15 @@ struct RelativePoseOptions {
   double refine_lateral_m = 0.3;       ///< the photometric road fit then scans only this far sideways
   double refine_longitudinal_m = 1.0;  ///< and this far along the road
   double refine_min_gain = 0.0;        ///< and keeps its result when the road ZNCC rises by this much
+  /// > 0: when the pose puts the live camera behind the matched view (whose image then starts beyond the
+  /// live camera's near road) or more than reanchor_ahead_m ahead of it, the view nearest to this far behind
+  /// the live camera is matched and, when it matches and is better placed, replaces it. 0: off.
+  double reanchor_back_m = 0.0;
+  double reanchor_ahead_m = 3.0;  ///< a live camera up to this far ahead of the view keeps it
+  /// true: with a pose, the road plane is fitted photometrically from both the feature homography and the
+  /// pose's road homography, and the fit with the higher road ZNCC is kept. false: the fit from the feature
+  /// homography is kept whenever it converged (the pose's is used only when it did not).
+  bool road_best_of_starts = false;
 
   template <class V>
   void visit(V& v) {
@@ -59,6 +68,9 @@ struct RelativePoseOptions {
     v("refine_lateral_m", refine_lateral_m);
     v("refine_longitudinal_m", refine_longitudinal_m);
     v("refine_min_gain", refine_min_gain);
+    v("reanchor_back_m", reanchor_back_m);
+    v("reanchor_ahead_m", reanchor_ahead_m);
+    v("road_best_of_starts", road_best_of_starts);
   }
   /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;
