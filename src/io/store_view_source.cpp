@@ -1,0 +1,228 @@
+#include "io/store_view_source.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+
+#include "core/camera.h"
+#include "core/equirect.h"
+#include "core/homography.h"
+#include "core/rotation.h"
+
+namespace sd {
+
+namespace {
+
+LocalEnu anchorOf(const ImageryStore& s) {
+  const auto first = s.get(s.firstId(), false);
+  if (!first) throw std::runtime_error(s.path() + ": the imagery store holds no view");
+  return LocalEnu(first->lat_deg, first->lon_deg);
+}
+
+}  // namespace
+
+StoreViewSource::StoreViewSource(const std::string& path, FolderSourceOptions options)
+    : path_(path),
+      opt_(options),
+      store_(std::make_unique<ImageryStore>(path, ImageryStore::Mode::kReadOnly)),
+      frame_(anchorOf(*store_)) {
+  if (auto err = opt_.check(); !err.empty()) throw std::invalid_argument("store source: " + err);
+  const StoreInfo info = store_->info();
+  count_ = info.images;
+  panoramas_ = info.panoramas;
+}
+
+std::string StoreViewSource::describe() const {
+  return "store " + path_ + " (" + std::to_string(count_) + " views, " + std::to_string(panoramas_) +
+         " panoramas)";
+}
+
+std::vector<StoredView> StoreViewSource::near(double lat_deg, double lon_deg, double radius_m, double heading_deg,
+                                              double heading_window_deg) const {
+  return store_->near(lat_deg, lon_deg, radius_m, heading_deg, heading_window_deg);
+}
+
+std::shared_ptr<const StoredView> StoreViewSource::nearest(const ViewRequest& req, std::string* why) const {
+  if (!std::isfinite(req.lat_deg) || !std::isfinite(req.lon_deg) || !std::isfinite(req.heading_deg)) {
+    if (why) *why = "request position or heading is not finite";
+    return nullptr;
+  }
+  // The R*Tree narrows the store to a disc a little wider than max_distance_m; the choice among those is the
+  // folder source's: distance in the local frame, the first in id order on a tie.
+  const double radius = opt_.max_distance_m * 1.01 + 1.0;
+  std::vector<StoredView> cands = store_->near(req.lat_deg, req.lon_deg, radius);
+  std::sort(cands.begin(), cands.end(), [](const StoredView& a, const StoredView& b) { return a.id < b.id; });
+  const Eigen::Vector3d p = frame_.toEnu(req.lat_deg, req.lon_deg);
+  int best = -1;
+  double best_d = std::numeric_limits<double>::infinity(), nearest_any = best_d;
+  for (std::size_t i = 0; i < cands.size(); ++i) {
+    const StoredView& s = cands[i];
+    const double d = (frame_.toEnu(s.lat_deg, s.lon_deg) - p).head<2>().norm();
+    nearest_any = std::min(nearest_any, d);
+    if (!s.panorama && std::abs(angleDiffDeg(s.heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg)
+      continue;
+    if (d < best_d) {
+      best_d = d;
+      best = static_cast<int>(i);
+    }
+  }
+  if (best < 0 || best_d > opt_.max_distance_m) {
+    if (why) {
+      char buf[320];
+      if (std::isfinite(nearest_any))
+        std::snprintf(buf, sizeof buf,
+                      "no stored view within %.1f m of (%.7f, %.7f) looking within %.0f deg of heading %.2f "
+                      "(nearest view of any heading: %.1f m)",
+                      opt_.max_distance_m, req.lat_deg, req.lon_deg, opt_.max_heading_diff_deg, req.heading_deg,
+                      nearest_any);
+      else
+        std::snprintf(buf, sizeof buf, "no stored view within %.1f m of (%.7f, %.7f) at any heading",
+                      opt_.max_distance_m, req.lat_deg, req.lon_deg);
+      *why = buf;
+    }
+    return nullptr;
+  }
+  return std::make_shared<const StoredView>(std::move(cands[static_cast<std::size_t>(best)]));
+}
+
+bool StoreViewSource::snaps(const StoredView& s, const ViewRequest& req) const {
+  return !s.panorama && opt_.snap_angle_deg > 0 &&
+         std::abs(angleDiffDeg(s.heading_deg, req.heading_deg)) <= opt_.snap_angle_deg &&
+         std::abs(s.pitch_deg - req.pitch_deg) <= opt_.snap_angle_deg;
+}
+
+std::string StoreViewSource::viewKey(const ViewRequest& req) const {
+  std::shared_ptr<const StoredView> s;
+  try {
+    s = nearest(req, nullptr);
+  } catch (const std::exception&) {
+    return {};
+  }
+  if (!s) return {};
+  const std::string base = path_ + "#" + std::to_string(s->id);
+  char buf[96];
+  if (snaps(*s, req)) {
+    std::snprintf(buf, sizeof buf, "|stored|f%.2f|%dx%d", req.fov_deg, req.width, req.height);
+    return base + buf;
+  }
+  std::snprintf(buf, sizeof buf, "|h%.2f|p%.2f|f%.2f|%dx%d", wrap360(req.heading_deg), req.pitch_deg,
+                req.fov_deg, req.width, req.height);
+  return base + buf;
+}
+
+cv::Mat StoreViewSource::decoded(const StoredView& s, std::string* why) const {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = cache_.find(s.id);
+    if (it != cache_.end()) {
+      lru_.splice(lru_.begin(), lru_, it->second.second);
+      return it->second.first;
+    }
+  }
+  const auto full = store_->get(s.id, true);
+  if (!full) {
+    if (why) *why = path_ + ": view " + std::to_string(s.id) + " vanished from the store";
+    return {};
+  }
+  std::string w;
+  cv::Mat img = decodeViewBlob(full->jpeg, kMaxPixels, &w);  // decode outside the lock
+  if (img.empty()) {
+    if (why) *why = path_ + ": view " + std::to_string(s.id) + ": " + w;
+    return img;
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  if (cache_.count(s.id)) return cache_[s.id].first;
+  const size_t bytes = img.total() * img.elemSize();
+  const size_t budget = static_cast<size_t>(opt_.cache_mb * 1024 * 1024);
+  while (!lru_.empty() && cache_bytes_ + bytes > budget) {
+    auto victim = cache_.find(lru_.back());
+    cache_bytes_ -= victim->second.first.total() * victim->second.first.elemSize();
+    cache_.erase(victim);
+    lru_.pop_back();
+  }
+  if (bytes <= budget) {
+    lru_.push_front(s.id);
+    cache_[s.id] = {img, lru_.begin()};
+    cache_bytes_ += bytes;
+  }
+  return img;
+}
+
+ViewResult StoreViewSource::fetch(const ViewRequest& req) const {
+  ViewResult r;
+  if (req.width <= 0 || req.height <= 0 || !(req.fov_deg > 1 && req.fov_deg < 179)) {
+    r.reason = "request size or fov is invalid";
+    return r;
+  }
+  try {
+    const std::shared_ptr<const StoredView> sp = nearest(req, &r.reason);
+    if (!sp) return r;
+    const StoredView& s = *sp;
+    cv::Mat img = decoded(s, &r.reason);
+    if (img.empty()) return r;
+    View v;
+    v.key = viewKey(req);
+    v.source = path_ + "#" + std::to_string(s.id);
+    v.pose.lat_deg = s.lat_deg;
+    v.pose.lon_deg = s.lon_deg;
+    v.pose.alt_m = s.alt_m;
+    v.camera_height_m = s.camera_height_m;
+    v.fov_deg = req.fov_deg;
+    if (s.panorama) {
+      // A new perspective view at exactly the requested angles.
+      v.image = perspectiveFromEquirect(img, s.heading_deg, req.heading_deg, req.pitch_deg, req.fov_deg,
+                                        req.width, req.height);
+      v.pose.heading_deg = wrap360(req.heading_deg);
+      v.pose.pitch_deg = req.pitch_deg;
+      v.pose.roll_deg = 0.0;
+    } else {
+      CameraIntrinsics k_stored = CameraIntrinsics::fromFov(s.fov_deg, img.cols, img.rows);
+      if (s.fx > 0 && s.fy > 0) {
+        k_stored.fx = s.fx;
+        k_stored.fy = s.fy;
+        k_stored.cx = s.cx;
+        k_stored.cy = s.cy;
+        if (s.width > 0 && s.height > 0 && (s.width != img.cols || s.height != img.rows))
+          k_stored = k_stored.scaled(img.cols, img.rows);
+      }
+      const CameraIntrinsics k_req = CameraIntrinsics::fromFov(req.fov_deg, req.width, req.height);
+      const bool snapped = snaps(s, req);
+      const double to_heading = snapped ? s.heading_deg : req.heading_deg;
+      const double to_pitch = snapped ? s.pitch_deg : req.pitch_deg;
+      const double to_roll = snapped ? s.roll_deg : 0.0;
+      const cv::Matx33d H = rotationHomography(k_stored, s.heading_deg, s.pitch_deg, s.roll_deg, k_req,
+                                               to_heading, to_pitch, to_roll);
+      v.pose.heading_deg = wrap360(to_heading);
+      v.pose.pitch_deg = to_pitch;
+      v.pose.roll_deg = to_roll;
+      if (maxDeviationFromIdentity(H) < 1e-9 && img.cols == req.width && img.rows == req.height) {
+        v.image = img;
+      } else {
+        cv::warpPerspective(img, v.image, cv::Mat(H), cv::Size(req.width, req.height), cv::INTER_LINEAR,
+                            cv::BORDER_CONSTANT, cv::Scalar::all(0));
+      }
+    }
+    r.view = std::move(v);
+  } catch (const std::exception& e) {
+    r.view.reset();
+    r.reason = e.what();
+  }
+  return r;
+}
+
+std::shared_ptr<ViewSource> openViewSource(const std::string& path, const FolderSourceOptions& options) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const bool sqlite_name = fs::path(path).extension() == ".sqlite";
+  if (fs::is_directory(path, ec) && !sqlite_name) return std::make_shared<FolderViewSource>(path, options);
+  if (sqlite_name || ImageryStore::looksLikeStore(path)) return std::make_shared<StoreViewSource>(path, options);
+  if (!fs::exists(path, ec))
+    throw std::runtime_error(path + ": no such database (a folder with poses.csv or a .sqlite imagery store)");
+  throw std::runtime_error(path + ": neither a database folder nor an imagery store (not an SQLite file)");
+}
+
+}  // namespace sd
