@@ -3,6 +3,7 @@
 #include <CLI/CLI.hpp>
 
 #include "app/cmd_align.h"
+#include "app/cmd_db.h"
 #include "app/cmd_demo.h"
 #include "app/cmd_eval.h"
 #include "app/cmd_replay.h"
@@ -23,6 +24,7 @@ int runCli(int argc, char** argv) {
   addEvalCommand(app);
   addReplayCommand(app);
   addDemoCommand(app);
+  addDbCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

@@ -9,8 +9,8 @@
 #include "app/json_out.h"
 #include "app/relocalizer.h"
 #include "core/camera.h"
-#include "io/folder_view_source.h"
 #include "io/image_io.h"
+#include "io/store_view_source.h"
 #include "stages/overlay_renderer.h"
 
 namespace sd {
@@ -60,7 +60,8 @@ int runAlign(const AlignArgs& a) {
     result = reloc.alignDirect(live, db, a.db_image);
   } else {
     const GeoPose guess = parseGuess(a.guess);
-    FolderViewSource source(a.db_dir, cfg.folder);
+    const std::shared_ptr<ViewSource> views = openViewSource(a.db_dir, cfg.folder);
+    const ViewSource& source = *views;
     double fov = a.fov_deg > 0 ? a.fov_deg : cfg.camera.hfov_deg;
     if (a.fov_deg <= 0 && !cfg.camera.calibration.empty())
       fov = CameraIntrinsics::loadCalibration(cfg.camera.calibration).scaled(live.cols, live.rows).hfovDeg();
@@ -104,10 +105,11 @@ void addAlignCommand(CLI::App& app) {
   CLI::App* cmd =
       app.add_subcommand("align", "Align one live frame to database imagery and project its lanes");
   cmd->add_option("--live", args->live, "live camera frame (JPEG/PNG)")->required();
-  auto* dir = cmd->add_option("--db-dir", args->db_dir,
-                              "database folder with poses.csv (file,lat,lon,heading,pitch,fov)");
+  auto* dir = cmd->add_option("--db,--db-dir", args->db_dir,
+                              "database: an imagery store (.sqlite, `safedrive db build`) or a folder with "
+                              "poses.csv (file,lat,lon,heading,pitch,fov)");
   auto* img = cmd->add_option("--db-image", args->db_image, "align against this one database image instead");
-  cmd->add_option("--guess", args->guess, "pose guess LAT,LON,HEADING[,PITCH] (degrees) for --db-dir");
+  cmd->add_option("--guess", args->guess, "pose guess LAT,LON,HEADING[,PITCH] (degrees) for --db");
   cmd->add_option("--config", args->config, "YAML config (default: built-in defaults = config/default.yaml)");
   cmd->add_option("--set", args->sets, "override a config value: section.key=value (repeatable)");
   cmd->add_option("--fov", args->fov_deg, "horizontal field of view of the live camera in degrees");
@@ -117,9 +119,9 @@ void addAlignCommand(CLI::App& app) {
   dir->excludes(img);
   cmd->callback([args]() {
     if (args->db_dir.empty() && args->db_image.empty())
-      throw std::runtime_error("align: give --db-dir DIR with --guess, or --db-image FILE");
+      throw std::runtime_error("align: give --db STORE|DIR with --guess, or --db-image FILE");
     if (!args->db_dir.empty() && args->guess.empty())
-      throw std::runtime_error("align: --db-dir needs --guess LAT,LON,HEADING[,PITCH]");
+      throw std::runtime_error("align: --db needs --guess LAT,LON,HEADING[,PITCH]");
     const int code = runAlign(*args);
     if (code != 0) throw CLI::RuntimeError(code);
   });

@@ -7,8 +7,8 @@
 
 #include "app/json_out.h"
 #include "core/camera.h"
-#include "io/folder_view_source.h"
 #include "io/pose_log.h"
+#include "io/store_view_source.h"
 #include "io/video_frame_source.h"
 
 namespace sd {
@@ -66,7 +66,7 @@ RunSummary runReplay(const ReplayArgs& a) {
   PoseLog poses = readPoseLog(a.poses);
   ImuLog imu = a.imu.empty() ? ImuLog{} : readImuLog(a.imu);
   PoseInterpolator interp(cfg.pose, std::move(poses), std::move(imu));
-  auto views = std::make_shared<FolderViewSource>(a.db_dir, cfg.folder);
+  std::shared_ptr<const ViewSource> views = openViewSource(a.db_dir, cfg.folder);
   ViewRequest shape;
   shape.width = source.size().width;
   shape.height = source.size().height;
@@ -112,7 +112,9 @@ void addReplayCommand(CLI::App& app) {
   cmd->add_option("--frames-csv", a->frames_csv, "per-frame time stamps (frame_index,pts_time_s)");
   cmd->add_option("--poses", a->poses, "pose log CSV (t_s,lat,lon[,heading_deg,...])")->required();
   cmd->add_option("--imu", a->imu, "IMU log CSV (t_s,pitch_deg,roll_deg)");
-  cmd->add_option("--db-dir", a->db_dir, "database folder with poses.csv")->required();
+  cmd->add_option("--db,--db-dir", a->db_dir,
+                  "database: an imagery store (.sqlite) or a folder with poses.csv")
+      ->required();
   cmd->add_option("--out", a->out, "output folder")->required();
   cmd->add_flag("--realtime", a->realtime, "pace by the time stamps and drop stale frames, as a live camera");
   cmd->add_option("--trace", a->trace, "write a Chrome trace-event JSON (Perfetto, chrome://tracing)");

@@ -25,12 +25,12 @@ bool jpegSize(const std::uint8_t* d, std::size_t n, int* width, int* height) {
   if (!d || n < 4 || d[0] != 0xFF || d[1] != 0xD8) return false;
   std::size_t i = 2;
   while (i + 1 < n) {
-    if (d[i] != 0xFF) return false;  // segments follow each other back to back until SOS
+    if (d[i] != 0xFF) return false;     // segments follow each other back to back until SOS
     while (i < n && d[i] == 0xFF) ++i;  // fill bytes
     if (i >= n) return false;
     const std::uint8_t m = d[i++];
     if (m == 0xD8 || m == 0x01 || (m >= 0xD0 && m <= 0xD7)) continue;  // no length
-    if (m == 0xD9 || m == 0xDA) return false;                             // EOI / SOS before any SOF
+    if (m == 0xD9 || m == 0xDA) return false;                          // EOI / SOS before any SOF
     if (i + 2 > n) return false;
     const std::size_t len = (static_cast<std::size_t>(d[i]) << 8) | d[i + 1];
     if (len < 2 || i + len > n) return false;
@@ -194,7 +194,8 @@ CREATE TABLE derived(
 
 class Stmt {
  public:
-  Stmt(sqlite3* db, const std::string& sql, const std::function<void(const std::string&)>& fail) : fail_(fail) {
+  Stmt(sqlite3* db, const std::string& sql, const std::function<void(const std::string&)>& fail)
+      : fail_(fail) {
     if (sqlite3_prepare_v2(db, sql.c_str(), -1, &s_, nullptr) != SQLITE_OK) fail_("cannot prepare a query");
   }
   ~Stmt() { sqlite3_finalize(s_); }
@@ -301,7 +302,7 @@ void ImageryStore::openPath(Mode mode) {
     throw std::runtime_error(path_ + ": imagery store does not exist");
   if (fs::is_directory(path_, ec))
     throw std::runtime_error(path_ + ": is a folder, not a SafeDrive imagery store file");
-  const int flags = mode == Mode::kReadOnly   ? SQLITE_OPEN_READONLY
+  const int flags = mode == Mode::kReadOnly    ? SQLITE_OPEN_READONLY
                     : mode == Mode::kReadWrite ? SQLITE_OPEN_READWRITE
                                                : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE;
   if (sqlite3_open_v2(path_.c_str(), &db_, flags | SQLITE_OPEN_FULLMUTEX, nullptr) != SQLITE_OK) {
@@ -325,7 +326,8 @@ std::unique_ptr<ImageryStore> ImageryStore::fromBytes(const std::string& bytes, 
   std::unique_ptr<ImageryStore> s(new ImageryStore());
   s->path_ = name;
   s->memory_ = true;
-  if (sqlite3_open_v2(":memory:", &s->db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_FULLMUTEX, nullptr) != SQLITE_OK)
+  if (sqlite3_open_v2(":memory:", &s->db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_FULLMUTEX, nullptr) !=
+      SQLITE_OK)
     throw std::runtime_error(name + ": cannot open an in-memory database");
   sqlite3_extended_result_codes(s->db_, 1);
   auto* buf = static_cast<unsigned char*>(sqlite3_malloc64(bytes.size() ? bytes.size() : 1));
@@ -362,12 +364,14 @@ void ImageryStore::setUp(Mode mode) {
     if (q.step()) tables = q.i(0);
   }
   if (app == 0 && tables == 0) {
-    if (mode == Mode::kReadOnly) throw std::runtime_error(path_ + ": empty database, not a SafeDrive imagery store");
+    if (mode == Mode::kReadOnly)
+      throw std::runtime_error(path_ + ": empty database, not a SafeDrive imagery store");
     exec("PRAGMA journal_mode=WAL");
     createSchema();
     version = kSchemaVersion;
   } else if (app != kApplicationId) {
-    throw std::runtime_error(path_ + ": not a SafeDrive imagery store (an SQLite database with application_id " +
+    throw std::runtime_error(path_ +
+                             ": not a SafeDrive imagery store (an SQLite database with application_id " +
                              hex32(app) + ", a store has " + hex32(kApplicationId) + ")");
   }
   if (version > kSchemaVersion)
@@ -409,9 +413,9 @@ void ImageryStore::createSchema() {
   exec(kSchemaV1);
   exec("PRAGMA application_id=" + std::to_string(kApplicationId));
   exec("PRAGMA user_version=1");
-  const auto now = std::chrono::duration_cast<std::chrono::seconds>(
-                       std::chrono::system_clock::now().time_since_epoch())
-                       .count();
+  const auto now =
+      std::chrono::duration_cast<std::chrono::seconds>(std::chrono::system_clock::now().time_since_epoch())
+          .count();
   exec("INSERT INTO meta VALUES('created_by','safedrive'),('created_at','" + std::to_string(now) + "')");
   exec("COMMIT");
   migrate(1);
@@ -508,7 +512,8 @@ void ImageryStore::Batch::commit() {
 
 bool ImageryStore::contains(const std::string& source, const std::string& source_key) const {
   std::lock_guard<std::recursive_mutex> lock(mu_);
-  Stmt q(db_, "SELECT 1 FROM images WHERE source=? AND source_key=?", [this](const std::string& w) { fail(w); });
+  Stmt q(db_, "SELECT 1 FROM images WHERE source=? AND source_key=?",
+         [this](const std::string& w) { fail(w); });
   q.bind(1, source);
   q.bind(2, source_key);
   return q.step();
@@ -516,7 +521,8 @@ bool ImageryStore::contains(const std::string& source, const std::string& source
 
 std::optional<StoredView> ImageryStore::get(std::int64_t id, bool with_jpeg) const {
   std::lock_guard<std::recursive_mutex> lock(mu_);
-  Stmt q(db_, std::string("SELECT ") + kColumns + (with_jpeg ? ",i.jpeg" : "") + " FROM images i WHERE i.id=?",
+  Stmt q(db_,
+         std::string("SELECT ") + kColumns + (with_jpeg ? ",i.jpeg" : "") + " FROM images i WHERE i.id=?",
          [this](const std::string& w) { fail(w); });
   q.bind(1, id);
   if (!q.step()) return std::nullopt;
@@ -532,12 +538,14 @@ std::vector<StoredView> ImageryStore::query(const std::string& sql, const std::v
   return out;
 }
 
-std::vector<StoredView> ImageryStore::inBox(double min_lat, double max_lat, double min_lon, double max_lon) const {
+std::vector<StoredView> ImageryStore::inBox(double min_lat, double max_lat, double min_lon,
+                                            double max_lon) const {
   // The R*Tree keeps 32-bit floats rounded outwards: its answer is a superset, made exact here.
-  std::vector<StoredView> v = query(std::string("SELECT ") + kColumns +
-                                        " FROM images_rtree r JOIN images i ON i.id = r.id WHERE r.max_lat >= ? "
-                                        "AND r.min_lat <= ? AND r.max_lon >= ? AND r.min_lon <= ? ORDER BY i.id",
-                                    {min_lat, max_lat, min_lon, max_lon});
+  std::vector<StoredView> v =
+      query(std::string("SELECT ") + kColumns +
+                " FROM images_rtree r JOIN images i ON i.id = r.id WHERE r.max_lat >= ? "
+                "AND r.min_lat <= ? AND r.max_lon >= ? AND r.min_lon <= ? ORDER BY i.id",
+            {min_lat, max_lat, min_lon, max_lon});
   v.erase(std::remove_if(v.begin(), v.end(),
                          [&](const StoredView& s) {
                            return s.lat_deg < min_lat || s.lat_deg > max_lat || s.lon_deg < min_lon ||

@@ -19,8 +19,8 @@
 #include <functional>
 #include <memory>
 #include <mutex>
-#include <optional>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -35,8 +35,8 @@ struct StoredView {
   double lat_deg = 0, lon_deg = 0;
   double alt_m = 0;  ///< GPS altitude above the ellipsoid (never the camera's height above the road)
   double heading_deg = 0, pitch_deg = 0, roll_deg = 0;
-  double camera_height_m = 0;  ///< the camera above the road, its own field; 0 = unknown
-  double fov_deg = 0;          ///< horizontal field of view (perspective frames); 0 for panoramas
+  double camera_height_m = 0;             ///< the camera above the road, its own field; 0 = unknown
+  double fov_deg = 0;                     ///< horizontal field of view (perspective frames); 0 for panoramas
   double fx = 0, fy = 0, cx = 0, cy = 0;  ///< intrinsics when known (0 = derive from fov)
   int width = 0, height = 0;              ///< pixel size of the JPEG
   bool panorama = false;                  ///< equirectangular 360 x 180 degrees, column W/2 = heading

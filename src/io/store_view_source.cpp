@@ -41,8 +41,8 @@ std::string StoreViewSource::describe() const {
          " panoramas)";
 }
 
-std::vector<StoredView> StoreViewSource::near(double lat_deg, double lon_deg, double radius_m, double heading_deg,
-                                              double heading_window_deg) const {
+std::vector<StoredView> StoreViewSource::near(double lat_deg, double lon_deg, double radius_m,
+                                              double heading_deg, double heading_window_deg) const {
   return store_->near(lat_deg, lon_deg, radius_m, heading_deg, heading_window_deg);
 }
 
@@ -77,8 +77,8 @@ std::shared_ptr<const StoredView> StoreViewSource::nearest(const ViewRequest& re
         std::snprintf(buf, sizeof buf,
                       "no stored view within %.1f m of (%.7f, %.7f) looking within %.0f deg of heading %.2f "
                       "(nearest view of any heading: %.1f m)",
-                      opt_.max_distance_m, req.lat_deg, req.lon_deg, opt_.max_heading_diff_deg, req.heading_deg,
-                      nearest_any);
+                      opt_.max_distance_m, req.lat_deg, req.lon_deg, opt_.max_heading_diff_deg,
+                      req.heading_deg, nearest_any);
       else
         std::snprintf(buf, sizeof buf, "no stored view within %.1f m of (%.7f, %.7f) at any heading",
                       opt_.max_distance_m, req.lat_deg, req.lon_deg);
@@ -219,9 +219,11 @@ std::shared_ptr<ViewSource> openViewSource(const std::string& path, const Folder
   std::error_code ec;
   const bool sqlite_name = fs::path(path).extension() == ".sqlite";
   if (fs::is_directory(path, ec) && !sqlite_name) return std::make_shared<FolderViewSource>(path, options);
-  if (sqlite_name || ImageryStore::looksLikeStore(path)) return std::make_shared<StoreViewSource>(path, options);
+  if (sqlite_name || ImageryStore::looksLikeStore(path))
+    return std::make_shared<StoreViewSource>(path, options);
   if (!fs::exists(path, ec))
-    throw std::runtime_error(path + ": no such database (a folder with poses.csv or a .sqlite imagery store)");
+    throw std::runtime_error(path +
+                             ": no such database (a folder with poses.csv or a .sqlite imagery store)");
   throw std::runtime_error(path + ": neither a database folder nor an imagery store (not an SQLite file)");
 }
 

@@ -1,0 +1,33 @@
+#pragma once
+#include <functional>
+#include <string>
+
+namespace CLI {
+class App;
+}
+
+namespace sd {
+
+/// What `safedrive db build` takes: an earlier clear drive (video + frame times + pose log).
+struct DbBuildArgs {
+  std::string video, frames_csv, poses, imu, out, config, source, licence;
+  double every_m = 2.0;        ///< keep a frame each time the car has moved this far
+  double fov_deg = 0;          ///< horizontal fov of the drive's camera (0: the config's camera)
+  double camera_height_m = 0;  ///< the camera above the road (0 = unknown)
+  int batch = 50;              ///< views per transaction
+  int jpeg_quality = 92;       ///< JPEG quality of the stored frames
+  bool progress = true;        ///< progress bar on stderr (when it is a terminal)
+};
+
+struct DbBuildSummary {
+  long long frames = 0, stored = 0, skipped_existing = 0, no_pose = 0;
+  double seconds = 0;
+};
+
+/// Builds (or resumes building) a store from a drive. Throws naming the file at fault.
+DbBuildSummary runDbBuild(const DbBuildArgs& a);
+
+/// Registers `safedrive db` (build, import, info, check).
+void addDbCommand(CLI::App& app);
+
+}  // namespace sd
