@@ -147,16 +147,7 @@ DbBuildSummary runDbBuild(const DbBuildArgs& a) {
   return sum;
 }
 
-namespace {
-
-struct ImportArgs {
-  std::string dir, poses, out, source, licence;
-  double fov_deg = 0;
-  int batch = 50;
-  bool progress = true;
-};
-
-void runImport(const ImportArgs& a) {
+long long runDbImport(const DbImportArgs& a) {
   const std::string csv_path = a.poses.empty() ? (fs::path(a.dir) / "poses.csv").string() : a.poses;
   CsvReader csv(csv_path);
   const int c_file = csv.column("file"), c_lat = csv.column("lat"), c_lon = csv.column("lon");
@@ -175,7 +166,14 @@ void runImport(const ImportArgs& a) {
   if (!fs::path(a.out).parent_path().empty()) fs::create_directories(fs::path(a.out).parent_path());
   ImageryStore store(a.out, ImageryStore::Mode::kCreate);
   ImageryStore::Batch batch(store, a.batch);
-  long long added = 0, rows = 0, panos = 0;
+  long long added = 0, rows = 0, panos = 0, total = 0;
+  {
+    std::ifstream count_in(csv_path);
+    std::string l;
+    while (std::getline(count_in, l))
+      if (l.find_first_not_of(" \t\r") != std::string::npos) ++total;
+    total = std::max(0LL, total - 1);  // the header
+  }
   ProgressBar bar("db import", a.progress);
   while (csv.next()) {
     ++rows;
@@ -222,12 +220,16 @@ void runImport(const ImportArgs& a) {
       ++added;
       panos += v.panorama ? 1 : 0;
     }
-    bar.update(rows, rows);
+    bar.update(rows, total);
   }
   batch.commit();
-  std::printf("db import: %lld rows of %s, %lld new views (%lld panoramas) in %s (%lld in all)\n", rows,
-              csv_path.c_str(), added, panos, a.out.c_str(), static_cast<long long>(store.count()));
+  if (a.verbose)
+    std::printf("db import: %lld rows of %s, %lld new views (%lld panoramas) in %s (%lld in all)\n", rows,
+                csv_path.c_str(), added, panos, a.out.c_str(), static_cast<long long>(store.count()));
+  return added;
 }
+
+namespace {
 
 void writeCoveragePng(const ImageryStore& store, const std::string& png) {
   const std::vector<StoredView> views = store.all();
@@ -336,7 +338,7 @@ void addDbCommand(CLI::App& app) {
         s.seconds > 0 ? s.stored / s.seconds : 0.0, b->out.c_str());
   });
 
-  auto im = std::make_shared<ImportArgs>();
+  auto im = std::make_shared<DbImportArgs>();
   CLI::App* imp = db->add_subcommand("import", "Import a folder of images or panoramas with their poses CSV");
   imp->add_option("--dir", im->dir, "folder of the images")->required()->check(CLI::ExistingDirectory);
   imp->add_option("--poses", im->poses,
@@ -347,7 +349,7 @@ void addDbCommand(CLI::App& app) {
   imp->add_option("--source", im->source, "source name (default import:<folder name>)");
   imp->add_option("--licence", im->licence, "licence of the imagery");
   imp->add_flag("--no-progress{false}", im->progress, "no progress bar");
-  imp->callback([im]() { runImport(*im); });
+  imp->callback([im]() { runDbImport(*im); });
 
   auto info_path = std::make_shared<std::string>();
   auto info_png = std::make_shared<std::string>();

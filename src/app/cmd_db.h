@@ -27,6 +27,19 @@ struct DbBuildSummary {
 /// Builds (or resumes building) a store from a drive. Throws naming the file at fault.
 DbBuildSummary runDbBuild(const DbBuildArgs& a);
 
+/// What `safedrive db import` takes: a folder of images (or panoramas) and their poses CSV.
+struct DbImportArgs {
+  std::string dir, poses, out, source, licence;  ///< poses empty: DIR/poses.csv
+  double fov_deg = 0;                            ///< fov of every image when the CSV has no fov column
+  int batch = 50;                                ///< views per transaction
+  bool progress = true;                          ///< progress on stderr
+  bool verbose = true;                           ///< a summary line on stdout
+};
+
+/// Imports (or resumes importing) a folder into a store; returns the number of new views. Throws naming the
+/// file (and CSV line) at fault.
+long long runDbImport(const DbImportArgs& a);
+
 /// Registers `safedrive db` (build, import, info, check).
 void addDbCommand(CLI::App& app);
 

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "app/cmd_db.h"
 #include "app/cmd_replay.h"
 #include "app/cmd_synth.h"
 #include "app/config_loader.h"
@@ -70,6 +71,25 @@ fs::path drive(const DemoArgs& a) {
   return dir;
 }
 
+// The demo's imagery store: the drive's clear database frames imported once into DRIVE/db.sqlite (the
+// panoramas stay out of it, so the demo's views and figures are those of the folder it came from).
+fs::path demoStore(const fs::path& dir) {
+  const fs::path store = dir / "db.sqlite";
+  const fs::path stamp = dir / ".store-complete";
+  if (fs::exists(stamp) && fs::exists(store)) return store;
+  for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(store.string() + suffix);
+  DbImportArgs im;
+  im.dir = (dir / "db").string();
+  im.out = store.string();
+  im.source = "synth:clear-database-drive";
+  im.progress = false;
+  im.verbose = false;
+  const long long n = runDbImport(im);
+  std::printf("demo: imagery store %s (%lld views of the clear drive)\n", store.c_str(), n);
+  std::ofstream(stamp) << "1\n";
+  return store;
+}
+
 }  // namespace
 
 void addDemoCommand(CLI::App& app) {
@@ -95,7 +115,7 @@ void addDemoCommand(CLI::App& app) {
     r.frames_csv = (dir / "live" / "frame_times.csv").string();
     r.poses = (dir / "live" / "gps.csv").string();
     r.imu = (dir / "live" / "imu.csv").string();
-    r.db_dir = (dir / "db").string();
+    r.db_dir = demoStore(dir).string();
     r.out = a->out;
     r.trace = (fs::path(a->out) / "trace.json").string();
     r.config = a->config;
