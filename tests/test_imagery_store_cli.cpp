@@ -251,7 +251,7 @@ TEST_CASE("db check finds a damaged blob, db info reports and draws the store") 
     // Cut the JPEG in half, as a crashed writer outside SQLite might have.
     char sql[160];
     std::snprintf(sql, sizeof sql,
-                  "UPDATE images SET jpeg = substr(jpeg, 1, length(jpeg) / 2) WHERE id = %lld",
+                  "UPDATE image_data SET jpeg = substr(jpeg, 1, length(jpeg) / 2) WHERE id = %lld",
                   static_cast<long long>(victim));
     REQUIRE(sqlite3_exec(s.handle(), sql, nullptr, nullptr, nullptr) == SQLITE_OK);
   }

@@ -190,7 +190,12 @@ CREATE TABLE derived(
   image_id INTEGER NOT NULL REFERENCES images(id) ON DELETE CASCADE,
   kind TEXT NOT NULL, params_key TEXT NOT NULL, data BLOB NOT NULL,
   PRIMARY KEY(image_id, kind, params_key));
+CREATE TABLE image_data(id INTEGER PRIMARY KEY REFERENCES images(id) ON DELETE CASCADE, jpeg BLOB NOT NULL);
+INSERT INTO image_data(id, jpeg) SELECT id, jpeg FROM images;
+ALTER TABLE images DROP COLUMN jpeg;
 )sql";
+// (Version 2 keeps the JPEG bytes in their own table: a row of `images` is then ~150 bytes, so a position
+// query reads a few pages instead of a page per view.)
 
 class Stmt {
  public:
@@ -400,8 +405,11 @@ void ImageryStore::setUp(Mode mode) {
     exec("PRAGMA synchronous=NORMAL");  // WAL + NORMAL: a process crash never loses a committed batch
   }
   exec("PRAGMA foreign_keys=ON");
+  // Reads through a memory map and a 32 MB page cache: a query touches pages, not system calls.
+  exec("PRAGMA mmap_size=1073741824");
+  exec("PRAGMA cache_size=-32000");
   // The tables a store has: a file that lost one is damaged, not a store of another version.
-  for (const char* t : {"images", "images_rtree", "derived", "meta"}) {
+  for (const char* t : {"images", "images_rtree", "image_data", "derived", "meta"}) {
     Stmt q(db_, std::string("SELECT 1 FROM sqlite_master WHERE name='") + t + "'",
            [this](const std::string& w) { fail(w); });
     if (!q.step()) throw std::runtime_error(path_ + ": corrupt: the store has no table '" + t + "'");
@@ -455,8 +463,8 @@ std::int64_t ImageryStore::insertLocked(const StoredView& v) {
     throw std::runtime_error(path_ + ": view " + v.source + "/" + v.source_key + ": no image");
   Stmt q(db_,
          "INSERT OR IGNORE INTO images(lat,lon,alt,heading,pitch,roll,camera_height_m,fov_deg,fx,fy,cx,cy,"
-         "width,height,is_panorama,captured_at_ms,source,source_key,licence,jpeg) "
-         "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+         "width,height,is_panorama,captured_at_ms,source,source_key,licence) "
+         "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
          [this](const std::string& w) { fail(w); });
   int k = 1;
   for (double x : {v.lat_deg, v.lon_deg, v.alt_m, v.heading_deg, v.pitch_deg, v.roll_deg, v.camera_height_m,
@@ -469,10 +477,14 @@ std::int64_t ImageryStore::insertLocked(const StoredView& v) {
   q.bind(k++, v.source);
   q.bind(k++, v.source_key);
   q.bind(k++, v.licence);
-  q.bindBlob(k++, v.jpeg);
   q.step();
   if (sqlite3_changes(db_) == 0) return 0;
-  return sqlite3_last_insert_rowid(db_);
+  const std::int64_t id = sqlite3_last_insert_rowid(db_);
+  Stmt b(db_, "INSERT INTO image_data(id, jpeg) VALUES(?, ?)", [this](const std::string& w) { fail(w); });
+  b.bind(1, id);
+  b.bindBlob(2, v.jpeg);
+  b.step();
+  return id;
 }
 
 std::int64_t ImageryStore::insert(const StoredView& v) {
@@ -522,7 +534,8 @@ bool ImageryStore::contains(const std::string& source, const std::string& source
 std::optional<StoredView> ImageryStore::get(std::int64_t id, bool with_jpeg) const {
   std::lock_guard<std::recursive_mutex> lock(mu_);
   Stmt q(db_,
-         std::string("SELECT ") + kColumns + (with_jpeg ? ",i.jpeg" : "") + " FROM images i WHERE i.id=?",
+         std::string("SELECT ") + kColumns + (with_jpeg ? ",d.jpeg" : "") +
+             " FROM images i LEFT JOIN image_data d ON d.id = i.id WHERE i.id=?",
          [this](const std::string& w) { fail(w); });
   q.bind(1, id);
   if (!q.step()) return std::nullopt;
@@ -638,7 +651,7 @@ StoreInfo ImageryStore::info() const {
   {
     Stmt q(db_,
            "SELECT count(*), coalesce(sum(is_panorama),0), min(lat), max(lat), min(lon), max(lon), "
-           "coalesce(sum(length(jpeg)),0) FROM images",
+           "(SELECT coalesce(sum(length(jpeg)),0) FROM image_data) FROM images",
            failer);
     if (q.step()) {
       s.images = q.i(0);
@@ -690,13 +703,20 @@ StoreCheck ImageryStore::check(const std::function<void(std::int64_t, std::int64
           "orphan: view without an R*Tree entry, id");
   orphans("SELECT DISTINCT image_id FROM derived WHERE image_id NOT IN (SELECT id FROM images)",
           "orphan: derived data of no view, image id");
+  orphans("SELECT id FROM image_data WHERE id NOT IN (SELECT id FROM images)",
+          "orphan: image bytes of no view, id");
+  orphans("SELECT id FROM images WHERE id NOT IN (SELECT id FROM image_data)",
+          "view without image bytes, id");
   std::int64_t total = 0;
   {
     Stmt q(db_, "SELECT count(*) FROM images", failer);
     if (q.step()) total = q.i(0);
   }
   try {
-    Stmt q(db_, "SELECT id, width, height, is_panorama, jpeg FROM images ORDER BY id", failer);
+    Stmt q(db_,
+           "SELECT i.id, i.width, i.height, i.is_panorama, d.jpeg FROM images i JOIN image_data d ON "
+           "d.id = i.id ORDER BY i.id",
+           failer);
     while (q.step()) {
       const std::int64_t id = q.i(0);
       std::string why;

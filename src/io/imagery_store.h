@@ -6,7 +6,8 @@
 // Schema (version kSchemaVersion; PRAGMA application_id = kApplicationId, PRAGMA user_version = version):
 //   images(id INTEGER PRIMARY KEY, lat, lon, alt, heading, pitch, roll, camera_height_m, fov_deg,
 //          fx, fy, cx, cy, width, height, is_panorama, captured_at_ms, source, source_key, licence,
-//          jpeg BLOB, UNIQUE(source, source_key))
+//          UNIQUE(source, source_key))
+//   image_data(id PRIMARY KEY REFERENCES images, jpeg BLOB)   the bytes apart, so position queries stay small
 //   images_rtree  R*Tree (id, min_lat, max_lat, min_lon, max_lon), kept by triggers on images
 //   derived(image_id, kind, params_key, data BLOB, PRIMARY KEY(image_id, kind, params_key))
 //   meta(key PRIMARY KEY, value)  'created_by', 'created_at'
