@@ -147,6 +147,10 @@ TEST_CASE("store: every field of a view round-trips, and (source, key) is stored
   REQUIRE(sqlite3_step(q) == SQLITE_ROW);
   CHECK(std::string(reinterpret_cast<const char*>(sqlite3_column_text(q, 0))) == "wal");
   sqlite3_finalize(q);
+  // The reader over raw bytes (the fuzz entry) reads the same store from its file's bytes.
+  const auto mem = ImageryStore::fromBytes(readAll(path), "copy");
+  CHECK(mem->count() == 2);
+  CHECK(mem->get(id)->jpeg == e.jpeg);
   fs::remove_all(dir);
 }
 
