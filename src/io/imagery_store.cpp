@@ -568,14 +568,18 @@ std::vector<StoredView> ImageryStore::inBox(double min_lat, double max_lat, doub
   return v;
 }
 
-std::vector<StoredView> ImageryStore::near(double lat, double lon, double radius_m, double heading_deg,
-                                           double heading_window_deg) const {
+std::vector<StoredView> ImageryStore::aroundBox(double lat, double lon, double radius_m) const {
   if (!std::isfinite(lat) || !std::isfinite(lon) || !(radius_m >= 0)) return {};
   // A box that holds the circle: 1 degree of latitude is at least 110.5 km, of longitude that times cos(lat).
   const double dlat = radius_m / 110000.0 + 1e-9;
   const double c = std::cos(std::min(89.9, std::abs(lat) + dlat) * M_PI / 180.0);
   const double dlon = std::min(180.0, dlat / std::max(c, 1e-6));
-  std::vector<StoredView> box = inBox(lat - dlat, lat + dlat, lon - dlon, lon + dlon);
+  return inBox(lat - dlat, lat + dlat, lon - dlon, lon + dlon);
+}
+
+std::vector<StoredView> ImageryStore::near(double lat, double lon, double radius_m, double heading_deg,
+                                           double heading_window_deg) const {
+  std::vector<StoredView> box = aroundBox(lat, lon, radius_m);
   std::vector<std::pair<double, StoredView>> hits;
   for (auto& s : box) {
     const double d = distanceM(lat, lon, s.lat_deg, s.lon_deg);

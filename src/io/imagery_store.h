@@ -129,6 +129,9 @@ class ImageryStore {
   /// without their bytes.
   std::vector<StoredView> near(double lat_deg, double lon_deg, double radius_m, double heading_deg = 0,
                                double heading_window_deg = 180) const;
+  /// Views (no bytes) in a box that holds the disc of radius_m around (lat, lon): a superset of near()'s
+  /// answer without its distance computations, in id order.
+  std::vector<StoredView> aroundBox(double lat_deg, double lon_deg, double radius_m) const;
   /// Every view without its bytes, in id order.
   std::vector<StoredView> all() const;
   std::int64_t count() const;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <opencv2/imgproc.hpp>
@@ -51,11 +52,34 @@ std::shared_ptr<const StoredView> StoreViewSource::nearest(const ViewRequest& re
     if (why) *why = "request position or heading is not finite";
     return nullptr;
   }
-  // The R*Tree narrows the store to a disc a little wider than max_distance_m; the choice among those is the
-  // folder source's: distance in the local frame, the first in id order on a tie.
+  // A search asks for the same request several times (its key, then its pixels): answered from a memo.
+  std::string memo_key(3 * sizeof(double), '\0');
+  std::memcpy(memo_key.data(), &req.lat_deg, sizeof(double));
+  std::memcpy(memo_key.data() + sizeof(double), &req.lon_deg, sizeof(double));
+  std::memcpy(memo_key.data() + 2 * sizeof(double), &req.heading_deg, sizeof(double));
+  {
+    std::lock_guard<std::mutex> lock(memo_mu_);
+    auto it = memo_.find(memo_key);
+    if (it != memo_.end()) {
+      if (!it->second.first && why) *why = it->second.second;
+      return it->second.first;
+    }
+  }
+  std::string reason;
+  auto found = nearestUncached(req, &reason);
+  std::lock_guard<std::mutex> lock(memo_mu_);
+  if (memo_.size() >= 4096) memo_.clear();
+  memo_.emplace(memo_key, std::make_pair(found, reason));
+  if (!found && why) *why = reason;
+  return found;
+}
+
+std::shared_ptr<const StoredView> StoreViewSource::nearestUncached(const ViewRequest& req,
+                                                                   std::string* why) const {
+  // The R*Tree narrows the store to a box around a disc a little wider than max_distance_m; the choice among
+  // those is the folder source's: distance in the local frame, the first in id order on a tie.
   const double radius = opt_.max_distance_m * 1.01 + 1.0;
-  std::vector<StoredView> cands = store_->near(req.lat_deg, req.lon_deg, radius);
-  std::sort(cands.begin(), cands.end(), [](const StoredView& a, const StoredView& b) { return a.id < b.id; });
+  std::vector<StoredView> cands = store_->aroundBox(req.lat_deg, req.lon_deg, radius);
   const Eigen::Vector3d p = frame_.toEnu(req.lat_deg, req.lon_deg);
   int best = -1;
   double best_d = std::numeric_limits<double>::infinity(), nearest_any = best_d;

@@ -43,6 +43,7 @@ class StoreViewSource : public ViewSource {
   static constexpr std::int64_t kMaxPixels = std::int64_t{64} << 20;
 
  private:
+  std::shared_ptr<const StoredView> nearestUncached(const ViewRequest& req, std::string* why) const;
   cv::Mat decoded(const StoredView& s, std::string* why) const;
   bool snaps(const StoredView& s, const ViewRequest& req) const;
 
@@ -51,6 +52,10 @@ class StoreViewSource : public ViewSource {
   std::unique_ptr<ImageryStore> store_;
   std::int64_t count_ = 0, panoramas_ = 0;
   LocalEnu frame_;  // around the first stored view, as the folder source's frame is around its first image
+
+  // nearest() by request (lat, lon, heading bits): the view (or nullptr) and the reason.
+  mutable std::mutex memo_mu_;
+  mutable std::unordered_map<std::string, std::pair<std::shared_ptr<const StoredView>, std::string>> memo_;
 
   mutable std::mutex mu_;
   mutable std::list<std::int64_t> lru_;
