@@ -246,8 +246,8 @@ std::shared_ptr<ViewSource> openViewSource(const std::string& path, const Folder
   if (sqlite_name || ImageryStore::looksLikeStore(path))
     return std::make_shared<StoreViewSource>(path, options);
   if (!fs::exists(path, ec))
-    throw std::runtime_error(path +
-                             ": no such database (a folder with poses.csv or a .sqlite imagery store)");
+    throw std::runtime_error(
+        path + ": does not exist (a database is a folder with poses.csv or a .sqlite imagery store)");
   throw std::runtime_error(path + ": neither a database folder nor an imagery store (not an SQLite file)");
 }
 
