@@ -69,6 +69,9 @@ target_include_directories(sd_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS} ${GEOGRA
 target_link_libraries(sd_core PUBLIC ${OpenCV_LIBS} TBB::tbb Eigen3::Eigen nlohmann_json::nlohmann_json ${GEOGRAPHICLIB_LIBRARY}
                                      Threads::Threads)
 safedrive_library(sd_io io)
+# The pose-log readers, one module per format (src/io/poses/), belong to sd_io.
+file(GLOB _pose_readers CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/io/poses/*.cpp")
+target_sources(sd_io PRIVATE ${_pose_readers})
 safedrive_link(sd_io sd_core CURL::libcurl SQLite::SQLite3)
 safedrive_library(sd_stages stages)
 safedrive_link(sd_stages sd_core sd_io)

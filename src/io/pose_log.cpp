@@ -9,6 +9,9 @@
 #include "core/geodesy.h"
 #include "core/rotation.h"
 #include "io/csv.h"
+#include "io/poses/comma2k19.h"
+#include "io/poses/generic_csv.h"
+#include "io/poses/gopro.h"
 
 namespace sd {
 
@@ -24,38 +27,12 @@ void checkIncreasing(const CsvReader& csv, int col, double t, const std::vector<
   }
 }
 
-double latitude(const CsvReader& csv, int col) {
-  const double v = csv.number(col);
-  if (v < -90.0 || v > 90.0)
-    throw CsvError(csv.where(col) + ": latitude " + csv.text(col) + " outside [-90, 90]");
-  return v;
-}
-
-double longitude(const CsvReader& csv, int col) {
-  const double v = csv.number(col);
-  if (v < -180.0 || v > 180.0) {
-    throw CsvError(csv.where(col) + ": longitude " + csv.text(col) + " outside [-180, 180]");
-  }
-  return v;
-}
-
 // Empty or unusable input is an error, never an empty success: a log with a header and no rows would
 // replay a whole drive with no pose (or no IMU) and say nothing.
 template <class Log>
 Log requireRows(Log log, const std::string& what) {
   if (log.samples.empty()) throw CsvError(log.source + ": " + what);
   return log;
-}
-
-std::optional<double> optionalCol(const CsvReader& csv, std::optional<int> col) {
-  if (!col) return std::nullopt;
-  return csv.optionalNumber(*col);
-}
-
-std::optional<double> nonNegative(const CsvReader& csv, std::optional<int> col) {
-  auto v = optionalCol(csv, col);
-  if (v && *v < 0) throw CsvError(csv.where(*col) + ": " + csv.text(*col) + " must not be negative");
-  return v;
 }
 
 std::string cell(const std::optional<double>& v, const char* fmt) {
@@ -98,34 +75,7 @@ double interp(const std::vector<double>& t, const std::vector<double>& y, double
 }  // namespace
 
 PoseLog readPoseLog(const std::string& path) {
-  CsvReader csv(path);
-  const int c_t = csv.column("t_s"), c_lat = csv.column("lat"), c_lon = csv.column("lon");
-  const auto c_alt = csv.findColumn("alt_m"), c_head = csv.findColumn("heading_deg");
-  const auto c_pitch = csv.findColumn("pitch_deg"), c_roll = csv.findColumn("roll_deg");
-  const auto c_speed = csv.findColumn("speed_mps"), c_acc = csv.findColumn("accuracy_m");
-  PoseLog log;
-  log.source = path;
-  std::vector<double> times;
-  while (csv.next()) {
-    PoseSample s;
-    s.t_s = csv.number(c_t);
-    checkIncreasing(csv, c_t, s.t_s, times);
-    s.lat_deg = latitude(csv, c_lat);
-    s.lon_deg = longitude(csv, c_lon);
-    s.alt_m = optionalCol(csv, c_alt);
-    s.heading_deg = optionalCol(csv, c_head);
-    if (s.heading_deg) s.heading_deg = wrap360(*s.heading_deg);
-    s.pitch_deg = optionalCol(csv, c_pitch);
-    if (s.pitch_deg && std::abs(*s.pitch_deg) > 90.0) {
-      throw CsvError(csv.where(*c_pitch) + ": pitch " + csv.text(*c_pitch) + " outside [-90, 90]");
-    }
-    s.roll_deg = optionalCol(csv, c_roll);
-    s.speed_mps = nonNegative(csv, c_speed);
-    s.accuracy_m = nonNegative(csv, c_acc);
-    times.push_back(s.t_s);
-    log.samples.push_back(s);
-  }
-  return requireRows(std::move(log), "no pose rows after the header");
+  return readGenericCsvFile(path).poses;  // the generic CSV reader, stopping at the first bad line
 }
 
 ImuLog readImuLog(const std::string& path) {
@@ -174,27 +124,7 @@ void writeImuLog(const std::string& path, const ImuLog& log) {
 }
 
 PoseLog poseLogFromComma2k19Gnss(const std::string& gnss_csv) {
-  CsvReader csv(gnss_csv);
-  const int c_t = csv.column("t_boot_s"), c_lat = csv.column("lat_deg"), c_lon = csv.column("lon_deg");
-  const int c_speed = csv.column("speed_mps"), c_alt = csv.column("alt_m"),
-            c_bearing = csv.column("bearing_deg");
-  PoseLog log;
-  log.source = gnss_csv;
-  std::vector<double> times;
-  while (csv.next()) {
-    PoseSample s;
-    s.t_s = csv.number(c_t);
-    checkIncreasing(csv, c_t, s.t_s, times);
-    s.lat_deg = latitude(csv, c_lat);
-    s.lon_deg = longitude(csv, c_lon);
-    s.speed_mps = nonNegative(csv, c_speed);
-    s.alt_m = csv.optionalNumber(c_alt);
-    s.heading_deg = csv.optionalNumber(c_bearing);
-    if (s.heading_deg) s.heading_deg = wrap360(*s.heading_deg);
-    times.push_back(s.t_s);
-    log.samples.push_back(s);
-  }
-  return requireRows(std::move(log), "no GNSS rows after the header");
+  return readComma2k19GnssFile(gnss_csv).poses;
 }
 
 std::vector<FusedFramePose> readComma2k19FramesPose(const std::string& frames_pose_csv) {
@@ -289,26 +219,7 @@ ImuLog imuLogFromComma2k19Accel(const std::string& accel_csv, const PoseLog& spe
 }
 
 PoseLog poseLogFromGoProGps5(const std::string& gps5_csv) {
-  CsvReader csv(gps5_csv);
-  const int c_t = csv.column("t_video_s"), c_lat = csv.column("lat_deg"), c_lon = csv.column("lon_deg");
-  const int c_alt = csv.column("alt_m"), c_speed = csv.column("speed2d_mps");
-  const auto c_fix = csv.findColumn("gps_fix");
-  PoseLog log;
-  log.source = gps5_csv;
-  std::vector<double> times;
-  while (csv.next()) {
-    if (c_fix && !csv.empty(*c_fix) && csv.integer(*c_fix) < 2) continue;
-    PoseSample s;
-    s.t_s = csv.number(c_t);
-    checkIncreasing(csv, c_t, s.t_s, times);
-    s.lat_deg = latitude(csv, c_lat);
-    s.lon_deg = longitude(csv, c_lon);
-    s.alt_m = csv.optionalNumber(c_alt);
-    s.speed_mps = nonNegative(csv, c_speed);
-    times.push_back(s.t_s);
-    log.samples.push_back(s);
-  }
-  return requireRows(std::move(log), "no rows with a GPS fix (gps_fix >= 2)");
+  return readGoProGps5Text(poses_detail::readFile(gps5_csv), gps5_csv).poses;
 }
 
 }  // namespace sd
