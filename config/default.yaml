@@ -177,3 +177,11 @@ relative_pose:
   # the facades; PnP places the live camera; the road plane at the camera height then gives the lanes, also
   # where the road shows no texture (snow) and when the database view is far ahead or behind
   enabled: true
+
+pose:
+  # only fixes at or before each frame, predicted forward along the newest fixes' speed and turn rate, as a
+  # live run has them; "smooth" (look-ahead interpolation) is for offline work only (replay --pose-mode smooth)
+  mode: causal
+  extrapolation_horizon_s: 0.5
+  predict_turn: true
+  max_heading_rate_deg_s: 45.0

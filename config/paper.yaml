@@ -181,3 +181,10 @@ overlay:
   draw_polylines: false
   line_thickness: 2
   border_px: 1
+
+pose:
+  # The paper gives each recorded image its logged location and heading and processes the drive offline
+  # (about 8 s per frame, Sec. "Performance"; DriveData logs and Street View stills); it predicts nothing
+  # past a fix. The look-ahead interpolation between the fixes around each frame is that offline use, and is
+  # what this file has always measured: keep it so the paper's figures stay as they were.
+  mode: smooth

@@ -5,6 +5,7 @@
 #include "app/cmd_align.h"
 #include "app/cmd_demo.h"
 #include "app/cmd_eval.h"
+#include "app/cmd_poses.h"
 #include "app/cmd_replay.h"
 #include "app/cmd_synth.h"
 
@@ -23,6 +24,7 @@ int runCli(int argc, char** argv) {
   addEvalCommand(app);
   addReplayCommand(app);
   addDemoCommand(app);
+  addPosesCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

@@ -9,6 +9,7 @@
 #include "core/camera.h"
 #include "io/folder_view_source.h"
 #include "io/pose_log.h"
+#include "io/poses/registry.h"
 #include "io/video_frame_source.h"
 
 namespace sd {
@@ -63,9 +64,16 @@ RunSummary runReplay(const ReplayArgs& a) {
 #endif
   SafeDriveConfig cfg = loadConfig(a.config, a.sets);
   VideoFrameSource source(a.video, a.frames_csv);
-  PoseLog poses = readPoseLog(a.poses);
-  ImuLog imu = a.imu.empty() ? ImuLog{} : readImuLog(a.imu);
-  PoseInterpolator interp(cfg.pose, std::move(poses), std::move(imu));
+  if (!a.pose_mode.empty()) cfg.pose.mode = a.pose_mode;
+  if (std::string err = cfg.pose.check(); !err.empty()) throw std::runtime_error("--pose-mode: " + err);
+  PoseReadOptions read_opt;
+  read_opt.bad_lines = parseBadLinePolicy(a.pose_bad_lines);
+  PoseReadResult read = readPoses(a.poses, a.poses_format, read_opt);
+  if (read.bad_lines > 0 || read.no_fix > 0)
+    std::fprintf(stderr, "%s: %s\n", a.poses.c_str(), read.summary().c_str());
+  // An IMU log given on the command line wins over the orientation the pose format carries.
+  ImuLog imu = a.imu.empty() ? std::move(read.imu) : readImuLog(a.imu);
+  PoseInterpolator interp(cfg.pose, std::move(read.poses), std::move(imu));
   auto views = std::make_shared<FolderViewSource>(a.db_dir, cfg.folder);
   ViewRequest shape;
   shape.width = source.size().width;
@@ -98,6 +106,11 @@ RunSummary runReplay(const ReplayArgs& a) {
     throw std::runtime_error(a.poses + ": no frame of " + a.video +
                              " has a pose (the log's times do not overlap the frames')");
   s.json["video"] = a.video;
+  s.json["poses"] = {{"file", a.poses},
+                     {"format", read.format},
+                     {"mode", cfg.pose.mode},
+                     {"bad_lines", read.bad_lines},
+                     {"no_fix", read.no_fix}};
   s.json["config"] = a.config.empty() ? "<defaults>" : a.config;
   writeJsonFile((std::filesystem::path(a.out) / "summary.json").string(), s.json);
   printSummary(s, pipeline, a.out);
@@ -110,7 +123,22 @@ void addReplayCommand(CLI::App& app) {
       app.add_subcommand("replay", "Run a recorded drive (video + pose log) through the pipeline");
   cmd->add_option("--video", a->video, "video file of the drive")->required()->check(CLI::ExistingFile);
   cmd->add_option("--frames-csv", a->frames_csv, "per-frame time stamps (frame_index,pts_time_s)");
-  cmd->add_option("--poses", a->poses, "pose log CSV (t_s,lat,lon[,heading_deg,...])")->required();
+  cmd->add_option("--poses", a->poses,
+                  "pose log: generic CSV, DriveData, NMEA, GPX, KITTI oxts, gpsd JSON, "
+                  "comma2k19, GoPro GPS5 (see --poses-format)")
+      ->required();
+  cmd->add_option("--poses-format", a->poses_format, "pose log format, or auto (detected from the content)")
+      ->check(CLI::IsMember([] {
+        std::vector<std::string> v{"auto"};
+        for (const auto& f : poseFormats()) v.push_back(f);
+        return v;
+      }()));
+  cmd->add_option("--pose-mode", a->pose_mode,
+                  "causal (fixes at or before each frame, as live; default) or smooth (look-ahead "
+                  "interpolation, offline); default: the config's pose.mode")
+      ->check(CLI::IsMember({"causal", "smooth"}));
+  cmd->add_option("--pose-bad-lines", a->pose_bad_lines, "a bad line of the pose log: stop (default) or skip")
+      ->check(CLI::IsMember({"stop", "skip"}));
   cmd->add_option("--imu", a->imu, "IMU log CSV (t_s,pitch_deg,roll_deg)");
   cmd->add_option("--db-dir", a->db_dir, "database folder with poses.csv")->required();
   cmd->add_option("--out", a->out, "output folder")->required();

@@ -9,6 +9,9 @@ namespace sd {
 
 struct ReplayArgs {
   std::string video, frames_csv, poses, imu, db_dir, out, trace, config;
+  std::string poses_format = "auto";  ///< a name of sd::poseFormats(), or "auto" (detected from the content)
+  std::string pose_mode;              ///< "causal" | "smooth"; empty: the config's pose.mode
+  std::string pose_bad_lines = "stop";  ///< "stop" | "skip" (skipped lines counted and reported)
   std::vector<std::string> sets;
   double fov_deg = 0;
   bool realtime = false;

@@ -29,6 +29,8 @@ double lerp(double a, double b, double f) { return a + f * (b - a); }
 }  // namespace
 
 std::string PoseInterpolatorOptions::check() const {
+  if (mode != "causal" && mode != "smooth") return "mode must be causal or smooth (got '" + mode + "')";
+  if (!(max_heading_rate_deg_s > 0)) return "max_heading_rate_deg_s must be > 0";
   if (!(max_gap_s > 0)) return "max_gap_s must be > 0 (got " + std::to_string(max_gap_s) + ")";
   if (!(extrapolation_horizon_s >= 0)) return "extrapolation_horizon_s must be >= 0";
   if (!(min_speed_for_heading_mps >= 0)) return "min_speed_for_heading_mps must be >= 0";
@@ -85,22 +87,22 @@ std::optional<double> PoseInterpolator::segmentSpeed(std::size_t a, std::size_t 
   return distanceM(sa.lat_deg, sa.lon_deg, sb.lat_deg, sb.lon_deg) / dt;
 }
 
-std::optional<double> PoseInterpolator::sampleSpeed(std::size_t i) const {
+std::optional<double> PoseInterpolator::sampleSpeed(std::size_t i, bool causal) const {
   const PoseSample& s = poses_.samples[i];
   if (s.speed_mps) return s.speed_mps;
   const std::size_t n = poses_.samples.size();
   std::optional<double> before = i > 0 ? segmentSpeed(i - 1, i) : std::nullopt;
-  std::optional<double> after = i + 1 < n ? segmentSpeed(i, i + 1) : std::nullopt;
+  std::optional<double> after = !causal && i + 1 < n ? segmentSpeed(i, i + 1) : std::nullopt;
   if (before && after) return 0.5 * (*before + *after);
   return before ? before : after;
 }
 
-std::optional<double> PoseInterpolator::motionHeading(std::size_t i) const {
+std::optional<double> PoseInterpolator::motionHeading(std::size_t i, bool causal) const {
   const std::size_t n = poses_.samples.size();
   const double t = poses_.samples[i].t_s;
   std::size_t j = i, k = i;
   if (i > 0 && t - poses_.samples[i - 1].t_s <= opt_.max_gap_s) j = i - 1;
-  if (i + 1 < n && poses_.samples[i + 1].t_s - t <= opt_.max_gap_s) k = i + 1;
+  if (!causal && i + 1 < n && poses_.samples[i + 1].t_s - t <= opt_.max_gap_s) k = i + 1;
   if (j == k) return std::nullopt;
   const PoseSample& a = poses_.samples[j];
   const PoseSample& b = poses_.samples[k];
@@ -111,6 +113,10 @@ std::optional<double> PoseInterpolator::motionHeading(std::size_t i) const {
 }
 
 std::optional<double> PoseInterpolator::sampleHeading(std::size_t i, bool* from_motion) const {
+  return headingAt(i, opt_.causal(), from_motion);
+}
+
+std::optional<double> PoseInterpolator::headingAt(std::size_t i, bool causal, bool* from_motion) const {
   if (from_motion) *from_motion = false;
   if (i >= poses_.samples.size()) return std::nullopt;
   // The heading of sample j without a hold: the logged course while moving, else the bearing of motion.
@@ -121,7 +127,7 @@ std::optional<double> PoseInterpolator::sampleHeading(std::size_t i, bool* from_
     if (s.heading_deg && !slow) return s.heading_deg;
     if (slow) return std::nullopt;
     motion = true;
-    return motionHeading(j);
+    return motionHeading(j, causal);
   };
   bool motion = false;
   if (auto h = direct(i, motion)) {
@@ -165,10 +171,23 @@ bool PoseInterpolator::imuAttitude(double t, double& pitch, double& roll) const 
   return true;
 }
 
+bool PoseInterpolator::imuAttitudeCausal(double t, double& pitch, double& roll) const {
+  const auto& s = imu_.samples;
+  const auto it =
+      std::upper_bound(s.begin(), s.end(), t, [](double v, const ImuSample& x) { return v < x.t_s; });
+  if (it == s.begin()) return false;  // no IMU sample at or before t
+  const ImuSample& a = *(it - 1);
+  if (t - a.t_s > opt_.max_imu_gap_s) return false;
+  pitch = a.pitch_deg;
+  roll = a.roll_deg;
+  return true;
+}
+
 void PoseInterpolator::attitude(double t, const PoseSample& a, const PoseSample* b, double f, GeoPose& out,
                                 PoseLookup& r) const {
   double imu_pitch = 0, imu_roll = 0;
-  const bool have_imu = imuAttitude(t, imu_pitch, imu_roll);
+  const bool have_imu =
+      opt_.causal() ? imuAttitudeCausal(t, imu_pitch, imu_roll) : imuAttitude(t, imu_pitch, imu_roll);
   if (a.pitch_deg && (!b || b->pitch_deg)) {
     out.pitch_deg = b ? lerp(*a.pitch_deg, *b->pitch_deg, f) : *a.pitch_deg;
     r.attitude = AttitudeSource::kPoseLog;
@@ -186,10 +205,69 @@ void PoseInterpolator::attitude(double t, const PoseSample& a, const PoseSample*
   }
 }
 
+PoseLookup PoseInterpolator::atCausal(double t) const {
+  const auto& s = poses_.samples;
+  // The newest fix at or before t; nothing after it is looked at.
+  const auto it =
+      std::upper_bound(s.begin(), s.end(), t, [](double v, const PoseSample& x) { return v < x.t_s; });
+  if (it == s.begin()) {
+    return noPose("before_log",
+                  fmt("t = %.6f s is %.3f s before the first pose sample", t, s.front().t_s - t));
+  }
+  const auto last = static_cast<std::size_t>(it - s.begin()) - 1;
+  const PoseSample& L = s[last];
+  const double dt = t - L.t_s;
+  if (dt > opt_.extrapolation_horizon_s) {
+    return noPose("beyond_horizon",
+                  fmt("t = %.6f s is %.3f s after the newest fix before it (horizon %.3f s)", t, dt,
+                      opt_.extrapolation_horizon_s));
+  }
+  PoseLookup r;
+  const std::optional<double> h = headingAt(last, true, &r.heading_from_motion);
+  if (!h) return noPose("heading_unknown", fmt("no heading at the newest pose sample (t = %.6f s)", L.t_s));
+  const std::optional<double> v = sampleSpeed(last, true);
+  if (!v && dt > 0) {
+    return noPose("speed_unknown",
+                  fmt("cannot predict %.3f s ahead: no speed at the newest pose sample", dt));
+  }
+  // Heading rate of the newest two fixes (both causal headings), for a constant-turn prediction.
+  double rate_deg_s = 0;
+  if (opt_.predict_turn && last > 0 && v && *v >= opt_.min_speed_for_heading_mps) {
+    const double seg = L.t_s - s[last - 1].t_s;
+    if (seg > 0 && seg <= opt_.max_gap_s) {
+      if (const std::optional<double> hp = headingAt(last - 1, true, nullptr)) {
+        rate_deg_s = std::clamp(angleDiffDeg(*hp, *h) / seg, -opt_.max_heading_rate_deg_s,
+                                opt_.max_heading_rate_deg_s);
+      }
+    }
+  }
+  GeoPose p;
+  LatLon ll{L.lat_deg, L.lon_deg};
+  if (dt > 0 && *v > 0) {
+    const double turn_deg = rate_deg_s * dt;
+    const double turn_rad = turn_deg * M_PI / 180.0;
+    // Chord of the circular arc of length v*dt turning by turn_rad, along the mean heading.
+    const double arc = *v * dt;
+    const double chord = std::abs(turn_rad) > 1e-9 ? arc * std::sin(turn_rad / 2) / (turn_rad / 2) : arc;
+    ll = destination(L.lat_deg, L.lon_deg, wrap360(*h + turn_deg / 2), chord);
+  }
+  p.lat_deg = ll.lat_deg;
+  p.lon_deg = ll.lon_deg;
+  p.alt_m = L.alt_m.value_or(0.0);
+  p.heading_deg = wrap360(*h + rate_deg_s * dt);
+  attitude(t, L, nullptr, 0.0, p, r);
+  r.pose = p;
+  r.speed_mps = v.value_or(0.0);
+  r.extrapolated = dt > 0;
+  r.age_s = dt;
+  return r;
+}
+
 PoseLookup PoseInterpolator::at(double t) const {
   const auto& s = poses_.samples;
   if (s.empty()) return noPose("empty_log", "the pose log is empty");
   if (!std::isfinite(t)) return noPose("before_log", "frame time is not a number");
+  if (opt_.causal()) return atCausal(t);
   if (t < s.front().t_s) {
     return noPose("before_log",
                   fmt("t = %.6f s is %.3f s before the first pose sample", t, s.front().t_s - t));
@@ -210,7 +288,7 @@ PoseLookup PoseInterpolator::at(double t) const {
     PoseLookup r;
     const std::optional<double> h = sampleHeading(last, &r.heading_from_motion);
     if (!h) return noPose("heading_unknown", fmt("no heading at the newest pose sample (t = %.6f s)", L.t_s));
-    const std::optional<double> v = sampleSpeed(last);
+    const std::optional<double> v = sampleSpeed(last, false);
     if (!v && dt > 0) {
       return noPose("speed_unknown",
                     fmt("cannot extrapolate %.3f s: no speed at the newest pose sample", dt));

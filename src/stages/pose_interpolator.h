@@ -1,15 +1,29 @@
 #pragma once
 // Pose of the camera at a frame's media time, from a GPS pose log (and an IMU log for pitch and roll).
 //
-// Between two log samples: position along the geodesic (sd::interpolateGeodesic), heading along the shorter
-// arc (359 -> 1 passes through 0), altitude, pitch, roll and speed linearly. A sample's heading is the logged
-// one when the vehicle moves (speed unknown or >= min_speed_for_heading_mps); otherwise it comes from motion:
-// the bearing from the previous to the next sample when they are close enough in time and far enough apart in
-// space; while (nearly) stationary the last heading from motion is held up to heading_hold_s. Only earlier
-// samples are used for the hold so that replay and live runs agree. Pitch and roll come from the pose log
-// when both bracketing samples have them, else from the IMU log, else from the defaults. After the newest
-// sample the pose is extrapolated along its heading at its speed up to extrapolation_horizon_s. Outside that,
-// before the first sample, or inside a gap longer than max_gap_s there is no pose, with a code and a reason.
+// Two modes (PoseInterpolatorOptions::mode):
+//
+// "causal" (the default; what a live system can do): only fixes at or before the frame's time are used. The
+// pose is the newest fix predicted forward to the frame time: along its heading at its speed, turning at the
+// heading rate of the newest two fixes (a circular arc; the rate capped at max_heading_rate_deg_s, none when
+// predict_turn is off or the vehicle is slower than min_speed_for_heading_mps), up to
+// extrapolation_horizon_s past the fix. A fix's heading is the logged course while moving, else the bearing
+// from the fix before it, else the last such heading up to heading_hold_s back; its speed is the logged one,
+// else the distance from the fix before it over the time. Pitch and roll come from the newest fix if it has
+// them, else from the newest IMU sample at or before the frame (no older than max_imu_gap_s), else from the
+// defaults. Replay in this mode measures the system a vehicle would run.
+//
+// "smooth" (look-ahead, for offline work): between two log samples: position along the geodesic
+// (sd::interpolateGeodesic), heading along the shorter arc (359 -> 1 passes through 0), altitude, pitch, roll
+// and speed linearly. A sample's heading is the logged one when the vehicle moves (speed unknown or >=
+// min_speed_for_heading_mps); otherwise it comes from motion: the bearing from the previous to the next
+// sample when they are close enough in time and far enough apart in space; while (nearly) stationary the last
+// heading from motion is held up to heading_hold_s. Pitch and roll come from the pose log when both
+// bracketing samples have them, else from the IMU log (interpolated), else from the defaults. After the
+// newest sample the pose is extrapolated along its heading at its speed up to extrapolation_horizon_s. Inside
+// a gap longer than max_gap_s there is no pose.
+//
+// In both modes: before the first sample, or beyond the horizon, there is no pose, with a code and a reason.
 //
 // A plain stage: no threads; add() appends samples as they arrive in a live run (the caller serialises
 // calls).
@@ -25,8 +39,15 @@
 namespace sd {
 
 struct PoseInterpolatorOptions {
-  double max_gap_s = 1.0;  ///< samples farther apart in time do not bracket a frame (no pose between)
+  /// "causal": only fixes at or before the frame, predicted forward (live, and replay by default);
+  /// "smooth": interpolated between the fixes around the frame (looks ahead: offline only)
+  std::string mode = "causal";
+  double max_gap_s = 1.0;  ///< smooth: samples farther apart do not bracket a frame; causal: the previous fix
+                           ///< farther back than this gives no speed, heading or turn rate to the newest
   double extrapolation_horizon_s = 0.5;  ///< how far past the newest sample the pose is extrapolated
+  bool predict_turn = true;  ///< causal: predict along the arc of the newest two fixes' heading rate
+  double max_heading_rate_deg_s =
+      45.0;  ///< causal: a faster heading rate is capped at this (GPS course noise)
   double min_speed_for_heading_mps =
       1.0;                         ///< below this speed neither the logged course nor motion give a heading
   double heading_hold_s = 30.0;    ///< how long a heading is held while below that speed
@@ -36,8 +57,11 @@ struct PoseInterpolatorOptions {
 
   template <class V>
   void visit(V& v) {
+    v("mode", mode);
     v("max_gap_s", max_gap_s);
     v("extrapolation_horizon_s", extrapolation_horizon_s);
+    v("predict_turn", predict_turn);
+    v("max_heading_rate_deg_s", max_heading_rate_deg_s);
     v("min_speed_for_heading_mps", min_speed_for_heading_mps);
     v("heading_hold_s", heading_hold_s);
     v("max_imu_gap_s", max_imu_gap_s);
@@ -45,6 +69,7 @@ struct PoseInterpolatorOptions {
     v("default_roll_deg", default_roll_deg);
   }
   std::string check() const;
+  bool causal() const { return mode == "causal"; }
 };
 
 enum class AttitudeSource { kPoseLog, kImu, kDefault };
@@ -81,14 +106,17 @@ class PoseInterpolator {
   const PoseInterpolatorOptions& options() const { return opt_; }
 
   /// The heading the interpolator uses at sample i (logged, from motion, or held); nullopt when unknown.
-  /// `from_motion` tells whether it came from motion or a hold.
+  /// `from_motion` tells whether it came from motion or a hold. Causal mode uses no sample after i.
   std::optional<double> sampleHeading(std::size_t i, bool* from_motion = nullptr) const;
 
  private:
-  std::optional<double> motionHeading(std::size_t i) const;
+  PoseLookup atCausal(double t_s) const;
+  std::optional<double> headingAt(std::size_t i, bool causal, bool* from_motion) const;
+  std::optional<double> motionHeading(std::size_t i, bool causal) const;
   std::optional<double> segmentSpeed(std::size_t a, std::size_t b) const;
-  std::optional<double> sampleSpeed(std::size_t i) const;
+  std::optional<double> sampleSpeed(std::size_t i, bool causal) const;
   bool imuAttitude(double t_s, double& pitch_deg, double& roll_deg) const;
+  bool imuAttitudeCausal(double t_s, double& pitch_deg, double& roll_deg) const;
   void attitude(double t_s, const PoseSample& a, const PoseSample* b, double f, GeoPose& out,
                 PoseLookup& r) const;
 
