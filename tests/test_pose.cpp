@@ -21,6 +21,13 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// These tests pin the look-ahead ("smooth") interpolation; the causal mode has its own (test_poses_causal.cpp).
+PoseInterpolatorOptions smooth() {
+  PoseInterpolatorOptions o;
+  o.mode = "smooth";
+  return o;
+}
+
 std::string errorOf(const std::function<void()>& f) {
   try {
     f();
@@ -196,12 +203,23 @@ TEST_CASE("pose interpolator: options check names the key, config mapping") {
   o = {};
   o.default_pitch_deg = 120;
   CHECK(o.check().find("default_pitch_deg") == 0);
+  o = {};
+  CHECK(o.mode == "causal");
+  o.mode = "ahead";
+  CHECK(o.check().find("mode") == 0);
+  o = {};
+  o.max_heading_rate_deg_s = 0;
+  CHECK(o.check().find("max_heading_rate_deg_s") == 0);
 
   PoseInterpolatorOptions read;
   auto cfg = ConfigReader::fromText("%YAML:1.0\npose:\n  max_gap_s: 0.4\n  heading_hold_s: 5\n", "p.yaml");
   cfg.section("pose", read);
   CHECK(read.max_gap_s == 0.4);
   CHECK(read.heading_hold_s == 5.0);
+  auto modes = ConfigReader::fromText("%YAML:1.0\npose:\n  mode: smooth\n  predict_turn: false\n", "p.yaml");
+  modes.section("pose", read);
+  CHECK(read.mode == "smooth");
+  CHECK_FALSE(read.predict_turn);
   auto bad = ConfigReader::fromText("%YAML:1.0\npose:\n  max_gap_s: -2\n", "p.yaml");
   CHECK(errorOf([&] { bad.section("pose", read); }).find("max_gap_s") != std::string::npos);
   CHECK_THROWS(PoseInterpolator(PoseInterpolatorOptions{.max_gap_s = -1}));
@@ -209,7 +227,7 @@ TEST_CASE("pose interpolator: options check names the key, config mapping") {
 
 TEST_CASE("pose interpolator: straight drive, positions on the geodesic, exact at samples") {
   const PoseLog log = straightLog(47.0, 15.0, 0.1, 50, true);
-  PoseInterpolator interp({}, log);
+  PoseInterpolator interp(smooth(), log);
   double max_err = 0;
   for (double t = 100.0; t <= 104.9; t += 0.0137) {
     const PoseLookup r = interp.at(t);
@@ -242,7 +260,7 @@ TEST_CASE("pose interpolator: heading through north takes the short arc") {
     s.heading_deg = headings[i];
     log.samples.push_back(s);
   }
-  PoseInterpolator interp({}, log);
+  PoseInterpolator interp(smooth(), log);
   CHECK(interp.at(0.15).pose->heading_deg == doctest::Approx(359.0));
   CHECK(interp.at(0.05).pose->heading_deg == doctest::Approx(353.0));
   CHECK(interp.at(0.25).pose->heading_deg == doctest::Approx(5.0));
@@ -261,7 +279,7 @@ TEST_CASE("pose interpolator: gaps, dropouts, coverage and the extrapolation hor
   // A short dropout (0.3..0.6 missing: 0.5 s between samples) and a long one (2.0..4.0 missing: 2.2 s).
   log.samples.erase(log.samples.begin() + 20, log.samples.begin() + 41);
   log.samples.erase(log.samples.begin() + 3, log.samples.begin() + 7);
-  PoseInterpolatorOptions o;
+  PoseInterpolatorOptions o = smooth();
   o.max_gap_s = 1.0;
   o.extrapolation_horizon_s = 0.5;
   PoseInterpolator interp(o, log);
@@ -311,7 +329,7 @@ TEST_CASE("pose interpolator: gaps, dropouts, coverage and the extrapolation hor
   // No extrapolation without a speed: a log of one sample that has none.
   PoseLog single;
   single.samples.push_back({1.0, 44.0, -93.0, {}, 10.0, {}, {}, {}, {}});
-  PoseInterpolator one({}, single);
+  PoseInterpolator one(smooth(), single);
   CHECK(one.at(1.0).ok());  // exactly at the sample: no motion needed
   CHECK(one.at(1.1).code == "speed_unknown");
 }
@@ -335,7 +353,7 @@ TEST_CASE("pose interpolator: heading from motion, held while stopped, logged co
     s.heading_deg = 123.0;  // receivers report a course at standstill; it means nothing
     log.samples.push_back(s);
   }
-  PoseInterpolatorOptions o;
+  PoseInterpolatorOptions o = smooth();
   o.heading_hold_s = 4.0;
   PoseInterpolator interp(o, log);
   double max_err = 0;
@@ -368,7 +386,7 @@ TEST_CASE("pose interpolator: pitch and roll from the log, else the IMU, else th
   ImuLog imu;
   for (int i = 0; i <= 100; ++i) imu.samples.push_back({i * 0.01, -3.0 + 0.02 * i, 1.0});
   imu.samples.erase(imu.samples.begin() + 60, imu.samples.begin() + 100);  // IMU dropout 0.59 .. 1.00
-  PoseInterpolatorOptions o;
+  PoseInterpolatorOptions o = smooth();
   o.default_pitch_deg = -1.5;
   o.max_imu_gap_s = 0.2;
   PoseInterpolator interp(o, log, imu);
@@ -393,7 +411,7 @@ TEST_CASE("pose interpolator: pitch and roll from the log, else the IMU, else th
 }
 
 TEST_CASE("pose interpolator: live appends") {
-  PoseInterpolator interp({});
+  PoseInterpolator interp(smooth());
   CHECK(interp.at(1.0).code == "empty_log");
   const PoseLog log = straightLog(180.0, 20.0, 0.1, 3, true, 1.0);
   CHECK(interp.add(log.samples[0]) == "");
@@ -418,7 +436,7 @@ TEST_CASE("real: comma2k19 10 Hz GNSS interpolated at the 20 fps fused poses") {
   const auto fused = readComma2k19FramesPose(test::dataPath("comma2k19-segment/csv/frames_pose.csv"));
   REQUIRE(gnss.samples.size() == 579);
   REQUIRE(fused.size() == 1200);
-  PoseInterpolator interp({}, gnss);
+  PoseInterpolator interp(smooth(), gnss);
   const LocalEnu enu(gnss.samples[0].lat_deg, gnss.samples[0].lon_deg);
 
   std::vector<Eigen::Vector2d> diff;  // fused - interpolated, east/north metres
@@ -474,7 +492,7 @@ TEST_CASE("real: comma2k19 10 Hz GNSS interpolated at the 20 fps fused poses") {
   for (int k = -20; k <= 20; ++k) {
     PoseLog shifted = gnss;
     for (auto& s : shifted.samples) s.t_s -= k * 0.01;
-    PoseInterpolator si({}, shifted);
+    PoseInterpolator si(smooth(), shifted);
     std::vector<double> e;
     for (const auto& f : fused) {
       const PoseLookup r = si.at(f.t_s);
@@ -494,9 +512,9 @@ TEST_CASE("real: comma2k19 10 Hz GNSS interpolated at the 20 fps fused poses") {
 
 TEST_CASE("real: comma2k19 heading from motion agrees with the receiver's course") {
   PoseLog gnss = poseLogFromComma2k19Gnss(test::dataPath("comma2k19-segment/csv/gnss_ublox.csv"));
-  PoseInterpolator logged({}, gnss);
+  PoseInterpolator logged(smooth(), gnss);
   for (auto& s : gnss.samples) s.heading_deg.reset();
-  PoseInterpolator motion({}, gnss);
+  PoseInterpolator motion(smooth(), gnss);
   std::vector<double> d;
   for (std::size_t i = 0; i < gnss.samples.size(); ++i) {
     const auto a = logged.sampleHeading(i), b = motion.sampleHeading(i);
@@ -520,7 +538,7 @@ TEST_CASE("real: comma2k19 pitch from the accelerometer against the fused camera
   for (auto& s : no_accel.samples) s.speed_mps = 10.0;
 
   auto residual = [&](const ImuLog& imu, double& offset, double& p95, double& corr) {
-    PoseInterpolator interp({}, gnss, imu);
+    PoseInterpolator interp(smooth(), gnss, imu);
     std::vector<double> d, x, y;
     for (const auto& f : fused) {
       const PoseLookup r = interp.at(f.t_s);
@@ -563,7 +581,7 @@ TEST_CASE("real: GoPro GPS5 walk at the clip's frame times") {
   const std::vector<double> times =
       readFrameTimesCsv(test::dataPath("gopro-max/max-heromode.frame_times.csv"));
   REQUIRE(gps.samples.size() == 191);
-  PoseInterpolatorOptions o;
+  PoseInterpolatorOptions o = smooth();
   o.min_speed_for_heading_mps = 0.5;  // walking pace
   PoseInterpolator interp(o, gps);
   int ok = 0, extrapolated = 0, from_motion = 0;

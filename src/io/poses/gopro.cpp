@@ -115,7 +115,7 @@ ImuLog goProCoriToImu(const std::string& cori_text, const std::string& source, d
               c_y = csv.column("y"), c_z = csv.column("z");
     ImuLog log;
     log.source = source;
-    Eigen::Vector3d g_ref;  // gravity in the start axes
+    Eigen::Vector3d g_ref = Eigen::Vector3d::Zero();  // gravity in the start axes
     bool first = true;
     while (csv.next()) {
       ImuSample s;
@@ -127,10 +127,10 @@ ImuLog goProCoriToImu(const std::string& cori_text, const std::string& source, d
         throw PoseFormatError(csv.where(c_w) + ": quaternion is not of unit length");
       const Eigen::Matrix3d R = quaternionToMatrix(w / n, x / n, y / n, z / n);
       if (first) {
-        g_ref = R * Eigen::Vector3d(g0x, g0y, g0z).normalized();
+        g_ref = R.transpose() * Eigen::Vector3d(g0x, g0y, g0z).normalized();
         first = false;
       }
-      const Eigen::Vector3d g = R.transpose() * g_ref;
+      const Eigen::Vector3d g = R * g_ref;
       gravityToPitchRoll(g.x(), g.y(), g.z(), s.pitch_deg, s.roll_deg);
       log.samples.push_back(s);
     }

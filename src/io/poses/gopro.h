@@ -11,10 +11,11 @@
 // Camera axes (an assumption about GoPro's frame, checked on the real MAX clip: gravity lies along +y for a
 // camera held upright): x right, y down, z forward, as OpenCV's. Pitch (positive nose up) = -asin(g_z),
 // roll (positive right side down) = atan2(g_x, g_y). CORI alone says nothing about gravity; with the first
-// GRAV sample it does: g(t) = R(t)^-1 R(0) g(0), with R(t) the rotation of CORI at t (R maps the camera's
-// axes at t into the axes at the start) — the test checks this against the GRAV stream. The orientation
-// stream (PoseReadResult::imu) comes from CORI with GRAV's first sample when both files exist, from GRAV
-// alone when CORI is missing, and is empty when neither is there.
+// GRAV sample it does: g(t) = R(t) R(0)^-1 g(0), with R(t) the rotation of CORI at t (R maps a direction in
+// the start's axes into the camera's axes at t). Measured on the MAX clip against the GRAV stream: 2.2 deg
+// mean, 3.8 deg worst between the gravity directions (R taken the other way round: several times worse). The
+// orientation stream (PoseReadResult::imu) comes from CORI with GRAV's first sample when both files exist,
+// from GRAV alone when CORI is missing, and is empty when neither is there.
 #include <string>
 
 #include "io/poses/pose_reader.h"
