@@ -185,3 +185,4 @@ pose:
   extrapolation_horizon_s: 0.5
   predict_turn: true
   max_heading_rate_deg_s: 45.0
+  turn_rate_window_s: 1.0

@@ -31,6 +31,7 @@ double lerp(double a, double b, double f) { return a + f * (b - a); }
 std::string PoseInterpolatorOptions::check() const {
   if (mode != "causal" && mode != "smooth") return "mode must be causal or smooth (got '" + mode + "')";
   if (!(max_heading_rate_deg_s > 0)) return "max_heading_rate_deg_s must be > 0";
+  if (!(turn_rate_window_s >= 0)) return "turn_rate_window_s must be >= 0";
   if (!(max_gap_s > 0)) return "max_gap_s must be > 0 (got " + std::to_string(max_gap_s) + ")";
   if (!(extrapolation_horizon_s >= 0)) return "extrapolation_horizon_s must be >= 0";
   if (!(min_speed_for_heading_mps >= 0)) return "min_speed_for_heading_mps must be >= 0";
@@ -233,9 +234,15 @@ PoseLookup PoseInterpolator::atCausal(double t) const {
   // Heading rate of the newest two fixes (both causal headings), for a constant-turn prediction.
   double rate_deg_s = 0;
   if (opt_.predict_turn && last > 0 && v && *v >= opt_.min_speed_for_heading_mps) {
-    const double seg = L.t_s - s[last - 1].t_s;
-    if (seg > 0 && seg <= opt_.max_gap_s) {
-      if (const std::optional<double> hp = headingAt(last - 1, true, nullptr)) {
+    // Over the fixes up to turn_rate_window_s back (at least the previous one), none farther than max_gap_s
+    // from the next: a longer baseline averages the course's noise.
+    std::size_t k = last - 1;
+    while (k > 0 && L.t_s - s[k - 1].t_s <= opt_.turn_rate_window_s &&
+           s[k].t_s - s[k - 1].t_s <= opt_.max_gap_s)
+      --k;
+    const double seg = L.t_s - s[k].t_s;
+    if (seg > 0 && s[k + 1].t_s - s[k].t_s <= opt_.max_gap_s) {
+      if (const std::optional<double> hp = headingAt(k, true, nullptr)) {
         rate_deg_s = std::clamp(angleDiffDeg(*hp, *h) / seg, -opt_.max_heading_rate_deg_s,
                                 opt_.max_heading_rate_deg_s);
       }

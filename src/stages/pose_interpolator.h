@@ -5,13 +5,14 @@
 //
 // "causal" (the default; what a live system can do): only fixes at or before the frame's time are used. The
 // pose is the newest fix predicted forward to the frame time: along its heading at its speed, turning at the
-// heading rate of the newest two fixes (a circular arc; the rate capped at max_heading_rate_deg_s, none when
-// predict_turn is off or the vehicle is slower than min_speed_for_heading_mps), up to
-// extrapolation_horizon_s past the fix. A fix's heading is the logged course while moving, else the bearing
-// from the fix before it, else the last such heading up to heading_hold_s back; its speed is the logged one,
-// else the distance from the fix before it over the time. Pitch and roll come from the newest fix if it has
-// them, else from the newest IMU sample at or before the frame (no older than max_imu_gap_s), else from the
-// defaults. Replay in this mode measures the system a vehicle would run.
+// heading rate over the newest fixes (turn_rate_window_s; a circular arc; the rate capped at
+// max_heading_rate_deg_s, none when predict_turn is off or the vehicle is slower than
+// min_speed_for_heading_mps), up to extrapolation_horizon_s past the fix. A fix's heading is the logged
+// course while moving, else the bearing from the fix before it, else the last such heading up to
+// heading_hold_s back; its speed is the logged one, else the distance from the fix before it over the time.
+// Pitch and roll come from the newest fix if it has them, else from the newest IMU sample at or before the
+// frame (no older than max_imu_gap_s), else from the defaults. Replay in this mode measures the system a
+// vehicle would run.
 //
 // "smooth" (look-ahead, for offline work): between two log samples: position along the geodesic
 // (sd::interpolateGeodesic), heading along the shorter arc (359 -> 1 passes through 0), altitude, pitch, roll
@@ -47,7 +48,9 @@ struct PoseInterpolatorOptions {
   double extrapolation_horizon_s = 0.5;  ///< how far past the newest sample the pose is extrapolated
   bool predict_turn = true;  ///< causal: predict along the arc of the newest two fixes' heading rate
   double max_heading_rate_deg_s =
-      45.0;  ///< causal: a faster heading rate is capped at this (GPS course noise)
+      45.0;                         ///< causal: a faster heading rate is capped at this (GPS course noise)
+  double turn_rate_window_s = 1.0;  ///< causal: the heading rate is measured over the fixes this far back
+                                    ///< (at least the previous fix; 0 = the newest two only)
   double min_speed_for_heading_mps =
       1.0;                         ///< below this speed neither the logged course nor motion give a heading
   double heading_hold_s = 30.0;    ///< how long a heading is held while below that speed
@@ -62,6 +65,7 @@ struct PoseInterpolatorOptions {
     v("extrapolation_horizon_s", extrapolation_horizon_s);
     v("predict_turn", predict_turn);
     v("max_heading_rate_deg_s", max_heading_rate_deg_s);
+    v("turn_rate_window_s", turn_rate_window_s);
     v("min_speed_for_heading_mps", min_speed_for_heading_mps);
     v("heading_hold_s", heading_hold_s);
     v("max_imu_gap_s", max_imu_gap_s);
