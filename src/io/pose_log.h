@@ -43,7 +43,8 @@ struct ImuLog {
   std::vector<ImuSample> samples;
 };
 
-/// Reads a pose log. Throws CsvError naming file:line:column.
+/// Reads a pose log in the generic CSV (io/poses/generic_csv.h), stopping at the first bad line. Throws
+/// CsvError naming file:line:column. Other formats, detection and the bad-line policy: io/poses/registry.h.
 PoseLog readPoseLog(const std::string& path);
 /// Reads an IMU log. Throws CsvError naming file:line:column.
 ImuLog readImuLog(const std::string& path);
