@@ -182,7 +182,8 @@ pose:
   # only fixes at or before each frame, predicted forward along the newest fixes' speed and turn rate, as a
   # live run has them; "smooth" (look-ahead interpolation) is for offline work only (replay --pose-mode smooth)
   mode: causal
-  extrapolation_horizon_s: 0.5
+  # a fix period and its jitter (1 Hz phone GPS); 3 s outages give no pose
+  extrapolation_horizon_s: 1.5
   predict_turn: true
   max_heading_rate_deg_s: 45.0
   turn_rate_window_s: 1.0

@@ -188,3 +188,5 @@ pose:
   # past a fix. The look-ahead interpolation between the fixes around each frame is that offline use, and is
   # what this file has always measured: keep it so the paper's figures stay as they were.
   mode: smooth
+  # what this file always used past the newest fix (the end of a log)
+  extrapolation_horizon_s: 0.5

@@ -45,8 +45,9 @@ struct PoseInterpolatorOptions {
   std::string mode = "causal";
   double max_gap_s = 1.0;  ///< smooth: samples farther apart do not bracket a frame; causal: the previous fix
                            ///< farther back than this gives no speed, heading or turn rate to the newest
-  double extrapolation_horizon_s = 0.5;  ///< how far past the newest sample the pose is extrapolated
-  bool predict_turn = true;  ///< causal: predict along the arc of the newest two fixes' heading rate
+  double extrapolation_horizon_s = 1.5;  ///< how far past the newest sample the pose is extrapolated (causal:
+                                         ///< at least a fix period: 1 Hz phone GPS and its jitter)
+  bool predict_turn = true;              ///< causal: predict along the arc of the newest fixes' heading rate
   double max_heading_rate_deg_s =
       45.0;                         ///< causal: a faster heading rate is capped at this (GPS course noise)
   double turn_rate_window_s = 1.0;  ///< causal: the heading rate is measured over the fixes this far back
