@@ -186,7 +186,13 @@ relative_pose:
   road_best_of_starts: true
 
 pose:
-  # how far past the newest fix the pose is extrapolated (speed and heading): a 1 Hz receiver needs at least
-  # its fix interval, and a GPS log that ends before the video, or a dropout, leaves frames with no pose and no
-  # relocalization (60-frame drives whose 1 Hz log ends at 3 s, seed 1: night 0.782 -> 0.805, snow 0.649 -> 0.691)
-  extrapolation_horizon_s: 1.2
+  # only fixes at or before each frame, predicted forward along the newest fixes' speed and turn rate, as a
+  # live run has them; "smooth" (look-ahead interpolation) is for offline work only (replay --pose-mode smooth)
+  mode: causal
+  # a fix period and its jitter (1 Hz phone GPS); 3 s outages give no pose. A GPS log that ends before the
+  # video, or a dropout, leaves frames with no pose and no relocalization (smooth mode, 60-frame drives whose
+  # 1 Hz log ends at 3 s, seed 1, horizon 0.5 -> 1.2 s: night 0.782 -> 0.805, snow 0.649 -> 0.691)
+  extrapolation_horizon_s: 1.5
+  predict_turn: true
+  max_heading_rate_deg_s: 45.0
+  turn_rate_window_s: 1.0

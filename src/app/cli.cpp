@@ -6,6 +6,7 @@
 #include "app/cmd_db.h"
 #include "app/cmd_demo.h"
 #include "app/cmd_eval.h"
+#include "app/cmd_poses.h"
 #include "app/cmd_replay.h"
 #include "app/cmd_synth.h"
 
@@ -25,6 +26,7 @@ int runCli(int argc, char** argv) {
   addReplayCommand(app);
   addDemoCommand(app);
   addDbCommand(app);
+  addPosesCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }
