@@ -32,3 +32,7 @@ foreach(_t ${_tests})
     doctest_discover_tests(${_n} WORKING_DIRECTORY "${PROJECT_BINARY_DIR}" PROPERTIES TIMEOUT 900)
   endif()
 endforeach()
+
+# The fuzz readers (fuzz/readers/*.cpp) run on their seeds and former crashes in the normal suite.
+file(GLOB _fuzz_readers CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/fuzz/readers/*.cpp")
+target_sources(test_fuzz_regressions PRIVATE "${PROJECT_SOURCE_DIR}/fuzz/support.cpp" ${_fuzz_readers})

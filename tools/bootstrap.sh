@@ -3,6 +3,7 @@
 # Idempotent: re-running only installs what is missing and rebuilds what changed.
 #   tools/bootstrap.sh            install packages, configure and build (Release)
 #   tools/bootstrap.sh --deps     install packages only
+#   tools/bootstrap.sh --fuzz     install packages only, with Debian's clang and its libFuzzer runtime (tools/fuzz.sh)
 # Environment: SAFEDRIVE_PRESET (default: release), SAFEDRIVE_WERROR=ON for warnings as errors.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -15,6 +16,9 @@ packages=(
   libv4l-dev libgps-dev libcli11-dev nlohmann-json3-dev
   python3 python3-matplotlib python3-numpy ffmpeg bc
 )
+# Fuzzing (tools/fuzz.sh): clang 14 with libFuzzer and the sanitizer runtimes (libclang-rt-14-dev), and
+# llvm-symbolizer (llvm) for readable stacks in its reports.
+[ "${1:-}" = "--fuzz" ] && packages+=(clang libclang-rt-14-dev llvm)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -33,7 +37,7 @@ else
   echo "bootstrap: all packages present"
 fi
 
-[ "${1:-}" = "--deps" ] && exit 0
+[ "${1:-}" = "--deps" ] || [ "${1:-}" = "--fuzz" ] && exit 0
 
 preset="${SAFEDRIVE_PRESET:-release}"
 # Only pass SAFEDRIVE_WERROR when it is set, so that the demo after the tests does not flip the compile flags

@@ -1,0 +1,3 @@
+%YAML:1.0
+matcher:
+  max_cornerz: 400

@@ -1,0 +1,179 @@
+%YAML:1.0
+# SafeDrive's own settings, tuned for speed and accuracy (measured: README "Figures"). config/paper.yaml is the
+# paper's method, parameter for parameter, to measure beside it. Every section and key here maps onto a stage's
+# options struct (src/stages/*.h); an unknown key is an error. Comments stand on their own lines: OpenCV's YAML
+# reader keeps a comment that follows a word value as part of the value.
+
+camera:
+  # horizontal field of view of the live camera (or give a calibration file)
+  hfov_deg: 60.0
+  calibration: ""
+
+folder:
+  # database images farther than this from a request are not candidates
+  max_distance_m: 30.0
+  max_heading_diff_deg: 60.0
+  cache_mb: 512.0
+  # a request within 10 deg of a stored view keeps its angles: the homography absorbs the rotation, and the
+  # view's key stays the same from frame to frame, so the prefetch cache hits
+  snap_angle_deg: 10.0
+
+matcher:
+  # Harris corners (GFTT) at full size: half size loses the few corners a highway scene has (real pair test)
+  detector: gftt
+  fast_threshold: 20
+  max_corners: 500
+  quality_level: 0.01
+  min_distance_px: 5
+  use_harris: true
+  blur_ksize: 3
+  working_scale: 1.0
+  # ORB orientation: the paper's unoriented descriptors fail on rotated views (graf)
+  oriented: true
+  describe_blurred: true
+  ratio: 0.9
+  cross_check: true
+  # both directions' 2-NN in one pass: the same matches as BFMatcher, about 10x faster
+  fused_knn: true
+  ransac_threshold_px: 3.0
+  ransac_max_iters: 500
+  ransac_confidence: 0.995
+  # guided re-matching near the first homography's prediction
+  guided_radius_px: 4.0
+  guided_max_distance: 96
+  # least-squares refit on the inliers within 1 px: exact correspondences give an exact homography
+  refit_threshold_px: 1.0
+  # 4 lets a random 4-point fit between noise and an image through
+  min_matches: 10
+  grid_cells: 0
+  grid_max_per_cell: 40
+  max_scale_change: 4.0
+  # photometric normalisation before detection and description, the same on live and database images:
+  # a 5x5 median (noise, rain streaks, snow flakes), a gamma for dark frames (mean grey below 70 brought to
+  # 110), then CLAHE on the luminance
+  denoise_ksize: 5
+  gamma_dark_mean: 70
+  gamma_target_mean: 110
+  clahe_clip_limit: 2.0
+  clahe_tiles: 8
+  # no features from the road in front of the car (degraded: snow, wet, dark) or from the bonnet
+  road_mask: true
+  road_mask_top: 0.55
+  road_mask_top_width: 0.3
+  road_mask_bottom_width: 1.2
+  bonnet_fraction: 0.0
+  # the fast tier keeps the images as they are (road texture aligns the lanes on clear and worn frames:
+  # with normalisation and mask on it, sim worn F1 @5px 0.80 -> 0.74, real pairs 0.77 -> 0.51); only the robust
+  # tier, which runs when no candidate passes the fast one, sees the normalised and masked images
+  fast_tier_normalised: false
+  fast_tier_masked: false
+  # robust second tier when no candidate's fast tier finds 10 inliers: SIFT with RootSIFT descriptors at full
+  # size (half size loses frames at night and in mixed weather), up to 2000 keypoints down to contrast 0.02,
+  # matches within 15 % of the image width of the same position (the view is asked for at the guessed
+  # heading), pooled with the ORB matches (bench_robust --oracle, mixed seeds 1-5: 31/40 frames aligned,
+  # against 19/40 with 1000 keypoints, contrast 0.04 and no shift limit, and 0/40 with the previous settings)
+  robust_tier: sift
+  robust_below_inliers: 10
+  robust_max_features: 2000
+  robust_working_scale: 1.0
+  robust_ratio: 0.9
+  robust_threshold: 0.02
+  robust_max_shift: 0.15
+
+search:
+  grid_size: 3
+  # the original code's 0.0001 deg steps (11 m by 8 m at 45 deg N, narrower east-west towards the poles);
+  # grid_step_m > 0 (and grid_step_deg: 0) lays square cells out in metres instead, but 8 and 10 m cells lost
+  # lane F1 on the worn drive (test_sim_align 0.861 -> 0.697 / 0.658 @5px) and need tuning across seeds first
+  grid_step_m: 0
+  grid_step_deg: 0.0001
+  # a folder source turns a stored image by a pure rotation, which adds no content the homography cannot
+  # absorb: the angle search only pays where the source renders new content (panoramas, Street View)
+  angle_search: none
+  heading_range_deg: 5.0
+  heading_steps: 5
+  pitch_range_deg: 5.0
+  pitch_steps: 5
+  min_inliers: 10
+  parallel: true
+
+shared:
+  # ECC only on the windows the two images share (NCC after the feature alignment)
+  min_ncc: 0.9
+  window_px: 41
+  # ... around the inliers and on a grid that tiles the database image (one window per 40 px): ECC then weighs
+  # all the shared content, not only where features matched, and does not extrapolate to the rest (graf
+  # img1->img3 2.16 -> 1.32 px mean corner error; over ten matcher variants the worst 2.16 -> 1.32 px)
+  grid_step_px: 40
+
+ecc:
+  enabled: true
+  max_iterations: 10
+  epsilon: 1.0e-3
+  window_px: 41
+  gauss_filt_size: 5
+  # coarse to fine: a quarter, then half size
+  working_scale: 0.5
+  pyramid_levels: 2
+  max_corner_shift_px: 30
+  min_correlation: 0.3
+  # keep the refinement only when it agrees better with the live frame at full size than its start
+  verify_full_res: true
+  # ... by a real gain: a smaller one is resampling noise, not a better alignment (evaluation 1)
+  min_gain: 1.0e-3
+
+road_plane:
+  # lanes lie on the road, not on the facades that dominate the feature and ECC homographies: refit the
+  # homography of the road plane (sim worn drive: lane F1 @3px 0.20 -> 0.74; real pairs 0.64 -> 0.81)
+  enabled: true
+  camera_height_m: 1.4
+  min_range_m: 3
+  max_range_m: 25
+  half_width_m: 4.5
+  max_lateral_m: 2
+  max_longitudinal_m: 2
+  working_scale: 0.5
+  pyramid_levels: 3
+  scan_step_px: 1
+  max_iterations: 15
+  min_gain: 0.02
+  min_ncc: 0.2
+  min_road_fraction: 0.05
+  min_live_texture: 0.5
+
+lanes:
+  # the classifying lane detector of issue 7 (every key not named keeps its built-in default): paint stands
+  # out of the road within a square window that scales with the row (a quarter of the width at the bottom
+  # row); stop lines, crosswalks, arrows and words are classified and drawn, never lanes; far dashes join the
+  # line whose paint they lie on; one dash of a dashed line is a lane when it runs to the lines' vanishing
+  # point (test_sim_lanes: clear frames, lane lines F1 @3px 0.938 live, 0.960 database views)
+  tophat_width: 0.25
+  tophat_per_row: true
+  tophat_square: true
+  classify_markings: true
+  attach_far_paint: true
+  short_lines: true
+  # beige concrete and dry grass are inside the paper's yellow range, but far less saturated than yellow
+  # paint (real udacity-advanced test1/test5: precision 0.90 -> 0.97 against the hand-made truth)
+  yellow_min_chroma: 0.25
+  # a camera in its lane sees the edge lines at 75-81 deg from vertical
+  max_lane_angle_deg: 80
+  max_lanes: 8
+
+fusion:
+  # check the projected lanes against the lanes the live frame still shows (fog, dusk, headlights): fit them
+  # to the live paint (lateral offset, yaw, pitch), or reject an alignment that contradicts it, so the result
+  # is never worse than live-only detection
+  enabled: true
+
+prior:
+  # where no database view matches (fog hides the facades; rain and glare at night leave too few corners),
+  # the nearest view's road plane from the poses alone (GPS position, heading, IMU pitch and roll), fitted to
+  # the lane lines the live frame still shows (3 m sideways, 3 deg of yaw) and drawn only when they confirm it
+  enabled: true
+
+relative_pose:
+  # metric pose of the live camera: the chosen database view and a neighbour 4 m along the road triangulate
+  # the facades; PnP places the live camera; the road plane at the camera height then gives the lanes, also
+  # where the road shows no texture (snow) and when the database view is far ahead or behind
+  enabled: true

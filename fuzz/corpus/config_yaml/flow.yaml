@@ -1,0 +1,3 @@
+%YAML:1.0
+---
+camera: {hfov_deg: 70}

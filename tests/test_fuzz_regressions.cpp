@@ -1,0 +1,68 @@
+// Every fuzz reader (fuzz/readers/*.cpp, linked in here) on every committed input: the seeds in
+// fuzz/corpus/NAME/ and the inputs that once crashed it in fuzz/regressions/NAME/ (each fixed, kept so that it
+// stays fixed). Each must end in a return or a std::exception (the clean error); a crash or a sanitizer report
+// fails the test (this runs in the release and the asan suites).
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+#include "../fuzz/support.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::vector<fs::path> inputsOf(const fs::path& dir) {
+  std::vector<fs::path> files;
+  if (fs::is_directory(dir))
+    for (const auto& e : fs::directory_iterator(dir))
+      if (e.is_regular_file()) files.push_back(e.path());
+  return files;
+}
+
+std::string bytesOf(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+}  // namespace
+
+TEST_CASE("fuzz readers: every seed and every former crash ends cleanly") {
+  const fs::path root = fs::path(SAFEDRIVE_SOURCE_DIR) / "fuzz";
+  const auto& readers = sd::fuzz::readers();
+  // As many readers as files in fuzz/readers/: a reader that did not register would be tested by nothing.
+  REQUIRE(readers.size() == inputsOf(root / "readers").size());
+  for (const auto& [name, reader] : readers) {
+    const auto seeds = inputsOf(root / "corpus" / name);
+    CHECK_MESSAGE(!seeds.empty(), "no seeds in fuzz/corpus/" << name);
+    auto inputs = seeds;
+    for (const auto& p : inputsOf(root / "regressions" / name)) inputs.push_back(p);
+    for (const auto& p : inputs) {
+      INFO(name << " <- " << p.string());
+      std::string error;
+      sd::fuzz::runReader(reader, bytesOf(p), &error);
+      // A clean error says what is wrong: never an empty message.
+      if (!error.empty()) CHECK(error.find_first_not_of(" \n") != std::string::npos);
+    }
+  }
+}
+
+TEST_CASE("fuzz readers: the seeds are valid inputs each reader accepts") {
+  // The seeds are the fuzzer's starting points into the readers' accepting paths, except the ones named
+  // bad_* (an input the reader must refuse) and the image of a format SafeDrive does not read.
+  const fs::path root = fs::path(SAFEDRIVE_SOURCE_DIR) / "fuzz";
+  for (const auto& [name, reader] : sd::fuzz::readers())
+    for (const auto& p : inputsOf(root / "corpus" / name)) {
+      const std::string file = p.filename().string();
+      std::string error;
+      sd::fuzz::runReader(reader, bytesOf(p), &error);
+      if (file.rfind("bad_", 0) == 0)
+        CHECK_MESSAGE(!error.empty(), name << " accepted " << file);
+      else
+        CHECK_MESSAGE(error.empty(), name << " refused " << file << ": " << error);
+    }
+}
