@@ -9,7 +9,8 @@
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   static const sd::fuzz::Reader reader = [] {
     if (sd::fuzz::readers().size() != 1) {
-      std::fprintf(stderr, "fuzz: %zu readers linked into one target, need exactly 1\n", sd::fuzz::readers().size());
+      std::fprintf(stderr, "fuzz: %zu readers linked into one target, need exactly 1\n",
+                   sd::fuzz::readers().size());
       std::abort();
     }
     return sd::fuzz::readers().begin()->second;

@@ -3,10 +3,10 @@
 // registered by name with SD_FUZZ_READER. The same readers are linked into tests/test_fuzz_regressions, which
 // feeds them every file of fuzz/regressions/NAME/ and fuzz/corpus/NAME/ in the normal suite.
 //
-// A reader gets the fuzzer's bytes, hands them to the project's code the way a user's file would reach it (as a
-// file in a scratch folder, when the code reads paths) and returns. A std::exception is the clean error a bad
-// input must end in (the harness catches it); a crash, a sanitizer report, a hang or an exception of another
-// type is a finding.
+// A reader gets the fuzzer's bytes, hands them to the project's code the way a user's file would reach it (as
+// a file in a scratch folder, when the code reads paths) and returns. A std::exception is the clean error a
+// bad input must end in (the harness catches it); a crash, a sanitizer report, a hang or an exception of
+// another type is a finding.
 //
 // Adding a reader: fuzz/readers/NAME.cpp with `SD_FUZZ_READER(NAME) { ... }` and a few seeds in
 // fuzz/corpus/NAME/; fuzz/CMakeLists.txt picks both up by themselves.
@@ -35,7 +35,7 @@ bool runReader(Reader reader, const std::string& data, std::string* error = null
 
 }  // namespace sd::fuzz
 
-#define SD_FUZZ_READER(name)                                                                           \
-  static void sdFuzzReader_##name(const std::string& data);                                             \
-  static const ::sd::fuzz::Registration sdFuzzRegistration_##name(#name, &sdFuzzReader_##name);         \
+#define SD_FUZZ_READER(name)                                                                    \
+  static void sdFuzzReader_##name(const std::string& data);                                     \
+  static const ::sd::fuzz::Registration sdFuzzRegistration_##name(#name, &sdFuzzReader_##name); \
   static void sdFuzzReader_##name(const std::string& data)

@@ -1,7 +1,7 @@
 // Every fuzz reader (fuzz/readers/*.cpp, linked in here) on every committed input: the seeds in
-// fuzz/corpus/NAME/ and the inputs that once crashed it in fuzz/regressions/NAME/ (each fixed, kept so that it
-// stays fixed). Each must end in a return or a std::exception (the clean error); a crash or a sanitizer report
-// fails the test (this runs in the release and the asan suites).
+// fuzz/corpus/NAME/ and the inputs that once crashed it in fuzz/regressions/NAME/ (each fixed, kept so that
+// it stays fixed). Each must end in a return or a std::exception (the clean error); a crash or a sanitizer
+// report fails the test (this runs in the release and the asan suites).
 #include <doctest/doctest.h>
 
 #include <filesystem>
@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "../fuzz/support.h"
+#include "io/image_io.h"
 
 namespace fs = std::filesystem;
 
@@ -65,4 +66,35 @@ TEST_CASE("fuzz readers: the seeds are valid inputs each reader accepts") {
       else
         CHECK_MESSAGE(error.empty(), name << " refused " << file << ": " << error);
     }
+}
+
+TEST_CASE("images: the pixel limit is applied to the header, before decoding") {
+  // A real 32x24 PNG whose header (with its CRC) claims 60000 x 60000 pixels: 10 GiB decoded.
+  const fs::path root = fs::path(SAFEDRIVE_SOURCE_DIR) / "fuzz" / "corpus" / "image";
+  const std::string huge = bytesOf(root / "bad_huge_header.png");
+  const std::vector<unsigned char> bytes(huge.begin(), huge.end());
+  std::string format;
+  const auto size = sd::imageHeaderSize(bytes, &format);
+  REQUIRE(size.has_value());
+  CHECK(format == "PNG");
+  CHECK(size->width == 60000);
+  CHECK(size->height == 60000);
+  std::string why;
+  CHECK(sd::loadImage((root / "bad_huge_header.png").string(), &why).empty());
+  CHECK(why.find("60000x60000") != std::string::npos);
+  CHECK(why.find("limit") != std::string::npos);
+
+  // The header sizes of the other seeds are those of the picture decoded (32x24, ffmpeg's testsrc).
+  for (const char* f : {"small.png", "small.jpg", "small.ppm", "small.bmp", "gray.pgm"}) {
+    INFO(f);
+    const std::string s = bytesOf(root / f);
+    const auto header = sd::imageHeaderSize(std::vector<unsigned char>(s.begin(), s.end()));
+    REQUIRE(header.has_value());
+    const cv::Mat img = sd::loadImage((root / f).string(), &why);
+    REQUIRE(!img.empty());
+    CHECK(header->width == img.cols);
+    CHECK(header->height == img.rows);
+    CHECK(img.cols == 32);
+    CHECK(img.rows == 24);
+  }
 }

@@ -1,4 +1,5 @@
-// comma2k19 imu_accelerometer.csv converter (src/io/pose_log.cpp), against a fixed speed log (8 m/s over the seeds' times).
+// comma2k19 imu_accelerometer.csv converter (src/io/pose_log.cpp), against a fixed speed log (8 m/s over the
+// seeds' times).
 #include "../support.h"
 #include "io/pose_log.h"
 

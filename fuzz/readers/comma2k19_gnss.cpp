@@ -2,4 +2,6 @@
 #include "../support.h"
 #include "io/pose_log.h"
 
-SD_FUZZ_READER(comma2k19_gnss) { sd::poseLogFromComma2k19Gnss(sd::fuzz::writeScratch("gnss_ublox.csv", data)); }
+SD_FUZZ_READER(comma2k19_gnss) {
+  sd::poseLogFromComma2k19Gnss(sd::fuzz::writeScratch("gnss_ublox.csv", data));
+}

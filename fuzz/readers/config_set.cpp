@@ -1,5 +1,5 @@
-// `--set section.key=value` overrides (src/core/config.cpp): each line of the input is one --set flag, applied
-// over the built-in config/default.yaml.
+// `--set section.key=value` overrides (src/core/config.cpp): each line of the input is one --set flag,
+// applied over the built-in config/default.yaml.
 #include <sstream>
 #include <string>
 #include <vector>

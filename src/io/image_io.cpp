@@ -18,10 +18,12 @@ namespace {
 std::uint32_t be16(const std::vector<unsigned char>& b, std::size_t i) {
   return (std::uint32_t{b[i]} << 8) | b[i + 1];
 }
-std::uint32_t be32(const std::vector<unsigned char>& b, std::size_t i) { return (be16(b, i) << 16) | be16(b, i + 2); }
+std::uint32_t be32(const std::vector<unsigned char>& b, std::size_t i) {
+  return (be16(b, i) << 16) | be16(b, i + 2);
+}
 std::int64_t le32(const std::vector<unsigned char>& b, std::size_t i) {
-  const std::uint32_t u = std::uint32_t{b[i]} | (std::uint32_t{b[i + 1]} << 8) | (std::uint32_t{b[i + 2]} << 16) |
-                          (std::uint32_t{b[i + 3]} << 24);
+  const std::uint32_t u = std::uint32_t{b[i]} | (std::uint32_t{b[i + 1]} << 8) |
+                          (std::uint32_t{b[i + 2]} << 16) | (std::uint32_t{b[i + 3]} << 24);
   return static_cast<std::int32_t>(u);
 }
 
@@ -91,15 +93,17 @@ std::optional<cv::Size> imageHeaderSize(const std::vector<unsigned char>& b, std
   if (b.size() >= 3 && b[0] == 0xFF && b[1] == 0xD8 && b[2] == 0xFF) return named("JPEG", jpegSize(b));
   static const unsigned char kPng[] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
   if (b.size() >= 8 && std::equal(kPng, kPng + 8, b.begin())) {
-    if (b.size() < 24 || !std::equal(b.begin() + 12, b.begin() + 16, "IHDR")) return named("PNG", std::nullopt);
+    if (b.size() < 24 || !std::equal(b.begin() + 12, b.begin() + 16, "IHDR"))
+      return named("PNG", std::nullopt);
     return named("PNG", size(be32(b, 16), be32(b, 20)));
   }
   if (b.size() >= 2 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6') return named("PPM/PGM/PBM", pnmSize(b));
   if (b.size() >= 2 && b[0] == 'B' && b[1] == 'M') {
     if (b.size() < 26) return named("BMP", std::nullopt);
     const std::int64_t header = le32(b, 14);
-    if (header == 12) return named("BMP", size(b[18] | (b[19] << 8), b[20] | (b[21] << 8)));  // OS/2 core header
-    const std::int64_t h = le32(b, 22);  // negative: rows top-down
+    if (header == 12)
+      return named("BMP", size(b[18] | (b[19] << 8), b[20] | (b[21] << 8)));  // OS/2 core header
+    const std::int64_t h = le32(b, 22);                                       // negative: rows top-down
     return named("BMP", size(std::abs(le32(b, 18)), std::abs(h)));
   }
   return std::nullopt;
@@ -132,8 +136,9 @@ cv::Mat loadImage(const std::string& path, std::string* why, int min_side) {
   if (format.empty()) return fail("not an image SafeDrive reads (JPEG, PNG, PPM/PGM/PBM or BMP)");
   if (!claimed) return fail("corrupt " + format + " (no readable size in its header)");
   if (static_cast<std::int64_t>(claimed->width) * claimed->height > kMaxImagePixels)
-    return fail(format + " header claims " + std::to_string(claimed->width) + "x" + std::to_string(claimed->height) +
-                " pixels, more than the limit of " + std::to_string(kMaxImagePixels) + " pixels");
+    return fail(format + " header claims " + std::to_string(claimed->width) + "x" +
+                std::to_string(claimed->height) + " pixels, more than the limit of " +
+                std::to_string(kMaxImagePixels) + " pixels");
   cv::Mat img;
   try {
     img = cv::imdecode(bytes, cv::IMREAD_COLOR);

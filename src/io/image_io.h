@@ -14,7 +14,8 @@ constexpr std::int64_t kMaxImagePixels = std::int64_t{64} << 20;
 
 /// Width x height as the header of a JPEG, PNG, PPM/PGM/PBM or BMP file states it, without decoding; nullopt
 /// when the bytes are none of these or the header is cut short. *format names the format found ("JPEG", ...).
-std::optional<cv::Size> imageHeaderSize(const std::vector<unsigned char>& bytes, std::string* format = nullptr);
+std::optional<cv::Size> imageHeaderSize(const std::vector<unsigned char>& bytes,
+                                        std::string* format = nullptr);
 
 /// Reads a colour image (BGR8). Throws std::runtime_error naming the file when it is missing, unreadable,
 /// not a JPEG, PNG, PPM/PGM/PBM or BMP image, corrupt, larger than kMaxImagePixels (by its header, before
