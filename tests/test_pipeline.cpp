@@ -6,7 +6,7 @@
 
 #include <opencv2/videoio.hpp>
 
-#include "pipeline_test_util.h"
+#include "test_support.h"
 
 using namespace sd;
 using namespace sd::test;

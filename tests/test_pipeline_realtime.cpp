@@ -12,7 +12,7 @@
 #include <set>
 
 #include "app/config_loader.h"
-#include "pipeline_test_util.h"
+#include "test_support.h"
 
 using namespace sd;
 using namespace sd::test;

@@ -1,12 +1,27 @@
 #include "test_support.h"
 
 #include <doctest/doctest.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/inotify.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
+#include <chrono>
 #include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "sim/synth.h"
+
+extern char** environ;
 
 namespace sd::test {
 
@@ -44,6 +59,203 @@ RunResult runSafedrive(const std::string& args) {
   const int status = ::pclose(pipe);
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return r;
+}
+
+Drive makeWornDrive(const std::string& tag, int frames) {
+  const fs::path dir = tempDir(tag) / "synth";
+  const sim::SynthConfig cfg =
+      sim::loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
+                        {"live.frames=" + std::to_string(frames), "live.width=320", "live.height=240",
+                         "database.width=320", "database.height=240", "database.start_m=10",
+                         "database.end_m=" + std::to_string(35 + frames * 2 / 3), "panoramas.enabled=false"},
+                        1);
+#if defined(__SANITIZE_THREAD__)
+  cv::setNumThreads(0);  // as `safedrive replay` does under TSan (cmd_replay.cpp says why)
+#endif
+  sim::synthesize(cfg, dir.string());
+  return {dir, frames, cfg.live.fps, cfg.live.fov_deg};
+}
+
+std::string shellJoin(const std::vector<std::string>& args) {
+  std::string s;
+  for (const auto& a : args) {
+    std::string q = "'";
+    for (char c : a) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+    s += q + "' ";
+  }
+  return s;
+}
+
+std::vector<json> readJsonl(const fs::path& path) {
+  std::ifstream in(path);
+  REQUIRE_MESSAGE(in.good(), "cannot read " << path.string());
+  std::vector<json> out;
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    json j = json::parse(line, nullptr, false);
+    REQUIRE_MESSAGE(!j.is_discarded(), path.string() << ":" << n << " is not JSON: " << line.substr(0, 200));
+    out.push_back(std::move(j));
+  }
+  return out;
+}
+
+json readJson(const fs::path& path) {
+  std::ifstream in(path);
+  REQUIRE_MESSAGE(in.good(), "cannot read " << path.string());
+  json j = json::parse(in, nullptr, false);
+  REQUIRE_MESSAGE(!j.is_discarded(), path.string() << " is not JSON");
+  return j;
+}
+
+json withoutTimings(json j) {
+  j.erase("latency_ms");
+  j.erase("age_at_start_ms");
+  j.erase("aligned_age_at_start_ms");
+  return j;
+}
+
+std::vector<json> processedByFrame(const std::vector<json>& lines) {
+  std::vector<json> out;
+  for (const auto& l : lines)
+    if (l.value("status", "") == "processed") out.push_back(l);
+  std::sort(out.begin(), out.end(),
+            [](const json& a, const json& b) { return a["frame"].get<int>() < b["frame"].get<int>(); });
+  return out;
+}
+
+RunF1 meanLaneF1(const sim::TruthSet& truth, const fs::path& run, const std::vector<json>& lines) {
+  RunF1 r;
+  for (const auto& l : processedByFrame(lines)) {
+    cv::Mat mask;
+    if (l["lane_mask"].is_string()) {
+      const fs::path p = run / l["lane_mask"].get<std::string>();
+      mask = cv::imread(p.string(), cv::IMREAD_GRAYSCALE);
+      REQUIRE_MESSAGE(!mask.empty(), "cannot read " << p.string());
+    }
+    const sim::LaneScore s = truth.scoreLive(l["frame"].get<int>(), mask);
+    r.at3 += s.at3.f1;
+    r.at5 += s.at5.f1;
+    ++r.frames;
+  }
+  if (r.frames > 0) {
+    r.at3 /= r.frames;
+    r.at5 /= r.frames;
+  }
+  return r;
+}
+
+int checkOverlayContinuity(const std::vector<json>& lines) {
+  int drawn = 0;
+  bool aligned = false;
+  for (const auto& l : processedByFrame(lines)) {
+    CAPTURE(l.dump().substr(0, 400));
+    if (l["pose"].is_null()) CHECK(!l.value("pose_reason", "").empty());
+    const std::string source = l["source"].get<std::string>();
+    if (source == "none") {
+      const std::string why = l.value("source_reason", "");
+      CHECK(!why.empty());
+      if (aligned) CHECK(why.rfind("motion lost", 0) == 0);
+      aligned = aligned && why.rfind("motion lost", 0) != 0;
+      CHECK(l["candidate"].is_null());
+    } else {
+      CHECK((source == "relocalized" || source == "propagated"));
+      CHECK(l["candidate"].is_object());
+      CHECK(l["aligned_on_frame"].get<int>() <= l["frame"].get<int>());
+      if (source == "relocalized") CHECK(l["aligned_on_frame"].get<int>() == l["frame"].get<int>());
+      if (source == "propagated") CHECK(!l.value("source_reason", "").empty());
+      aligned = true;
+      ++drawn;
+    }
+  }
+  return drawn;
+}
+
+Child::Child(const std::vector<std::string>& args, const fs::path& log) : log_(log) {
+  std::vector<std::string> all = {SAFEDRIVE_BIN};
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&fa, 1, 2);
+  const int rc = posix_spawn(&pid_, argv[0], &fa, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  REQUIRE_MESSAGE(rc == 0, "cannot start " << SAFEDRIVE_BIN << ": " << std::strerror(rc));
+}
+
+Child::~Child() {
+  if (pid_ > 0 && !reaped_) {
+    ::kill(pid_, SIGKILL);
+    ::waitpid(pid_, nullptr, 0);
+  }
+}
+
+bool Child::waitForLines(const fs::path& file, int n, double quiet_s) {
+  const int fd = ::inotify_init1(IN_CLOEXEC | IN_NONBLOCK);
+  REQUIRE(fd >= 0);
+  fs::create_directories(file.parent_path());
+  REQUIRE(::inotify_add_watch(fd, file.parent_path().c_str(), IN_CREATE | IN_MODIFY | IN_CLOSE_WRITE) >= 0);
+  auto last_event = std::chrono::steady_clock::now();
+  bool ok = false;
+  while (true) {
+    if (countLines(file) >= n) {
+      ok = true;
+      break;
+    }
+    if (exited()) break;
+    // The timeout only bounds how long a silent child is waited for (and lets its exit be noticed).
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, 1000) > 0) {
+      char buf[4096];
+      while (::read(fd, buf, sizeof buf) > 0) {
+      }
+      last_event = std::chrono::steady_clock::now();
+    } else if (std::chrono::duration<double>(std::chrono::steady_clock::now() - last_event).count() >
+               quiet_s) {
+      break;
+    }
+  }
+  ::close(fd);
+  return ok;
+}
+
+void Child::signal(int sig) { REQUIRE(::kill(pid_, sig) == 0); }
+
+
+int Child::wait() {
+  if (!reaped_) {
+    int status = 0;
+    REQUIRE(::waitpid(pid_, &status, 0) == pid_);
+    reaped_ = true;
+    code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+  return code_;
+}
+
+std::string Child::output() const {
+  std::ifstream in(log_, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+int Child::countLines(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  int n = 0;
+  for (char c; in.get(c);) n += c == '\n';
+  return n;
+}
+
+bool Child::exited() {
+  if (reaped_) return true;
+  int status = 0;
+  if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+    reaped_ = true;
+    code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+  return reaped_;
 }
 
 }  // namespace sd::test

@@ -1,9 +1,17 @@
 #pragma once
-// Helpers shared by the tests: paths to ../shared/data, temporary folders, running the safedrive binary.
+// Helpers shared by the tests, in one place: paths to ../shared/data, temporary folders, the project's
+// configs, running the safedrive binary (to the end, or as a child process that a test signals), and for the
+// pipeline tests a small worn-paint drive made at test time by the project's own synth, frames.jsonl and
+// summary.json read back, the lane F1 of a run against the truth.
+#include <sys/types.h>
+
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "app/config_loader.h"
+#include "sim/truth.h"
 
 namespace sd::test {
 
@@ -23,5 +31,114 @@ struct RunResult {
 };
 /// Runs the built safedrive binary with the given argument string (shell-quoted by the caller).
 RunResult runSafedrive(const std::string& args);
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+/// A synthetic recording: OUT of `safedrive synth` plus what replay needs to know about it.
+
+struct Drive {
+  fs::path dir;
+  int frames = 0;
+  double fps = 0;
+  double fov_deg = 0;
+
+  double frameIntervalMs() const { return 1000.0 / fps; }
+
+  /// Arguments of `safedrive replay` on this drive with the project's config, writing into `out`.
+  std::vector<std::string> replayArgs(const fs::path& out, const std::vector<std::string>& extra = {}) const {
+    std::vector<std::string> a = {"replay",
+                                  "--video",
+                                  (dir / "live" / "video.mp4").string(),
+                                  "--frames-csv",
+                                  (dir / "live" / "frame_times.csv").string(),
+                                  "--poses",
+                                  (dir / "live" / "gps.csv").string(),
+                                  "--imu",
+                                  (dir / "live" / "imu.csv").string(),
+                                  "--db-dir",
+                                  (dir / "db").string(),
+                                  "--fov",
+                                  std::to_string(fov_deg),
+                                  "--config",
+                                  std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml",
+                                  "--out",
+                                  out.string(),
+                                  "--no-progress"};
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  }
+};
+
+/// The worn-paint scenario, small enough for a test: `frames` live frames of 320x240 at the scenario's 15
+
+/// frames/s, a database of 320x240 images every 2 m over the stretch the live drive covers (it starts at
+
+/// station 20 m and moves at most 10 m/s), no panoramas.
+
+/// With 1 Hz GPS, the frames after the last fix plus the interpolator's 0.5 s horizon have no pose.
+
+Drive makeWornDrive(const std::string& tag, int frames);
+
+std::string shellJoin(const std::vector<std::string>& args);
+
+/// Every line of a JSONL file, parsed; fails the test naming the line that does not parse.
+
+std::vector<json> readJsonl(const fs::path& path);
+
+json readJson(const fs::path& path);
+
+/// A frames.jsonl line without its timings: wall-clock durations and frame ages differ from run to run.
+
+json withoutTimings(json j);
+
+/// Lines with "status": "processed", in frame order.
+
+std::vector<json> processedByFrame(const std::vector<json>& lines);
+
+struct RunF1 {
+  double at3 = 0, at5 = 0;
+  int frames = 0;
+};
+
+/// Mean lane-pixel F1 of a run's processed frames against the truth (a frame without a mask scores 0), as
+
+/// `safedrive eval` reports it.
+
+RunF1 meanLaneF1(const sim::TruthSet& truth, const fs::path& run, const std::vector<json>& lines);
+
+/// The overlay never blinks: once a frame has been drawn with an alignment, every later processed frame is
+
+/// "relocalized" or "propagated" unless the tracked motion was lost, and every "none" says why. Frames
+
+/// without a pose say why too. Returns the number of processed frames drawn with an alignment.
+
+int checkOverlayContinuity(const std::vector<json>& lines);
+
+/// `safedrive` as a child process (stdout and stderr into a log file), for tests that signal it.
+class Child {
+ public:
+  Child(const std::vector<std::string>& args, const fs::path& log);
+  ~Child();
+  Child(const Child&) = delete;
+  Child& operator=(const Child&) = delete;
+
+  /// Blocks until `file` holds at least n complete lines, woken by inotify on its folder (no fixed sleeps).
+  /// Returns false if the child exits first or nothing arrives for `quiet_s` seconds.
+  bool waitForLines(const fs::path& file, int n, double quiet_s);
+  void signal(int sig);
+  /// Waits for the child; its exit code (-1 when killed by a signal).
+  int wait();
+  std::string output() const;
+  static int countLines(const fs::path& file);
+
+ private:
+  bool exited();
+
+  fs::path log_;
+  pid_t pid_ = -1;
+  bool reaped_ = false;
+  int code_ = -1;
+};
 
 }  // namespace sd::test
