@@ -5,6 +5,7 @@
 // summary.json read back, the lane F1 of a run against the truth.
 #include <sys/types.h>
 
+#include <csignal>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
