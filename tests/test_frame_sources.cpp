@@ -32,14 +32,7 @@ const ClipCase kClips[] = {
     {"gopro-max/max-heromode.mp4", "gopro-max/max-heromode.frame_times.csv", 315, {848, 480}},
 };
 
-std::string errorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return {};
-}
+using test::errorOf;
 
 void writeText(const fs::path& p, const std::string& text) {
   std::ofstream o(p, std::ios::binary);

@@ -82,14 +82,7 @@ void rawExec(sqlite3* db, const std::string& sql) {
   REQUIRE_MESSAGE(rc == SQLITE_OK, m);
 }
 
-std::string errorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "";
-}
+using test::errorOf;
 
 }  // namespace
 

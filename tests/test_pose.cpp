@@ -21,21 +21,15 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// These tests pin the look-ahead ("smooth") interpolation; the causal mode has its own (test_poses_causal.cpp).
+// These tests pin the look-ahead ("smooth") interpolation; the causal mode has its own
+// (test_poses_causal.cpp).
 PoseInterpolatorOptions smooth() {
   PoseInterpolatorOptions o;
   o.mode = "smooth";
   return o;
 }
 
-std::string errorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return {};
-}
+using test::errorOf;
 
 void writeText(const fs::path& p, const std::string& text) {
   std::ofstream o(p, std::ios::binary);

@@ -12,6 +12,7 @@
 
 #include "app/config_loader.h"
 #include "app/relocalizer.h"
+#include "core/geodesy.h"
 #include "io/folder_view_source.h"
 #include "io/pose_log.h"
 #include "sim/synth.h"
@@ -43,7 +44,7 @@ PoseScores run(const fs::path& drive, const sim::TruthSet& truth, const std::str
   const Relocalizer reloc(cfg);
   const FolderViewSource source((drive / "db").string(), cfg.folder);
   const DirectViewProvider provider(source, reloc.matcher());
-  PoseInterpolator gps(PoseInterpolatorOptions{}, readPoseLog((drive / "live" / "gps.csv").string()));
+  PoseInterpolator gps(cfg.pose, readPoseLog((drive / "live" / "gps.csv").string()));
   std::map<std::string, const sim::TruthFrame*> db_by_file;
   for (const auto& d : truth.db()) db_by_file[fs::path(d.image).filename().string()] = &d;
   PoseScores s;
@@ -67,8 +68,15 @@ PoseScores run(const fs::path& drive, const sim::TruthSet& truth, const std::str
     REQUIRE_MESSAGE(it != db_by_file.end(), "chosen view " << a.db->view.source << " is not in the truth");
     const sim::TruthFrame& d = *it->second;
     if (d.station_m - f.station_m > 0.3) ++s.behind_view;
-    s.lateral_err.push_back(std::abs(a.pose.lateral_m - (f.lateral_m - d.lateral_m)));
-    s.forward_err.push_back(std::abs(a.pose.forward_m - (f.station_m - d.station_m)));
+    // The truth offset in the chosen view's axes: the heading search turns a view away from the road's
+    // direction, so (station, lateral) along the road differ from (forward, right) of the view's camera.
+    const LocalEnu enu(d.pose.lat_deg, d.pose.lon_deg);
+    const Eigen::Vector3d e = enu.toEnu(f.pose.lat_deg, f.pose.lon_deg);
+    const double h = a.db->view.pose.heading_deg * 3.14159265358979323846 / 180.0;
+    const double truth_forward = e.x() * std::sin(h) + e.y() * std::cos(h);
+    const double truth_right = e.x() * std::cos(h) - e.y() * std::sin(h);
+    s.lateral_err.push_back(std::abs(a.pose.lateral_m - truth_right));
+    s.forward_err.push_back(std::abs(a.pose.forward_m - truth_forward));
   }
   return s;
 }

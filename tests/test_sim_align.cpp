@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <opencv2/imgcodecs.hpp>
 
+#include "app/config_loader.h"
 #include "io/pose_log.h"
 #include "sim/synth.h"
 #include "sim/truth.h"
@@ -23,7 +24,9 @@ struct Scores {
 };
 
 Scores alignWorn(const fs::path& drive, const sim::TruthSet& truth, const std::string& config) {
-  PoseInterpolator gps(PoseInterpolatorOptions{}, readPoseLog((drive / "live" / "gps.csv").string()));
+  // The guess as that configuration's pose stage gives it (paper.yaml: the look-ahead interpolation).
+  const std::string config_path = std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + config + ".yaml";
+  PoseInterpolator gps(loadConfig(config_path).pose, readPoseLog((drive / "live" / "gps.csv").string()));
   Scores s;
   for (const auto& f : truth.live()) {
     if (f.frame % 5 != 0) continue;

@@ -25,6 +25,15 @@ extern char** environ;
 
 namespace sd::test {
 
+std::string errorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return {};
+}
+
 std::string dataPath(const std::string& relative) {
   const std::filesystem::path p = std::filesystem::path(SAFEDRIVE_DATA_DIR) / relative;
   if (!std::filesystem::exists(p))
@@ -224,7 +233,6 @@ bool Child::waitForLines(const fs::path& file, int n, double quiet_s) {
 }
 
 void Child::signal(int sig) { REQUIRE(::kill(pid_, sig) == 0); }
-
 
 int Child::wait() {
   if (!reaped_) {

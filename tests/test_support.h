@@ -7,6 +7,7 @@
 
 #include <csignal>
 #include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -15,6 +16,9 @@
 #include "sim/truth.h"
 
 namespace sd::test {
+
+/// The message of the exception f throws, empty when it throws none.
+std::string errorOf(const std::function<void()>& f);
 
 /// Absolute path of a file or folder under ../shared/data; fails the current test, naming the path, when
 /// absent.

@@ -10,6 +10,25 @@
 
 namespace sd {
 
+namespace {
+/// A request for the view `along_m` ahead of v0 and `right_m` to its right, looking the way v0 looks.
+ViewRequest requestBeside(const View& v0, double along_m, double right_m) {
+  const LocalEnu enu(v0.pose.lat_deg, v0.pose.lon_deg);
+  const double hd = v0.pose.heading_deg * 3.14159265358979323846 / 180.0;
+  const LatLon p = enu.toGeo(Eigen::Vector3d(along_m * std::sin(hd) + right_m * std::cos(hd),
+                                             along_m * std::cos(hd) - right_m * std::sin(hd), 0.0));
+  ViewRequest req;
+  req.lat_deg = p.lat_deg;
+  req.lon_deg = p.lon_deg;
+  req.heading_deg = v0.pose.heading_deg;
+  req.pitch_deg = v0.pose.pitch_deg;
+  req.fov_deg = v0.fov_deg;
+  req.width = v0.image.cols;
+  req.height = v0.image.rows;
+  return req;
+}
+}  // namespace
+
 Relocalizer::Relocalizer(const SafeDriveConfig& cfg)
     : matcher_(cfg.matcher),
       search_(cfg.search, matcher_),
@@ -198,19 +217,9 @@ RelativePoseResult Relocalizer::relativePose(const PreparedView& db, const Featu
   RelativePoseResult best;
   best.reason = "no neighbour database view";
   const View& v0 = db.view;
-  const LocalEnu enu(v0.pose.lat_deg, v0.pose.lon_deg);
-  const double hd = v0.pose.heading_deg * 3.14159265358979323846 / 180.0;
   // A neighbour ahead along the view's heading, else behind, looking the same way (a pure baseline).
   for (double along : {o.baseline_m, -o.baseline_m}) {
-    const LatLon p = enu.toGeo(Eigen::Vector3d(along * std::sin(hd), along * std::cos(hd), 0.0));
-    ViewRequest req;
-    req.lat_deg = p.lat_deg;
-    req.lon_deg = p.lon_deg;
-    req.heading_deg = v0.pose.heading_deg;
-    req.pitch_deg = v0.pose.pitch_deg;
-    req.fov_deg = v0.fov_deg;
-    req.width = v0.image.cols;
-    req.height = v0.image.rows;
+    const ViewRequest req = requestBeside(v0, along, 0.0);
     const std::string key = views.key(req);
     if (key.empty() || key == v0.key) continue;
     std::string why;
@@ -238,20 +247,7 @@ bool Relocalizer::reanchor(PreparedViewPtr& db, MatchResult& match, RelativePose
   if (misplaced(pose.forward_m) <= 0) return false;
   try {
     const View& v0 = db->view;
-    const LocalEnu enu(v0.pose.lat_deg, v0.pose.lon_deg);
-    const double hd = v0.pose.heading_deg * 3.14159265358979323846 / 180.0;
-    const double along = pose.forward_m - o.reanchor_back_m;
-    const double right = pose.lateral_m;
-    const LatLon p = enu.toGeo(Eigen::Vector3d(along * std::sin(hd) + right * std::cos(hd),
-                                               along * std::cos(hd) - right * std::sin(hd), 0.0));
-    ViewRequest req;
-    req.lat_deg = p.lat_deg;
-    req.lon_deg = p.lon_deg;
-    req.heading_deg = v0.pose.heading_deg;
-    req.pitch_deg = v0.pose.pitch_deg;
-    req.fov_deg = v0.fov_deg;
-    req.width = v0.image.cols;
-    req.height = v0.image.rows;
+    const ViewRequest req = requestBeside(v0, pose.forward_m - o.reanchor_back_m, pose.lateral_m);
     const std::string key = views.key(req);
     if (key.empty() || key == v0.key) return false;
     std::string why;
