@@ -166,12 +166,13 @@ RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr,
                                         double live_fov_deg, const RelativePoseResult* pose) const {
   const RoadPlaneGeometry g = roadGeometry(db, live_bgr.size(), live_fov_deg);
   RoadPlaneResult photometric = road_.refine(db.image, live_bgr, H, g);
-  // Where the road shows texture, the photometric fit from the feature homography is the sharper
-  // measurement (a PnP on 15-30 facade points can be a few decimetres off; measured on the worn drive).
   if (!pose || !pose->ok) return photometric;
+  // Without road_best_of_starts, a converged fit from the feature homography is kept as it is (a PnP on
+  // 15-30 facade points can be a few decimetres off sideways).
   if (photometric.refined && !pose_.options().road_best_of_starts) return photometric;
-  // Where it could not fit (snow, a road the live camera does not show), the metric pose gives the road
-  // plane, refined photometrically only nearby so repeated texture cannot pull the lanes sideways.
+  // The metric pose's road plane, refined photometrically only nearby so repeated texture cannot pull the
+  // lanes sideways: the only fit where the first did not converge (snow, a road the live camera does not
+  // show).
   RoadPlaneResult near_pose = road_near_pose_.refine(db.image, live_bgr, pose->H_road, g);
   if (!near_pose.refined)
     near_pose.reason = "metric pose's road homography (photometric refit: " + near_pose.reason + ")";

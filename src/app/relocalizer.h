@@ -46,7 +46,8 @@ class Relocalizer {
   /// ECC refinement of a feature match, on the windows the two images share.
   EccResult refine(const cv::Mat& db_bgr, const cv::Mat& live_bgr, const MatchResult& match) const;
   /// The road-plane homography from the ECC one, for a database view and a live camera of fov live_fov_deg.
-  /// With a metric pose (pose.ok) it starts from the pose's road homography and only refines it nearby.
+  /// With a metric pose (pose.ok), the pose's road homography refined nearby is used where the fit from the
+  /// ECC one does not converge, and with relative_pose.road_best_of_starts whenever its road ZNCC is higher.
   RoadPlaneResult refineRoad(const View& db, const cv::Mat& live_bgr, const cv::Matx33d& H,
                              double live_fov_deg, const RelativePoseResult* pose = nullptr) const;
   /// The road homography checked against the lanes the live frame shows: where they are seen, the road fit's
