@@ -138,3 +138,26 @@ TEST_CASE(
   CHECK(mean(ours.f1_3) >= mean(one_start.f1_3));
   fs::remove_all(drive);
 }
+
+TEST_CASE("relative pose: at night the robust tier's features give the metric pose the corners cannot") {
+  // Night: headlights, street lights, noise and blur leave too few ORB corners matching the triangulated
+  // structure; the SIFT features the search computed anyway are pooled in. Scored against the exact truth.
+  const fs::path drive = test::tempDir("pose-night");
+  sim::SynthConfig cfg = sim::loadScenario(
+      std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/night.yaml",
+      {"live.frames=32", "live.video=false", "panoramas.enabled=false", "database.end_m=70"}, 9);
+  sim::synthesize(cfg, drive.string());
+  const sim::TruthSet truth = sim::TruthSet::load(drive.string());
+  const PoseScores ours = run(drive, truth, "default");
+  const PoseScores corners = run(drive, truth, "default", {"relative_pose.robust_features=false"});
+  MESSAGE("night, default: metric pose on "
+          << ours.with_pose << "/" << ours.frames << " frames, lateral error median "
+          << median(ours.lateral_err) << " m, lane F1@3px " << mean(ours.f1_3)
+          << "; corners only: " << corners.with_pose << "/" << corners.frames << ", lateral "
+          << median(corners.lateral_err) << " m, F1 " << mean(corners.f1_3));
+  CHECK(ours.with_pose >= ours.frames * 3 / 4);
+  CHECK(ours.with_pose > corners.with_pose);
+  CHECK(median(ours.lateral_err) < 0.3);
+  CHECK(mean(ours.f1_3) > mean(corners.f1_3));
+  fs::remove_all(drive);
+}

@@ -47,6 +47,7 @@ nlohmann::json toJson(const RelativePoseResult& p) {
           {"inliers", p.inliers},
           {"correspondences", p.correspondences},
           {"structure_points", p.structure_points},
+          {"robust_features", p.robust_features},
           {"baseline_m", p.baseline_m},
           {"time_ms", p.time_ms}};
 }

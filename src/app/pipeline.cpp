@@ -155,8 +155,8 @@ void Pipeline::stepRefine(FrameJob& job) {
   // Lanes lie on the road: draw them with the road-plane homography, from the metric pose against the
   // database view and a neighbour when there is one, else refined from the ECC one.
   if (cfg_.relative_pose.enabled) {
-    a.pose =
-        reloc_.relativePose(*a.db, job.live_features, job.frame->image.size(), shape_.fov_deg, *provider_);
+    a.pose = reloc_.relativePose(*a.db, job.live_features, job.frame->image.size(), shape_.fov_deg,
+                                 *provider_, &job.score_match);
     job.latency_ms["relative_pose"] = a.pose.time_ms;
     Stopwatch rw;
     if (reloc_.reanchor(a.db, job.score_match, a.pose, job.live_features, job.frame->image.size(),

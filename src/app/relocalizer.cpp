@@ -67,7 +67,7 @@ AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& gue
   out.db = out.search.best;
   out.match = out.search.match;
   if (pose_.options().enabled) {
-    out.pose = relativePose(*out.db, live, live_bgr.size(), shape.fov_deg, views);
+    out.pose = relativePose(*out.db, live, live_bgr.size(), shape.fov_deg, views, &out.match);
     out.timings_ms.emplace_back("relative_pose", out.pose.time_ms);
     sw.reset();
     if (reanchor(out.db, out.match, out.pose, live, live_bgr.size(), shape.fov_deg, views))
@@ -213,7 +213,8 @@ RoadPlaneResult Relocalizer::checkRoadAgainstLive(RoadPlaneResult road, const cv
 }
 
 RelativePoseResult Relocalizer::relativePose(const PreparedView& db, const Features& live, cv::Size live_size,
-                                             double live_fov_deg, const PreparedViewProvider& views) const {
+                                             double live_fov_deg, const PreparedViewProvider& views,
+                                             const MatchResult* match) const {
   const RelativePoseOptions& o = pose_.options();
   RelativePoseResult best;
   best.reason = "no neighbour database view";
@@ -226,10 +227,22 @@ RelativePoseResult Relocalizer::relativePose(const PreparedView& db, const Featu
     std::string why;
     const PreparedViewPtr v1 = views.get(req, &why);
     if (!v1) continue;
-    RelativePoseResult r =
-        pose_.estimate(v0, db.features, v1->view, v1->features, live,
-                       CameraIntrinsics::fromFov(live_fov_deg, live_size.width, live_size.height));
+    const CameraIntrinsics K_live =
+        CameraIntrinsics::fromFov(live_fov_deg, live_size.width, live_size.height);
+    RelativePoseResult r = pose_.estimate(v0, db.features, v1->view, v1->features, live, K_live);
     if (r.ok) return r;
+    // Too few corners survive night or mixed weather: the robust tier's features (computed once per image
+    // and kept with it) are pooled in.
+    if (o.robust_features && matcher_.ensureRobust(db.features) && matcher_.ensureRobust(v1->features) &&
+        matcher_.ensureRobust(live)) {
+      const cv::Matx33d* guide = match && match->ok ? &match->H : nullptr;
+      RelativePoseResult pooled =
+          pose_.estimate(v0, db.features, v1->view, v1->features, live, K_live, true, guide);
+      pooled.robust_features = true;
+      pooled.time_ms += r.time_ms;
+      if (pooled.ok) return pooled;
+      if (pooled.structure_points > r.structure_points) r = std::move(pooled);
+    }
     if (best.reason == "no neighbour database view" || r.structure_points > best.structure_points) best = r;
   }
   return best;
@@ -256,7 +269,7 @@ bool Relocalizer::reanchor(PreparedViewPtr& db, MatchResult& match, RelativePose
     if (!v1) return false;
     MatchResult m1 = matcher_.match(v1->features, live);
     if (!m1.ok || m1.inliers < search_.options().min_inliers) return false;
-    RelativePoseResult p1 = relativePose(*v1, live, live_size, live_fov_deg, views);
+    RelativePoseResult p1 = relativePose(*v1, live, live_size, live_fov_deg, views, &m1);
     if (!p1.ok || misplaced(p1.forward_m) >= misplaced(pose.forward_m)) return false;
     db = v1;
     match = std::move(m1);

@@ -61,8 +61,10 @@ class Relocalizer {
                                        double live_roll_deg = 0,
                                        std::optional<LaneFusionResult>* fused = nullptr) const;
   /// Metric pose of the live camera against `db`, triangulating with a neighbour view fetched from `views`.
+  /// `match` (db -> live, optional) guides the robust-feature attempt (relative_pose.guide_radius_px).
   RelativePoseResult relativePose(const PreparedView& db, const Features& live, cv::Size live_size,
-                                  double live_fov_deg, const PreparedViewProvider& views) const;
+                                  double live_fov_deg, const PreparedViewProvider& views,
+                                  const MatchResult* match = nullptr) const;
   /// relative_pose.reanchor_back_m: when `pose` places the live camera behind `db` (or far ahead of it), the
   /// view nearest to reanchor_back_m behind the live camera is matched; when it matches, has a metric pose
   /// and is better placed, db, match and pose are replaced by it and true is returned. Never throws.

@@ -630,6 +630,16 @@ void FeatureMatcher::computeRobust(RobustFeatures& rf) const {
   rf.extract_ms = sw.ms();
 }
 
+bool FeatureMatcher::ensureRobust(const Features& f) const {
+  if (!f.robust) return false;
+  try {
+    std::call_once(f.robust->once, [&] { computeRobust(*f.robust); });
+  } catch (const std::exception&) {
+    return false;
+  }
+  return !f.robust->points.empty();
+}
+
 MatchResult FeatureMatcher::matchRobust(const Features& db, const Features& live) const {
   MatchResult r;
   const int need = std::max(4, opt_.min_matches);

@@ -198,6 +198,9 @@ class FeatureMatcher {
   /// The robust tier after a fast-tier result: the better of the two, with both tiers' figures. Returns
   /// `fast` unchanged when wantsRobust(fast) is false. Never throws.
   MatchResult upgrade(const Features& db, const Features& live, MatchResult fast) const;
+  /// Computes the robust tier's features of `f` now unless they are already (thread-safe, once per image).
+  /// False when `f` has none (the tier is off) or none were found. Never throws.
+  bool ensureRobust(const Features& f) const;
   /// The photometric normalisation extract() applies (grey CV_8U in, grey CV_8U out; input untouched).
   cv::Mat normalise(const cv::Mat& grey) const;
   /// The detection mask (255 = features allowed) for an image of this size; empty when the mask is off.

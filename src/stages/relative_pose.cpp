@@ -50,6 +50,46 @@ std::vector<std::pair<int, int>> mutualMatches(const cv::Mat& a, const cv::Mat& 
   return out;
 }
 
+/// Matches of descriptor rows a (at predicted live positions pred) among the live rows b (at pts_b) within
+/// radius_px of the prediction only: the nearest must beat the second nearest there by the ratio, and each
+/// live point keeps its best match. Pairs (index in a, index in b).
+std::vector<std::pair<int, int>> guidedMatches(const cv::Mat& a, const std::vector<cv::Point2f>& pred,
+                                               const cv::Mat& b, const std::vector<cv::Point2f>& pts_b,
+                                               double radius_px, double ratio) {
+  std::vector<std::pair<int, int>> out;
+  if (a.empty() || b.empty() || a.type() != b.type() || a.cols != b.cols) return out;
+  const int norm = a.type() == CV_8U ? cv::NORM_HAMMING : cv::NORM_L2;
+  const double r2 = radius_px * radius_px;
+  std::vector<double> taken(pts_b.size(), 1e18);
+  std::vector<int> owner(pts_b.size(), -1);
+  for (int i = 0; i < a.rows; ++i) {
+    const cv::Point2f& p = pred[static_cast<std::size_t>(i)];
+    double best = 1e18, second = 1e18;
+    int best_j = -1;
+    for (int j = 0; j < static_cast<int>(pts_b.size()); ++j) {
+      const double dx = pts_b[static_cast<std::size_t>(j)].x - p.x,
+                   dy = pts_b[static_cast<std::size_t>(j)].y - p.y;
+      if (dx * dx + dy * dy > r2) continue;
+      const double d = cv::norm(a.row(i), b.row(j), norm);
+      if (d < best) {
+        second = best;
+        best = d;
+        best_j = j;
+      } else if (d < second) {
+        second = d;
+      }
+    }
+    if (best_j < 0 || !(best < ratio * second)) continue;
+    if (best < taken[static_cast<std::size_t>(best_j)]) {
+      taken[static_cast<std::size_t>(best_j)] = best;
+      owner[static_cast<std::size_t>(best_j)] = i;
+    }
+  }
+  for (int j = 0; j < static_cast<int>(owner.size()); ++j)
+    if (owner[static_cast<std::size_t>(j)] >= 0) out.emplace_back(owner[static_cast<std::size_t>(j)], j);
+  return out;
+}
+
 /// Descriptor distance of rows a (of A) and b (of B): Hamming for binary descriptors, L2 otherwise.
 double descriptorDistance(const cv::Mat& A, int a, const cv::Mat& B, int b) {
   return cv::norm(A.row(a), B.row(b), A.type() == CV_8U ? cv::NORM_HAMMING : cv::NORM_L2);
@@ -131,6 +171,9 @@ std::string RelativePoseOptions::check() const {
     return "'reanchor_back_m' must be in [0, 20] m, got " + num(reanchor_back_m);
   if (!(reanchor_ahead_m >= 0 && reanchor_ahead_m <= 50))
     return "'reanchor_ahead_m' must be in [0, 50] m, got " + num(reanchor_ahead_m);
+  if (robust_min_inliers < 6) return "'robust_min_inliers' must be >= 6, got " + num(robust_min_inliers);
+  if (!(guide_radius_px >= 0 && guide_radius_px <= 500))
+    return "'guide_radius_px' must be in [0, 500] px, got " + num(guide_radius_px);
   if (!(refine_min_gain >= 0 && refine_min_gain < 2))
     return "'refine_min_gain' must be in [0, 2), got " + num(refine_min_gain);
   if (!(refine_longitudinal_m >= 0 && refine_longitudinal_m <= 20))
@@ -144,7 +187,8 @@ RelativePoseEstimator::RelativePoseEstimator(RelativePoseOptions options) : opt_
 
 RelativePoseResult RelativePoseEstimator::estimate(const View& v0, const Features& f0, const View& v1,
                                                    const Features& f1, const Features& live,
-                                                   const CameraIntrinsics& K_live) const {
+                                                   const CameraIntrinsics& K_live, bool pool_robust,
+                                                   const cv::Matx33d* H_guide) const {
   RelativePoseResult r;
   if (!opt_.enabled) {
     r.reason = "relative pose disabled";
@@ -176,11 +220,6 @@ RelativePoseResult RelativePoseEstimator::estimate(const View& v0, const Feature
     const cv::Vec3d t10v(t10.x(), t10.y(), t10.z());
     const cv::Matx33d tx(0, -t10v[2], t10v[1], t10v[2], 0, -t10v[0], -t10v[1], t10v[0], 0);
     const cv::Matx33d F = K1.K().inv().t() * tx * R10m * K0.K().inv();
-    const auto m01 = epipolarMatches(f0, f1, F, opt_.max_triangulation_px, opt_.ratio);
-    if (m01.size() < static_cast<std::size_t>(opt_.min_inliers)) {
-      r.reason = "too few matches between the two database views (" + std::to_string(m01.size()) + ")";
-      return r;
-    }
     cv::Mat P0 = cv::Mat::zeros(3, 4, CV_64F), P1(3, 4, CV_64F);
     cv::Mat(K0.K()).copyTo(P0(cv::Rect(0, 0, 3, 3)));
     {
@@ -191,49 +230,86 @@ RelativePoseResult RelativePoseEstimator::estimate(const View& v0, const Feature
       }
       cv::Mat(K1.K() * Rt).copyTo(P1);
     }
-    std::vector<cv::Point2d> p0, p1;
-    for (const auto& [a, b] : m01) {
-      p0.emplace_back(f0.points[static_cast<std::size_t>(a)]);
-      p1.emplace_back(f1.points[static_cast<std::size_t>(b)]);
-    }
-    cv::Mat X4;
-    cv::triangulatePoints(P0, P1, p0, p1, X4);
-    std::unordered_map<int, cv::Point3d> structure;  // index in f0 -> point in V0 axes
     const cv::Matx33d K0m = K0.K(), K1m = K1.K(), R10c = R10m;
     const cv::Vec3d t10c(t10.x(), t10.y(), t10.z());
-    for (int i = 0; i < X4.cols; ++i) {
-      const double w = X4.at<double>(3, i);
-      if (std::abs(w) < 1e-12) continue;
-      const cv::Vec3d X(X4.at<double>(0, i) / w, X4.at<double>(1, i) / w, X4.at<double>(2, i) / w);
-      const cv::Vec3d Xb = R10c * X + t10c;
-      if (X[2] < opt_.min_depth_m || X[2] > opt_.max_depth_m || Xb[2] < opt_.min_depth_m) continue;
-      const cv::Vec3d q0 = K0m * X, q1 = K1m * Xb;
-      const double e0 = std::hypot(q0[0] / q0[2] - p0[static_cast<std::size_t>(i)].x,
-                                   q0[1] / q0[2] - p0[static_cast<std::size_t>(i)].y);
-      const double e1 = std::hypot(q1[0] / q1[2] - p1[static_cast<std::size_t>(i)].x,
-                                   q1[1] / q1[2] - p1[static_cast<std::size_t>(i)].y);
-      if (e0 > opt_.max_triangulation_px || e1 > opt_.max_triangulation_px) continue;
-      structure[m01[static_cast<std::size_t>(i)].first] = cv::Point3d(X[0], X[1], X[2]);
+    // One descriptor family (the fast tier's ORB corners, or the robust tier's SIFT/AKAZE features):
+    // triangulated from V0 and V1, then matched in the live frame. Adds to obj/img; counts the matches
+    // between the database views and the structure points.
+    std::vector<cv::Point3d> obj;
+    std::vector<cv::Point2d> img;
+    int db_matches = 0;
+    // The pooled attempt takes only live matches near where the view's matched homography puts them.
+    const cv::Matx33d* guide = pool_robust && H_guide && opt_.guide_radius_px > 0 ? H_guide : nullptr;
+    const auto addFamily = [&](const std::vector<cv::Point2f>& pts0, const cv::Mat& desc0,
+                               const std::vector<cv::Point2f>& pts1, const cv::Mat& desc1,
+                               const std::vector<cv::Point2f>& ptsl, const cv::Mat& descl) {
+      Features a, b;
+      a.points = pts0;
+      a.descriptors = desc0;
+      b.points = pts1;
+      b.descriptors = desc1;
+      const auto m01 = epipolarMatches(a, b, F, opt_.max_triangulation_px, opt_.ratio);
+      db_matches += static_cast<int>(m01.size());
+      if (m01.size() < 2) return;
+      std::vector<cv::Point2d> p0, p1;
+      for (const auto& [i0, i1] : m01) {
+        p0.emplace_back(pts0[static_cast<std::size_t>(i0)]);
+        p1.emplace_back(pts1[static_cast<std::size_t>(i1)]);
+      }
+      cv::Mat X4;
+      cv::triangulatePoints(P0, P1, p0, p1, X4);
+      std::unordered_map<int, cv::Point3d> structure;  // index in pts0 -> point in V0 axes
+      for (int i = 0; i < X4.cols; ++i) {
+        const double w = X4.at<double>(3, i);
+        if (std::abs(w) < 1e-12) continue;
+        const cv::Vec3d X(X4.at<double>(0, i) / w, X4.at<double>(1, i) / w, X4.at<double>(2, i) / w);
+        const cv::Vec3d Xb = R10c * X + t10c;
+        if (X[2] < opt_.min_depth_m || X[2] > opt_.max_depth_m || Xb[2] < opt_.min_depth_m) continue;
+        const cv::Vec3d q0 = K0m * X, q1 = K1m * Xb;
+        const double e0 = std::hypot(q0[0] / q0[2] - p0[static_cast<std::size_t>(i)].x,
+                                     q0[1] / q0[2] - p0[static_cast<std::size_t>(i)].y);
+        const double e1 = std::hypot(q1[0] / q1[2] - p1[static_cast<std::size_t>(i)].x,
+                                     q1[1] / q1[2] - p1[static_cast<std::size_t>(i)].y);
+        if (e0 > opt_.max_triangulation_px || e1 > opt_.max_triangulation_px) continue;
+        structure[m01[static_cast<std::size_t>(i)].first] = cv::Point3d(X[0], X[1], X[2]);
+      }
+      r.structure_points += static_cast<int>(structure.size());
+      if (structure.size() < 2) return;
+      // The live corners matched to the structure's descriptors only (a smaller set makes the ratio test
+      // more telling).
+      std::vector<int> idx;
+      cv::Mat sdesc;
+      std::vector<cv::Point2f> pred;
+      for (const auto& kv : structure) {
+        idx.push_back(kv.first);
+        sdesc.push_back(desc0.row(kv.first));
+        if (guide) {
+          const cv::Point2f& x0 = pts0[static_cast<std::size_t>(kv.first)];
+          const cv::Vec3d q = (*guide) * cv::Vec3d(x0.x, x0.y, 1.0);
+          pred.emplace_back(std::abs(q[2]) > 1e-12 ? cv::Point2f(static_cast<float>(q[0] / q[2]),
+                                                                 static_cast<float>(q[1] / q[2]))
+                                                   : cv::Point2f(-1e9f, -1e9f));
+        }
+      }
+      const auto pairs = guide
+                             ? guidedMatches(sdesc, pred, descl, ptsl, opt_.guide_radius_px, opt_.live_ratio)
+                             : mutualMatches(sdesc, descl, opt_.live_ratio);
+      for (const auto& [a_i, b_i] : pairs) {
+        obj.push_back(structure.at(idx[static_cast<std::size_t>(a_i)]));
+        img.emplace_back(ptsl[static_cast<std::size_t>(b_i)]);
+      }
+    };
+    addFamily(f0.points, f0.descriptors, f1.points, f1.descriptors, live.points, live.descriptors);
+    if (pool_robust && f0.robust && f1.robust && live.robust)
+      addFamily(f0.robust->points, f0.robust->descriptors, f1.robust->points, f1.robust->descriptors,
+                live.robust->points, live.robust->descriptors);
+    if (db_matches < opt_.min_inliers) {
+      r.reason = "too few matches between the two database views (" + std::to_string(db_matches) + ")";
+      return r;
     }
-    r.structure_points = static_cast<int>(structure.size());
     if (r.structure_points < opt_.min_inliers) {
       r.reason = "too few triangulated points (" + std::to_string(r.structure_points) + ")";
       return r;
-    }
-
-    // The live camera by PnP against that structure: live corners matched to the structure's descriptors
-    // only (a smaller set makes the ratio test more telling).
-    std::vector<int> idx;
-    cv::Mat sdesc;
-    for (const auto& kv : structure) {
-      idx.push_back(kv.first);
-      sdesc.push_back(f0.descriptors.row(kv.first));
-    }
-    std::vector<cv::Point3d> obj;
-    std::vector<cv::Point2d> img;
-    for (const auto& [a, b] : mutualMatches(sdesc, live.descriptors, opt_.live_ratio)) {
-      obj.push_back(structure.at(idx[static_cast<std::size_t>(a)]));
-      img.emplace_back(live.points[static_cast<std::size_t>(b)]);
     }
     r.correspondences = static_cast<int>(obj.size());
     if (r.correspondences < opt_.min_inliers) {
@@ -245,9 +321,10 @@ RelativePoseResult RelativePoseEstimator::estimate(const View& v0, const Feature
     const bool ok = cv::solvePnPRansac(obj, img, cv::Mat(K_live.K()), cv::noArray(), rvec, tvec, false,
                                        opt_.pnp_iterations, static_cast<float>(opt_.pnp_reprojection_px),
                                        0.999, inl, cv::SOLVEPNP_EPNP);
-    if (!ok || inl.size() < static_cast<std::size_t>(opt_.min_inliers)) {
-      r.reason =
-          "PnP found " + std::to_string(inl.size()) + " inliers, need " + std::to_string(opt_.min_inliers);
+    // The robust tier's features come from degraded frames: a pose from them needs more support.
+    const int need = pool_robust ? std::max(opt_.min_inliers, opt_.robust_min_inliers) : opt_.min_inliers;
+    if (!ok || inl.size() < static_cast<std::size_t>(need)) {
+      r.reason = "PnP found " + std::to_string(inl.size()) + " inliers, need " + std::to_string(need);
       r.inliers = static_cast<int>(inl.size());
       return r;
     }

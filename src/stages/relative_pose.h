@@ -47,6 +47,16 @@ struct RelativePoseOptions {
   /// pose's road homography, and the fit with the higher road ZNCC is kept. false: the fit from the feature
   /// homography is kept whenever it converged (the pose's is used only when it did not).
   bool road_best_of_starts = false;
+  /// true: when the corners (the fast tier's ORB) give no pose, the matcher's robust-tier features (SIFT)
+  /// of the three images are triangulated and matched as well and pooled with them in one PnP (night and
+  /// mixed weather: too few ORB corners match the structure). Needs matcher.robust_tier. false: corners only.
+  bool robust_features = false;
+  /// > 0: in that pooled attempt, a live match of a structure point must lie within this many pixels of where
+  /// the view's feature-match homography puts it (the facades' homography is a good guess a few metres on;
+  /// unguided, most of mixed weather's matches are wrong). 0: anywhere (2-NN ratio test both ways).
+  double guide_radius_px = 0.0;
+  /// PnP inliers a pose from that pooled attempt needs at least (and at least min_inliers)
+  int robust_min_inliers = 12;
 
   template <class V>
   void visit(V& v) {
@@ -71,6 +81,9 @@ struct RelativePoseOptions {
     v("reanchor_back_m", reanchor_back_m);
     v("reanchor_ahead_m", reanchor_ahead_m);
     v("road_best_of_starts", road_best_of_starts);
+    v("robust_features", robust_features);
+    v("guide_radius_px", guide_radius_px);
+    v("robust_min_inliers", robust_min_inliers);
   }
   /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;
@@ -84,6 +97,7 @@ struct RelativePoseResult {
   double lateral_m = 0;                     ///< live camera centre right of V0's, on the road (metres)
   double forward_m = 0;                     ///< and ahead of it
   int structure_points = 0;                 ///< triangulated from V0 and V1
+  bool robust_features = false;             ///< the robust tier's features were pooled in
   int correspondences = 0;                  ///< of them matched in the live frame
   int inliers = 0;                          ///< PnP inliers
   double baseline_m = 0;                    ///< between V0 and V1
@@ -96,9 +110,13 @@ class RelativePoseEstimator {
   /// Throws std::invalid_argument with check()'s message for invalid options.
   explicit RelativePoseEstimator(RelativePoseOptions options);
   /// v0/f0: the chosen database view and its features, v1/f1: a neighbour database view, live/K_live: the
-  /// live frame's features and intrinsics. Never throws.
+  /// live frame's features and intrinsics. pool_robust: the robust tier's features (already computed, see
+  /// FeatureMatcher::ensureRobust) are triangulated and matched too, and their correspondences pooled with
+  /// the corners' in one PnP. H_guide (with pool_robust and guide_radius_px > 0): V0 -> live homography of
+  /// the view's feature match; the pooled attempt's live matches must lie near its prediction. Never throws.
   RelativePoseResult estimate(const View& v0, const Features& f0, const View& v1, const Features& f1,
-                              const Features& live, const CameraIntrinsics& K_live) const;
+                              const Features& live, const CameraIntrinsics& K_live, bool pool_robust = false,
+                              const cv::Matx33d* H_guide = nullptr) const;
   const RelativePoseOptions& options() const { return opt_; }
 
  private:
