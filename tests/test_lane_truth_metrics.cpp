@@ -55,7 +55,7 @@ TEST_CASE("a prediction on the truth line scores 1, one shifted by 4 px scores 0
   CHECK(at5.recall == doctest::Approx(1.0));
 }
 
-TEST_CASE("half the line found: recall one half; as much again found elsewhere: precision one half") {
+TEST_CASE("half the line found: recall one half, and as much again found elsewhere: precision one half") {
   const PolylineTruth t = horizontalLine(50, 10, 110);
   const PixelScore half = scoreAgainstPolylines(rowMask(t.size, 50, 10, 59), t, 3.0);
   CHECK(half.precision == doctest::Approx(1.0));

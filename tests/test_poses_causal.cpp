@@ -56,7 +56,7 @@ PoseLog circle(double r, double v, int n, const LocalEnu& enu) {
 
 }  // namespace
 
-TEST_CASE("causal: a fix after the frame never changes the frame's pose; smooth would") {
+TEST_CASE("causal: a fix after the frame never changes the frame's pose, a smooth one would") {
   // Northwards at 10 m/s, a fix a second; then the fix at 3 s is moved 50 m east (a future the frame at
   // 2.5 s cannot know).
   const LocalEnu enu(45, -93);

@@ -146,7 +146,7 @@ TEST_CASE("sim truth: a lane marker's world point projects where the truth mask 
 }
 
 TEST_CASE(
-    "sim colours: clear paint is inside the detector's BGR ranges, the scenery is not; worn paint is gone") {
+    "sim colours: clear paint is inside the detector's BGR ranges, the scenery is not, worn paint is gone") {
   const Scene scene(defaultWorld(), 5);
   const Renderer r(scene);
   const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
