@@ -196,3 +196,44 @@ pose:
   predict_turn: true
   max_heading_rate_deg_s: 45.0
   turn_rate_window_s: 1.0
+
+streetview:
+  # `safedrive db fetch-gsv`: Google Street View Static API (formats.md). The key is read from the
+  # environment variable named here (and the optional URL signing secret from secret_env), never from a file
+  base_url: "https://maps.googleapis.com/maps/api/streetview"
+  key_env: SAFEDRIVE_GSV_KEY
+  secret_env: SAFEDRIVE_GSV_SECRET
+  radius_m: 50.0
+  outdoor_only: true
+  max_side_px: 640
+  # nearby route points looking the same way share one view
+  heading_step_deg: 5.0
+  # a JPEG whose header claims more pixels is refused before decoding
+  max_pixels: 4194304
+  connect_timeout_s: 5.0
+  total_timeout_s: 20.0
+  # retries with backoff (doubling) after 5xx, 429, OVER_QUERY_LIMIT or a network error
+  retries: 3
+  backoff_s: 0.5
+  backoff_max_s: 8.0
+  licence: Google
+
+mapillary:
+  # `safedrive db fetch-mapillary`: Mapillary API v4 image search and thumbnails; the access token is read
+  # from the environment variable named here
+  base_url: "https://graph.mapillary.com"
+  token_env: SAFEDRIVE_MAPILLARY_TOKEN
+  search_radius_m: 25.0
+  max_heading_diff_deg: 60.0
+  max_per_point: 2
+  limit: 200
+  panoramas: true
+  # images without camera_parameters are skipped (0) or given this fov
+  default_fov_deg: 0.0
+  max_pixels: 4194304
+  connect_timeout_s: 5.0
+  total_timeout_s: 20.0
+  retries: 3
+  backoff_s: 0.5
+  backoff_max_s: 8.0
+  licence: "CC BY-SA 4.0, Mapillary"

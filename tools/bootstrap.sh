@@ -12,7 +12,7 @@ cd "$here"
 packages=(
   build-essential cmake ninja-build pkg-config ccache git
   libopencv-dev libtbb-dev libeigen3-dev libconcurrentqueue-dev
-  libgeographiclib-dev doctest-dev libsqlite3-dev libcurl4-openssl-dev
+  libgeographiclib-dev doctest-dev libsqlite3-dev libcurl4-openssl-dev libssl-dev
   libv4l-dev libgps-dev libcli11-dev nlohmann-json3-dev
   python3 python3-matplotlib python3-numpy ffmpeg bc
 )

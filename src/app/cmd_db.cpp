@@ -17,7 +17,10 @@
 #include "core/time.h"
 #include "io/csv.h"
 #include "io/imagery_store.h"
+#include "io/mapillary_provider.h"
 #include "io/pose_log.h"
+#include "io/poses/registry.h"
+#include "io/streetview_provider.h"
 #include "io/video_frame_source.h"
 #include "stages/pose_interpolator.h"
 
@@ -229,7 +232,102 @@ long long runDbImport(const DbImportArgs& a) {
   return added;
 }
 
+DbFetchSummary runDbFetch(const DbFetchArgs& a, ImageryProvider& provider) {
+  if (!(a.every_m > 0)) throw std::runtime_error("db fetch: --every-m must be > 0");
+  if (a.width < 16 || a.height < 16) throw std::runtime_error("db fetch: --size must be at least 16x16");
+  Stopwatch clock;
+  const SafeDriveConfig cfg = loadConfig(a.config, a.sets);
+  const PoseReadResult route = readPoses(a.route, a.route_format);
+  const std::vector<RoutePoint> points = sampleRoute(route.poses, a.every_m);
+  if (!fs::path(a.out).parent_path().empty()) fs::create_directories(fs::path(a.out).parent_path());
+  ImageryStore store(a.out, ImageryStore::Mode::kCreate);
+  const std::string cmd = "db fetch-" + provider.source();
+  DbFetchSummary sum;
+  sum.points = static_cast<long long>(points.size());
+  ProgressBar bar(cmd, a.progress);
+  constexpr std::size_t kKeepFailures = 5;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    ProviderRequest req;
+    req.lat_deg = points[i].lat_deg;
+    req.lon_deg = points[i].lon_deg;
+    req.heading_deg = points[i].heading_deg;
+    req.pitch_deg = a.pitch_deg;
+    req.fov_deg = a.fov_deg > 0 ? a.fov_deg : cfg.camera.hfov_deg;
+    req.width = a.width;
+    req.height = a.height;
+    const FetchOutcome o = provider.fetchInto(req, store);
+    sum.stored += o.stored;
+    sum.already += o.already;
+    switch (o.status) {
+      case FetchStatus::kStored:
+      case FetchStatus::kAlready:
+        break;
+      case FetchStatus::kNoImagery:
+        ++sum.no_imagery;
+        break;
+      case FetchStatus::kFailed:
+      case FetchStatus::kDenied:
+      case FetchStatus::kOverQuota:
+        ++sum.failed;
+        if (sum.failures.size() < kKeepFailures) sum.failures.push_back(o.message);
+        break;
+    }
+    bar.update(static_cast<long long>(i + 1), sum.points);
+    if (o.status == FetchStatus::kDenied || o.status == FetchStatus::kOverQuota) {
+      sum.stopped = o.message;
+      sum.not_tried = sum.points - static_cast<long long>(i + 1);
+      break;
+    }
+  }
+  sum.requests = provider.requests();
+  sum.seconds = clock.ms() / 1000.0;
+  if (sum.stored == 0 && sum.already == 0) {
+    std::string msg = cmd + ": nothing could be fetched along " + a.route + " (" +
+                      std::to_string(sum.points) + " points: " + std::to_string(sum.no_imagery) +
+                      " without imagery, " + std::to_string(sum.failed) + " failed";
+    if (sum.not_tried) msg += ", " + std::to_string(sum.not_tried) + " not tried";
+    msg += ")";
+    if (!sum.stopped.empty())
+      msg += "; stopped: " + sum.stopped;
+    else if (!sum.failures.empty())
+      msg += "; first failure: " + sum.failures.front();
+    throw std::runtime_error(msg);
+  }
+  return sum;
+}
+
 namespace {
+
+void printFetchSummary(const std::string& cmd, const DbFetchSummary& s, const std::string& out) {
+  for (const auto& f : s.failures) std::fprintf(stderr, "%s: %s\n", cmd.c_str(), f.c_str());
+  if (!s.stopped.empty()) std::fprintf(stderr, "%s: stopped early: %s\n", cmd.c_str(), s.stopped.c_str());
+  std::printf(
+      "%s: %lld route points: %lld views stored, %lld already stored, %lld points without imagery, %lld "
+      "failed, %lld not tried; %lld HTTP requests in %.1f s -> %s\n",
+      cmd.c_str(), s.points, s.stored, s.already, s.no_imagery, s.failed, s.not_tried, s.requests, s.seconds,
+      out.c_str());
+}
+
+// The options of fetch-gsv and fetch-mapillary, one set for both.
+void addFetchOptions(CLI::App* c, DbFetchArgs& f) {
+  c->add_option("--route", f.route, "the route: GPX or a pose log (poses CSV, NMEA, ...)")
+      ->required()
+      ->check(CLI::ExistingPath);
+  c->add_option("--route-format", f.route_format, "format of the route (auto: detected)")
+      ->capture_default_str();
+  c->add_option("--out", f.out, "the store (.sqlite): created, or filled further without duplicates")
+      ->required();
+  c->add_option("--every-m", f.every_m, "a request every this many metres along the route")
+      ->capture_default_str();
+  c->add_option("--fov", f.fov_deg, "horizontal fov of the live camera (default: the config's camera)");
+  c->add_option("--width", f.width, "the live camera's frame width")->capture_default_str();
+  c->add_option("--height", f.height, "the live camera's frame height")->capture_default_str();
+  c->add_option("--pitch", f.pitch_deg, "pitch of the requested views in degrees")->capture_default_str();
+  c->add_option("--base-url", f.base_url, "the service's base URL (default: the config's)");
+  c->add_option("--config", f.config, "YAML config (camera, streetview and mapillary sections)");
+  c->add_option("--set", f.sets, "override a config value: section.key=value (repeatable)");
+  c->add_flag("--no-progress{false}", f.progress, "no progress bar");
+}
 
 void writeCoveragePng(const ImageryStore& store, const std::string& png) {
   const std::vector<StoredView> views = store.all();
@@ -357,6 +455,29 @@ void addDbCommand(CLI::App& app) {
   info->add_option("store", *info_path, "the store")->required();
   info->add_option("--png", *info_png, "coverage image (default STORE.coverage.png)");
   info->callback([info_path, info_png]() { runInfo(*info_path, *info_png); });
+
+  auto gsv = std::make_shared<DbFetchArgs>();
+  CLI::App* fgsv = db->add_subcommand(
+      "fetch-gsv", "Fill a store with Street View along a route (key in $SAFEDRIVE_GSV_KEY) before a drive");
+  addFetchOptions(fgsv, *gsv);
+  fgsv->callback([gsv]() {
+    StreetViewOptions o = loadConfig(gsv->config, gsv->sets).streetview;
+    if (!gsv->base_url.empty()) o.base_url = gsv->base_url;
+    StreetViewProvider p(o);
+    printFetchSummary("db fetch-gsv", runDbFetch(*gsv, p), gsv->out);
+  });
+
+  auto mly = std::make_shared<DbFetchArgs>();
+  CLI::App* fmly = db->add_subcommand(
+      "fetch-mapillary",
+      "Fill a store with Mapillary images along a route (token in $SAFEDRIVE_MAPILLARY_TOKEN)");
+  addFetchOptions(fmly, *mly);
+  fmly->callback([mly]() {
+    MapillaryOptions o = loadConfig(mly->config, mly->sets).mapillary;
+    if (!mly->base_url.empty()) o.base_url = mly->base_url;
+    MapillaryProvider p(o);
+    printFetchSummary("db fetch-mapillary", runDbFetch(*mly, p), mly->out);
+  });
 
   auto check_path = std::make_shared<std::string>();
   auto check_progress = std::make_shared<bool>(true);

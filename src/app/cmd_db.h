@@ -1,6 +1,7 @@
 #pragma once
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace CLI {
 class App;
@@ -40,7 +41,39 @@ struct DbImportArgs {
 /// file (and CSV line) at fault.
 long long runDbImport(const DbImportArgs& a);
 
-/// Registers `safedrive db` (build, import, info, check).
+class ImageryProvider;
+
+/// What `safedrive db fetch-gsv` and `fetch-mapillary` take: a route, the store to fill, and what to ask
+/// the provider for at each point.
+struct DbFetchArgs {
+  std::string route;                  ///< GPX or any pose log (io/poses/registry.h)
+  std::string route_format = "auto";  ///< its format (auto: detected)
+  std::string out;                    ///< the store: created, or filled further without duplicates
+  std::string config;                 ///< YAML config (camera fov, the provider's section)
+  std::vector<std::string> sets;      ///< "section.key=value" overrides
+  std::string base_url;               ///< the service's base URL (overrides <section>.base_url)
+  double every_m = 10.0;              ///< a request every this many metres along the route
+  double fov_deg = 0;                 ///< horizontal fov of the live camera (0: the config's camera)
+  int width = 640, height = 480;      ///< the live camera's frame size (Street View: at most 640 per side)
+  double pitch_deg = 0;               ///< pitch of the requested views
+  bool progress = true;               ///< progress on stderr
+};
+
+struct DbFetchSummary {
+  long long points = 0, stored = 0, already = 0, no_imagery = 0, failed = 0, not_tried = 0;
+  long long requests = 0;             ///< HTTP requests (every attempt)
+  std::string stopped;                ///< why the walk stopped early (key refused, quota), "" when it did not
+  std::vector<std::string> failures;  ///< the first failure messages (no key or token in them)
+  double seconds = 0;
+};
+
+/// Walks the route, one provider request every a.every_m, storing what it fetches. A point that fails is
+/// counted and the walk goes on; a refused key or a used-up quota stops it (no later point would work).
+/// Throws std::runtime_error when nothing could be fetched (nothing stored, nothing stored already), naming
+/// the counts and the first failure.
+DbFetchSummary runDbFetch(const DbFetchArgs& a, ImageryProvider& provider);
+
+/// Registers `safedrive db` (build, import, info, check, fetch-gsv, fetch-mapillary).
 void addDbCommand(CLI::App& app);
 
 }  // namespace sd

@@ -5,6 +5,8 @@
 
 #include "app/pipeline_options.h"
 #include "io/folder_view_source.h"
+#include "io/mapillary_provider.h"
+#include "io/streetview_provider.h"
 #include "stages/candidate_search.h"
 #include "stages/ecc_refiner.h"
 #include "stages/feature_matcher.h"
@@ -56,6 +58,8 @@ struct SafeDriveConfig {
   MotionTrackerOptions motion;
   VisibilityGateOptions visibility;
   PipelineOptions pipeline;
+  StreetViewOptions streetview;  ///< `safedrive db fetch-gsv`
+  MapillaryOptions mapillary;    ///< `safedrive db fetch-mapillary`
 
   /// Calls f(section_name, options) for every section, in file order.
   template <class F>
@@ -78,6 +82,8 @@ struct SafeDriveConfig {
     f("motion", motion);
     f("visibility", visibility);
     f("pipeline", pipeline);
+    f("streetview", streetview);
+    f("mapillary", mapillary);
   }
 };
 
