@@ -4,7 +4,7 @@ include(doctest)
 # Every tests/test_*.cpp is one doctest executable; its test cases are registered with ctest one by one.
 # Tests find ../shared/data through SAFEDRIVE_DATA_DIR and the safedrive binary through SAFEDRIVE_BIN.
 get_filename_component(SAFEDRIVE_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
-add_library(sd_test_main STATIC test_main.cpp test_support.cpp)
+add_library(sd_test_main STATIC test_main.cpp test_support.cpp http_test_server.cpp)
 target_link_libraries(sd_test_main PUBLIC sd_app doctest::doctest safedrive_warnings)
 target_compile_definitions(sd_test_main PUBLIC SAFEDRIVE_DATA_DIR="${SAFEDRIVE_SHARED_DATA}"
                                                SAFEDRIVE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

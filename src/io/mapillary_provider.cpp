@@ -138,8 +138,9 @@ FetchOutcome MapillaryProvider::fetchInto(const ProviderRequest& req, ImagerySto
   FetchOutcome o;
   std::string failures;
   int failed = 0;
+  // The max_per_point nearest candidates, stored or not: a second pass over a point fetches nothing new.
   for (const auto& c : cands) {
-    if (o.stored >= opt_.max_per_point) break;
+    if (o.stored + o.already + failed >= opt_.max_per_point) break;
     if (store.contains(kSource, c.id)) {
       ++o.already;
       continue;

@@ -4,11 +4,11 @@
 // (BASE/images?access_token=T&bbox=minLon,minLat,maxLon,maxLat&fields=id,computed_geometry,
 // computed_compass_angle,captured_at,thumb_1024_url,is_pano,camera_parameters&limit=N), then the thumbnails
 // of the nearest images within search_radius_m that look within max_heading_diff_deg of the route (panoramas
-// at any heading), at most max_per_point new ones. The image bytes are stored (the thumbnail URLs expire),
-// with the computed position and compass angle, the capture time, source "mapillary", source_key = the
-// image id (so each image is fetched once) and the licence. The fov of a perspective image comes from its
-// camera_parameters (focal length relative to the larger side); an image without them is skipped unless
-// default_fov_deg > 0. A panorama must be 2:1 (equirectangular).
+// at any heading), the max_per_point nearest (those stored already count: a point is fetched once). The image
+// bytes are stored (the thumbnail URLs expire), with the computed position and compass angle, the capture
+// time, source "mapillary", source_key = the image id (so each image is fetched once) and the licence. The
+// fov of a perspective image comes from its camera_parameters (focal length relative to the larger side); an
+// image without them is skipped unless default_fov_deg > 0. A panorama must be 2:1 (equirectangular).
 //
 // The access token comes from the environment variable named by token_env; it is never printed, traced,
 // logged, written into a file or made part of a cache key (HttpClient::redact). 401/403 -> kDenied, 429
