@@ -851,3 +851,20 @@ TEST_CASE("db fetch-mapillary shares fetch-gsv's walk: a store along the route, 
   checkNoSecret(r.output, "output", kToken);
   checkNoSecretInFiles(dir, kToken);
 }
+
+TEST_CASE("config: the streetview and mapillary sections, an unknown key in them an error") {
+  const SafeDriveConfig def = loadConfig("");
+  CHECK(def.streetview.base_url == "https://maps.googleapis.com/maps/api/streetview");
+  CHECK(def.streetview.key_env == "SAFEDRIVE_GSV_KEY");
+  CHECK(def.mapillary.token_env == "SAFEDRIVE_MAPILLARY_TOKEN");
+  CHECK(projectConfig("paper").streetview.max_side_px == 640);  // a config without the sections: defaults
+  CHECK(errorOf([] { loadConfig("", {"streetview.api_key=abc"}); }).find("api_key") != std::string::npos);
+  CHECK(errorOf([] { loadConfig("", {"mapillary.token=abc"}); }).find("token") != std::string::npos);
+  const fs::path dir = tempDir("prov_cfg");
+  std::ofstream(dir / "c.yaml") << "%YAML:1.0\nstreetview:\n  radius_m: 30.0\n  key: \"AIzaInAFile\"\n";
+  const std::string e = errorOf([&] { loadConfig((dir / "c.yaml").string()); });
+  CHECK(e.find("key") != std::string::npos);
+  CHECK(e.find("c.yaml") != std::string::npos);
+  CHECK(errorOf([] { loadConfig("", {"streetview.max_side_px=2048"}); }).find("640") != std::string::npos);
+  CHECK(loadConfig("", {"mapillary.search_radius_m=8"}).mapillary.search_radius_m == 8);
+}
