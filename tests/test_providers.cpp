@@ -447,6 +447,80 @@ TEST_CASE(
   CHECK(store.count() == 2);
 }
 
+TEST_CASE("Street View: a 429's Retry-After is waited for; a refused connection is a failed point") {
+  EnvVar key("SAFEDRIVE_GSV_KEY", kKey);
+  FakeStreetView fake;
+  fake.inject = [&](const HttpTestRequest& q, int n) -> std::optional<HttpTestReply> {
+    if (q.path.find("/metadata") == std::string::npos || n > 0) return std::nullopt;
+    HttpTestReply r = jsonReply({{"error", "slow down"}}, 429);
+    r.headers.push_back({"Retry-After", "1"});
+    return r;
+  };
+  const fs::path dir = tempDir("gsv_retry_after");
+  ImageryStore store((dir / "s.sqlite").string(), ImageryStore::Mode::kCreate);
+  std::string closed_base;
+  {
+    HttpTestServer server([&](const HttpTestRequest& q) { return fake(q); });
+    StreetViewOptions o = gsvOptions(server);
+    o.backoff_max_s = 2;  // the ceiling above the service's 1 s
+    StreetViewProvider p(o);
+    const auto t0 = std::chrono::steady_clock::now();
+    const FetchOutcome r = p.fetchInto(requestAt(30), store);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    CHECK_MESSAGE(r.status == FetchStatus::kStored, r.message);
+    CHECK(s >= 0.95);  // not the 0.01 s backoff
+    CHECK(s < 1.9);
+    closed_base = server.base();
+  }
+  StreetViewOptions o;
+  o.base_url = closed_base + "/maps/api/streetview";  // the server is gone: connection refused
+  o.retries = 1;
+  o.backoff_s = 0.01;
+  StreetViewProvider p(o);
+  const FetchOutcome r = p.fetchInto(requestAt(40), store);
+  CHECK(r.status == FetchStatus::kFailed);
+  CHECK_MESSAGE(r.message.find("(2 attempts)") != std::string::npos, r.message);
+  CHECK(p.requests() == 2);
+}
+
+TEST_CASE("route sampling: a point every M metres along the track, looking along it") {
+  PoseLog log;
+  log.source = "test";
+  // 100 m north, then 50 m east (fixes 10 m and 25 m apart).
+  for (int i = 0; i <= 10; ++i) {
+    const LatLon p = destination(45.0, 7.0, 0, 10.0 * i);
+    PoseSample f;
+    f.t_s = i;
+    f.lat_deg = p.lat_deg;
+    f.lon_deg = p.lon_deg;
+    log.samples.push_back(f);
+  }
+  const LatLon corner = destination(45.0, 7.0, 0, 100);
+  for (int i = 1; i <= 2; ++i) {
+    const LatLon p = destination(corner.lat_deg, corner.lon_deg, 90, 25.0 * i);
+    PoseSample f;
+    f.t_s = 10.0 + i;
+    f.lat_deg = p.lat_deg;
+    f.lon_deg = p.lon_deg;
+    log.samples.push_back(f);
+  }
+  const auto pts = sampleRoute(log, 15);
+  REQUIRE(pts.size() == 11);  // 0, 15, ..., 150 m
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    CAPTURE(i);
+    const double along = 15.0 * i;
+    if (along < 100) {
+      CHECK(distanceM(45.0, 7.0, pts[i].lat_deg, pts[i].lon_deg) == doctest::Approx(along).epsilon(1e-6));
+      CHECK(std::abs(wrap180(pts[i].heading_deg)) < 0.01);
+    } else if (along > 100) {
+      CHECK(distanceM(corner.lat_deg, corner.lon_deg, pts[i].lat_deg, pts[i].lon_deg) ==
+            doctest::Approx(along - 100).epsilon(1e-6));
+      CHECK(std::abs(wrap180(pts[i].heading_deg - 90)) < 0.01);
+    }
+  }
+  CHECK(errorOf([&] { sampleRoute(log, 0); }).find("> 0") != std::string::npos);
+}
+
 TEST_CASE(
     "Street View: a timeout, a truncated JPEG and a 20000x20000 header are failed points, nothing stored") {
   EnvVar key("SAFEDRIVE_GSV_KEY", kKey);
@@ -832,13 +906,14 @@ TEST_CASE("db fetch-mapillary shares fetch-gsv's walk: a store along the route, 
   auto run = [&](const fs::path& out) {
     return runSafedrive(
         shellJoin({"db", "fetch-mapillary", "--route", route.string(), "--out", out.string(), "--every-m",
-                   "10", "--no-progress", "--base-url", server.base(), "--set", "mapillary.backoff_s=0.01",
-                   "--set", "mapillary.backoff_max_s=0.02", "--set", "mapillary.search_radius_m=8"}));
+                   "10", "--base-url", server.base(), "--set", "mapillary.backoff_s=0.01", "--set",
+                   "mapillary.backoff_max_s=0.02", "--set", "mapillary.search_radius_m=8"}));
   };
   RunResult r = run(dir / "m.sqlite");
   INFO(r.output);
   REQUIRE(r.exit_code == 0);
   CHECK(r.output.find("5 route points: 10 views stored") != std::string::npos);
+  CHECK(r.output.find("db fetch-mapillary: 5/5") != std::string::npos);  // progress (stderr is no terminal)
   {
     ImageryStore s((dir / "m.sqlite").string());
     CHECK(s.count() == 10);
