@@ -287,7 +287,7 @@ TEST_CASE("Street View: no key in the environment is a clear error naming the va
   CHECK(e.find("SAFEDRIVE_GSV_KEY") != std::string::npos);
 }
 
-TEST_CASE("Street View: metadata first, then the image at the live camera's fov; each view fetched once") {
+TEST_CASE("Street View: metadata first, then the image at the live camera's fov, each view fetched once") {
   EnvVar key("SAFEDRIVE_GSV_KEY", kKey);
   FakeStreetView fake;
   HttpTestServer server([&](const HttpTestRequest& q) { return fake(q); });
@@ -345,7 +345,7 @@ TEST_CASE("Street View: metadata first, then the image at the live camera's fov;
   CHECK(server.targets().back().find("size=640x360") != std::string::npos);
 }
 
-TEST_CASE("Street View: every status is a clear outcome; OVER_QUERY_LIMIT and 5xx retried with backoff") {
+TEST_CASE("Street View: every status is a clear outcome: OVER_QUERY_LIMIT and 5xx retried with backoff") {
   EnvVar key("SAFEDRIVE_GSV_KEY", kKey);
   FakeStreetView fake;
   std::string status;
@@ -447,7 +447,7 @@ TEST_CASE(
   CHECK(store.count() == 2);
 }
 
-TEST_CASE("Street View: a 429's Retry-After is waited for; a refused connection is a failed point") {
+TEST_CASE("Street View: a 429's Retry-After is waited for, a refused connection is a failed point") {
   EnvVar key("SAFEDRIVE_GSV_KEY", kKey);
   FakeStreetView fake;
   fake.inject = [&](const HttpTestRequest& q, int n) -> std::optional<HttpTestReply> {
@@ -649,7 +649,7 @@ TEST_CASE("Street View: the key is in no message, trace event, stored field or f
   CHECK(key_sent);
 }
 
-TEST_CASE("db fetch-gsv fills a store along a GPX route once; failures are counted; nothing fetched fails") {
+TEST_CASE("db fetch-gsv fills a store along a GPX route once, failures are counted, nothing fetched fails") {
   EnvVar key("SAFEDRIVE_GSV_KEY", kKey);
   FakeStreetView fake;
   std::string mode;
