@@ -14,6 +14,7 @@ packages=(
   libopencv-dev libtbb-dev libeigen3-dev libconcurrentqueue-dev
   libgeographiclib-dev doctest-dev libsqlite3-dev libcurl4-openssl-dev
   libv4l-dev libgps-dev libcli11-dev nlohmann-json3-dev
+  gpsd gpsd-clients
   python3 python3-matplotlib python3-numpy ffmpeg bc
 )
 # Fuzzing (tools/fuzz.sh): clang 14 with libFuzzer and the sanitizer runtimes (libclang-rt-14-dev), and
