@@ -3,6 +3,7 @@
 #include <CLI/CLI.hpp>
 
 #include "app/cmd_align.h"
+#include "app/cmd_calibrate.h"
 #include "app/cmd_db.h"
 #include "app/cmd_demo.h"
 #include "app/cmd_eval.h"
@@ -27,6 +28,7 @@ int runCli(int argc, char** argv) {
   addDemoCommand(app);
   addDbCommand(app);
   addPosesCommand(app);
+  addCalibrateCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

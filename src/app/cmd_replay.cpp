@@ -10,6 +10,7 @@
 #include "io/pose_log.h"
 #include "io/poses/registry.h"
 #include "io/store_view_source.h"
+#include "io/undistort_source.h"
 #include "io/video_frame_source.h"
 
 namespace sd {
@@ -91,7 +92,9 @@ RunSummary runReplay(const ReplayArgs& a) {
   opt.progress = a.progress;
   opt.stop = &g_stop;
   SigintScope sigint;
-  RunSummary s = runPipeline(pipeline, source, opt);
+  UndistortSource live(source,
+                       cfg.camera.calibration);  // a calibration: frames undistorted before the method
+  RunSummary s = runPipeline(pipeline, live, opt);
   // Empty or unusable input is an error, never an empty success (one line, no summary of nothing).
   if (s.frames_in == 0 && s.end_reason != "stopped")
     throw std::runtime_error(s.end_reason == "end of stream" ? a.video + ": no frames" : s.end_reason);
