@@ -6,6 +6,7 @@
 #include "app/cmd_calibrate.h"
 #include "app/cmd_db.h"
 #include "app/cmd_demo.h"
+#include "app/cmd_devices.h"
 #include "app/cmd_eval.h"
 #include "app/cmd_poses.h"
 #include "app/cmd_replay.h"
@@ -29,6 +30,7 @@ int runCli(int argc, char** argv) {
   addDbCommand(app);
   addPosesCommand(app);
   addCalibrateCommand(app);
+  addDevicesCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }
