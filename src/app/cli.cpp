@@ -10,6 +10,7 @@
 #include "app/cmd_eval.h"
 #include "app/cmd_poses.h"
 #include "app/cmd_replay.h"
+#include "app/cmd_run.h"
 #include "app/cmd_synth.h"
 
 namespace sd {
@@ -31,6 +32,7 @@ int runCli(int argc, char** argv) {
   addPosesCommand(app);
   addCalibrateCommand(app);
   addDevicesCommand(app);
+  addRunCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }

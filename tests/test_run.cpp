@@ -1,0 +1,176 @@
+// `safedrive run` (app/cmd_run.h): a video file as the camera and a real gpsd fed by gpsfake as the GPS. The
+// recording is checked against what was fed (the NMEA log the test writes) and read back with the replay
+// readers; gpsd is killed and started again mid-run. No sleeps: the test waits on the recording's files
+// (inotify) and on the run's exit.
+#include <doctest/doctest.h>
+
+#include <fstream>
+#include <opencv2/imgproc.hpp>
+
+#include "gpsfake.h"
+#include "io/image_io.h"
+#include "io/poses/registry.h"
+#include "io/video_frame_source.h"
+#include "io/video_writer.h"
+#include "test_support.h"
+
+using namespace sd;
+using namespace sd::test;
+
+namespace {
+
+/// A small street-like clip (`frames` at 15 fps, 160x120) and a one-view database folder.
+void writeClipAndDb(const fs::path& dir, int frames) {
+  {
+    VideoWriter w((dir / "clip.mp4").string(), 15, cv::Size(160, 120));
+    for (int i = 0; i < frames; ++i) {
+      cv::Mat img(120, 160, CV_8UC3, cv::Scalar(90, 90, 90));
+      cv::line(img, {40 - i % 10, 119}, {75, 60}, cv::Scalar(250, 250, 250), 3);
+      cv::line(img, {120 + i % 10, 119}, {85, 60}, cv::Scalar(250, 250, 250), 3);
+      REQUIRE(w.write(img));
+    }
+  }
+  fs::create_directories(dir / "db");
+  cv::Mat view(120, 160, CV_8UC3, cv::Scalar(90, 90, 90));
+  cv::line(view, {40, 119}, {75, 60}, cv::Scalar(250, 250, 250), 3);
+  writeImageOrThrow((dir / "db" / "000000.jpg").string(), view);
+  std::ofstream(dir / "db" / "poses.csv") << "file,lat,lon,heading,pitch,fov,alt,roll\n"
+                                             "000000.jpg,10.0,20.0,90.0,0.0,60.0,1.4,0.0\n";
+}
+
+std::vector<std::string> runArgs(const fs::path& dir, int port) {
+  return {"run",
+          "--camera",
+          (dir / "clip.mp4").string(),
+          "--gps",
+          "gpsd://127.0.0.1:" + std::to_string(port),
+          "--gps-wait",
+          "10",
+          "--db",
+          (dir / "db").string(),
+          "--record",
+          (dir / "rec").string(),
+          "--out",
+          (dir / "out").string(),
+          "--fov",
+          "60",
+          "--no-progress"};
+}
+
+std::vector<NmeaEpoch> withLeadIn(int first_second, std::vector<NmeaEpoch> fixes) {
+  std::vector<NmeaEpoch> v;
+  for (int s = first_second; s < first_second + 10; ++s) v.push_back({s, false});
+  v.insert(v.end(), fixes.begin(), fixes.end());
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE(
+    "run: a video file as the camera, gpsfake as the GPS -> the recording replays and has the fixes fed") {
+  const fs::path dir = tempDir("run_live");
+  writeClipAndDb(dir, 75);  // 5 s of camera
+  const std::vector<NmeaEpoch> fixes = nmeaDrive(10, 30, 10.0, 20.0);
+  const std::vector<NmeaEpoch> log = withLeadIn(0, fixes);
+  std::ofstream(dir / "drive.nmea") << nmeaLog(log);
+  const int port = freeTcpPort();
+  GpsFake fake(dir / "drive.nmea", port, 0.05, dir / "gpsfake.log");  // 4 s: 1 s without a fix, 3 s of fixes
+  Child run(runArgs(dir, port), dir / "run.log");
+  const int code = run.wait();
+  INFO(run.output());
+  INFO(fake.output());
+  REQUIRE(code == 0);
+
+  const json summary = readJson(dir / "out" / "summary.json");
+  CHECK(summary["mode"] == "realtime");
+  CHECK(summary["frames_in"] == 75);
+  CHECK(summary["gps"]["connects"] == 1);
+  CHECK(summary["gps"]["fixes"].get<int>() >= 30);
+  CHECK(summary["recorded"]["frames"] == 75);
+  // every frame read has its line (processed or dropped as a live camera drops them)
+  CHECK(readJsonl(dir / "out" / "frames.jsonl").size() == 75);
+
+  // The recording, read by the replay readers: the video with its frame times (the reader checks the counts)
+  VideoFrameSource video((dir / "rec" / "video.mp4").string(), (dir / "rec" / "frame_times.csv").string());
+  CHECK(video.frameCount() == 75);
+  const std::vector<double> times = readFrameTimesCsv((dir / "rec" / "frame_times.csv").string());
+  REQUIRE(times.size() == 75);
+  // the clip's own frame spacing, on the steady clock; and the run took the clip's length (real time)
+  CHECK(times.back() - times.front() == doctest::Approx(74.0 / 15).epsilon(0.01));
+  CHECK(summary["wall_s"].get<double>() > 74.0 / 15 - 0.2);
+  // ... and the fixes, exactly the log's, in order, on the frames' clock
+  const PoseReadResult poses = readPoses((dir / "rec" / "poses.csv").string());
+  CHECK(poses.format == "csv");
+  REQUIRE(poses.poses.samples.size() == fixes.size());
+  for (std::size_t i = 0; i < fixes.size(); ++i) {
+    const PoseSample& s = poses.poses.samples[i];
+    CAPTURE(i);
+    CHECK(std::abs(s.lat_deg - fixes[i].lat_deg) < 2e-7);
+    CHECK(std::abs(s.lon_deg - fixes[i].lon_deg) < 2e-7);
+    REQUIRE(s.speed_mps.has_value());
+    CHECK(std::abs(*s.speed_mps - fixes[i].speed_knots * 1852 / 3600) < 0.01);
+    if (i > 0) {  // two sentences of 0.05 s an epoch
+      CHECK(s.t_s - poses.poses.samples[i - 1].t_s > 0.03);
+      CHECK(s.t_s - poses.poses.samples[i - 1].t_s < 0.5);
+    }
+  }
+  // the run started with the first fix (--gps-wait): the fixes lie inside the frames' span
+  CHECK(poses.poses.samples.front().t_s >= times.front() - 0.5);
+  CHECK(poses.poses.samples.back().t_s <= times.back());
+  const PoseReadResult raw = readPoses((dir / "rec" / "gpsd.jsonl").string());
+  CHECK(raw.format == "gpsd");
+  CHECK(raw.poses.samples.size() == fixes.size());
+  MESSAGE("run: 75 frames, " << poses.poses.samples.size() << " fixes recorded, " << raw.no_fix
+                             << " reports without a fix");
+}
+
+TEST_CASE(
+    "run: gpsd killed and started again mid-run -> the run reconnects, records both, the camera goes on") {
+  const fs::path dir = tempDir("run_restart");
+  writeClipAndDb(dir, 105);  // 7 s of camera
+  std::ofstream(dir / "a.nmea") << nmeaLog(withLeadIn(0, nmeaDrive(10, 300, 10.0, 20.0)));
+  std::ofstream(dir / "b.nmea") << nmeaLog(withLeadIn(500, nmeaDrive(510, 200, 30.0, 40.0)));
+  const int port = freeTcpPort();
+  std::optional<GpsFake> first;
+  first.emplace(dir / "a.nmea", port, 0.025, dir / "gpsfake_a.log");
+  Child run(runArgs(dir, port), dir / "run.log");
+  // 10 reports without a fix and 10 fixes recorded: gpsd goes away
+  REQUIRE_MESSAGE(run.waitForLines(dir / "rec" / "gpsd.jsonl", 20, 10.0), run.output());
+  first->kill();
+  first.reset();
+  GpsFake second(dir / "b.nmea", port, 0.02, dir / "gpsfake_b.log");
+  const int code = run.wait();
+  INFO(run.output());
+  REQUIRE(code == 0);
+  const json summary = readJson(dir / "out" / "summary.json");
+  CHECK(summary["frames_in"] == 105);
+  CHECK(summary["gps"]["connects"] == 2);
+  CHECK(run.output().find("connected") != std::string::npos);
+  CHECK(run.output().find("lost: ") != std::string::npos);
+  const PoseReadResult poses = readPoses((dir / "rec" / "poses.csv").string());
+  int from_a = 0, from_b = 0;
+  for (const PoseSample& s : poses.poses.samples) {
+    if (std::abs(s.lat_deg - 10.0) < 1e-6) {
+      CHECK(from_b == 0);  // all of a's before b's
+      ++from_a;
+    }
+    if (std::abs(s.lat_deg - 30.0) < 1e-6) ++from_b;
+  }
+  CHECK(from_a >= 10);
+  CHECK(from_b >= 10);
+  MESSAGE("gpsd restarted mid-run: " << from_a << " fixes before, " << from_b << " after");
+}
+
+TEST_CASE("run: a missing camera device exits non-zero with one line naming it") {
+  const fs::path dir = tempDir("run_missing");
+  writeClipAndDb(dir, 2);
+  const RunResult r = runSafedrive("run --camera /dev/video-safedrive-missing --db " + (dir / "db").string() +
+                                   " --out " + (dir / "out").string() + " --no-progress");
+  CHECK(r.exit_code != 0);
+  CHECK(r.output == "safedrive: /dev/video-safedrive-missing: no such device\n");
+  const RunResult f = runSafedrive("run --camera " + (dir / "nothing.mp4").string() + " --db " +
+                                   (dir / "db").string() + " --no-progress");
+  CHECK(f.exit_code != 0);
+  CHECK(f.output.find((dir / "nothing.mp4").string() + ": no such video file or device") !=
+        std::string::npos);
+}
