@@ -14,6 +14,7 @@
 #include "app/json_out.h"
 #include "core/camera.h"
 #include "io/gpsd_source.h"
+#include "io/imu_input.h"
 #include "io/pose_log.h"
 #include "io/store_view_source.h"
 #include "io/undistort_source.h"
@@ -248,7 +249,7 @@ LiveRunSummary runLive(const RunArgs& a) {
       std::fprintf(stderr, "%s: no fix within %.1f s (%s); starting without one\n", gps->describe().c_str(),
                    a.gps_wait_s, gps->status().last_error.c_str());
   }
-  ImuLog imu = a.imu.empty() ? ImuLog{} : readImuLog(a.imu);
+  ImuLog imu = a.imu.empty() ? ImuLog{} : readImuInput(a.imu);  // attitude, quaternion or accelerometer CSV
   // The pipeline, in its real-time mode.
   std::shared_ptr<const ViewSource> views = openViewSource(a.db_dir, cfg.folder);
   ViewRequest shape;
@@ -313,7 +314,9 @@ void addRunCommand(CLI::App& app) {
   cmd->add_option("--gps", a->gps, "gpsd to read fixes from: gpsd://HOST:PORT (default port 2947)");
   cmd->add_option("--gps-wait", a->gps_wait_s, "wait up to this many seconds for a first fix before starting")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--imu", a->imu, "IMU log CSV (t_s,pitch_deg,roll_deg)");
+  cmd->add_option("--imu", a->imu,
+                  "IMU log CSV: t_s,pitch_deg,roll_deg or t_s,qw,qx,qy,qz (body FRD -> NED) or t_s,ax,ay,az "
+                  "(m/s^2, FRD); io/imu_input.h");
   cmd->add_option("--db,--db-dir", a->db_dir,
                   "database: an imagery store (.sqlite) or a folder with poses.csv")
       ->required();
