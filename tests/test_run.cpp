@@ -59,7 +59,7 @@ std::vector<std::string> runArgs(const fs::path& dir, int port) {
 
 std::vector<NmeaEpoch> withLeadIn(int first_second, std::vector<NmeaEpoch> fixes) {
   std::vector<NmeaEpoch> v;
-  for (int s = first_second; s < first_second + 10; ++s) v.push_back({s, false});
+  for (int s = first_second; s < first_second + 20; ++s) v.push_back({s, false});
   v.insert(v.end(), fixes.begin(), fixes.end());
   return v;
 }
@@ -70,11 +70,11 @@ TEST_CASE(
     "run: a video file as the camera, gpsfake as the GPS -> the recording replays and has the fixes fed") {
   const fs::path dir = tempDir("run_live");
   writeClipAndDb(dir, 75);  // 5 s of camera
-  const std::vector<NmeaEpoch> fixes = nmeaDrive(10, 30, 10.0, 20.0);
+  const std::vector<NmeaEpoch> fixes = nmeaDrive(20, 30, 10.0, 20.0);
   const std::vector<NmeaEpoch> log = withLeadIn(0, fixes);
   std::ofstream(dir / "drive.nmea") << nmeaLog(log);
   const int port = freeTcpPort();
-  GpsFake fake(dir / "drive.nmea", port, 0.05, dir / "gpsfake.log");  // 4 s: 1 s without a fix, 3 s of fixes
+  GpsFake fake(dir / "drive.nmea", port, 0.05, dir / "gpsfake.log");  // 5 s: 2 s without a fix, 3 s of fixes
   Child run(runArgs(dir, port), dir / "run.log");
   const int code = run.wait();
   INFO(run.output());
@@ -85,7 +85,7 @@ TEST_CASE(
   CHECK(summary["mode"] == "realtime");
   CHECK(summary["frames_in"] == 75);
   CHECK(summary["gps"]["connects"] == 1);
-  CHECK(summary["gps"]["fixes"].get<int>() >= 30);
+  CHECK(summary["gps"]["fixes"].get<int>() >= 25);
   CHECK(summary["recorded"]["frames"] == 75);
   // every frame read has its line (processed or dropped as a live camera drops them)
   CHECK(readJsonl(dir / "out" / "frames.jsonl").size() == 75);
@@ -98,44 +98,52 @@ TEST_CASE(
   // the clip's own frame spacing, on the steady clock; and the run took the clip's length (real time)
   CHECK(times.back() - times.front() == doctest::Approx(74.0 / 15).epsilon(0.01));
   CHECK(summary["wall_s"].get<double>() > 74.0 / 15 - 0.2);
-  // ... and the fixes, exactly the log's, in order, on the frames' clock
+  // ... and the fixes, the log's from the first one the run received on (its process may connect a little
+  // after gpsd starts replaying, on a loaded machine: test_gpsd checks that none is lost when connected), in
+  // order, to the last, on the frames' clock
   const PoseReadResult poses = readPoses((dir / "rec" / "poses.csv").string());
   CHECK(poses.format == "csv");
-  REQUIRE(poses.poses.samples.size() == fixes.size());
-  for (std::size_t i = 0; i < fixes.size(); ++i) {
-    const PoseSample& s = poses.poses.samples[i];
+  const auto& got = poses.poses.samples;
+  REQUIRE(!got.empty());
+  std::size_t k = 0;
+  while (k < fixes.size() && std::abs(got[0].lon_deg - fixes[k].lon_deg) > 2e-7) ++k;
+  REQUIRE_MESSAGE(k < fixes.size(), "the first recorded fix is none of the log's");
+  CHECK(got.size() == fixes.size() - k);  // none lost or repeated after the first
+  CHECK(got.size() >= 25);
+  for (std::size_t i = 0; i < got.size() && k + i < fixes.size(); ++i) {
+    const PoseSample& s = got[i];
+    const NmeaEpoch& want = fixes[k + i];
     CAPTURE(i);
-    CHECK(std::abs(s.lat_deg - fixes[i].lat_deg) < 2e-7);
-    CHECK(std::abs(s.lon_deg - fixes[i].lon_deg) < 2e-7);
+    CHECK(std::abs(s.lat_deg - want.lat_deg) < 2e-7);
+    CHECK(std::abs(s.lon_deg - want.lon_deg) < 2e-7);
     REQUIRE(s.speed_mps.has_value());
-    CHECK(std::abs(*s.speed_mps - fixes[i].speed_knots * 1852 / 3600) < 0.01);
+    CHECK(std::abs(*s.speed_mps - want.speed_knots * 1852 / 3600) < 0.01);
     if (i > 0) {  // two sentences of 0.05 s an epoch
-      CHECK(s.t_s - poses.poses.samples[i - 1].t_s > 0.03);
-      CHECK(s.t_s - poses.poses.samples[i - 1].t_s < 0.5);
+      CHECK(s.t_s - got[i - 1].t_s > 0.03);
+      CHECK(s.t_s - got[i - 1].t_s < 0.5);
     }
   }
   // the run started with the first fix (--gps-wait): the fixes lie inside the frames' span
-  CHECK(poses.poses.samples.front().t_s >= times.front() - 0.5);
-  CHECK(poses.poses.samples.back().t_s <= times.back());
+  CHECK(got.front().t_s >= times.front() - 0.5);
+  CHECK(got.back().t_s <= times.back());
   const PoseReadResult raw = readPoses((dir / "rec" / "gpsd.jsonl").string());
   CHECK(raw.format == "gpsd");
-  CHECK(raw.poses.samples.size() == fixes.size());
-  MESSAGE("run: 75 frames, " << poses.poses.samples.size() << " fixes recorded, " << raw.no_fix
-                             << " reports without a fix");
+  CHECK(raw.poses.samples.size() == got.size());
+  MESSAGE("run: 75 frames, " << got.size() << " of the log's " << fixes.size() << " fixes recorded");
 }
 
 TEST_CASE(
     "run: gpsd killed and started again mid-run -> the run reconnects, records both, the camera goes on") {
   const fs::path dir = tempDir("run_restart");
   writeClipAndDb(dir, 105);  // 7 s of camera
-  std::ofstream(dir / "a.nmea") << nmeaLog(withLeadIn(0, nmeaDrive(10, 300, 10.0, 20.0)));
-  std::ofstream(dir / "b.nmea") << nmeaLog(withLeadIn(500, nmeaDrive(510, 200, 30.0, 40.0)));
+  std::ofstream(dir / "a.nmea") << nmeaLog(withLeadIn(0, nmeaDrive(20, 300, 10.0, 20.0)));
+  std::ofstream(dir / "b.nmea") << nmeaLog(withLeadIn(500, nmeaDrive(520, 200, 30.0, 40.0)));
   const int port = freeTcpPort();
   std::optional<GpsFake> first;
   first.emplace(dir / "a.nmea", port, 0.025, dir / "gpsfake_a.log");
   Child run(runArgs(dir, port), dir / "run.log");
-  // 10 reports without a fix and 10 fixes recorded: gpsd goes away
-  REQUIRE_MESSAGE(run.waitForLines(dir / "rec" / "gpsd.jsonl", 20, 10.0), run.output());
+  // 40 reports recorded (of them at most 20 without a fix: the lead-in): gpsd goes away
+  REQUIRE_MESSAGE(run.waitForLines(dir / "rec" / "gpsd.jsonl", 40, 10.0), run.output());
   first->kill();
   first.reset();
   GpsFake second(dir / "b.nmea", port, 0.02, dir / "gpsfake_b.log");
