@@ -8,8 +8,10 @@
 #include <opencv2/imgproc.hpp>
 
 #include "gpsfake.h"
+#include "io/chessboard_calibration.h"
 #include "io/image_io.h"
 #include "io/poses/registry.h"
+#include "io/undistort_source.h"
 #include "io/video_frame_source.h"
 #include "io/video_writer.h"
 #include "test_support.h"
@@ -181,4 +183,39 @@ TEST_CASE("run: a missing camera device exits non-zero with one line naming it")
   CHECK(f.exit_code != 0);
   CHECK(f.output.find((dir / "nothing.mp4").string() + ": no such video file or device") !=
         std::string::npos);
+}
+
+TEST_CASE("run: with camera.calibration the frames are undistorted before the method (and recorded so)") {
+  const fs::path dir = tempDir("run_calib");
+  writeClipAndDb(dir, 10);
+  CalibrationResult cal;  // a strongly barrel-distorted camera at twice the clip's size (scaled to it)
+  cal.intrinsics.width = 320;
+  cal.intrinsics.height = 240;
+  cal.intrinsics.fx = cal.intrinsics.fy = 280;
+  cal.intrinsics.cx = 160;
+  cal.intrinsics.cy = 120;
+  cal.intrinsics.dist = {-0.35, 0.1, 0, 0, 0};
+  writeCalibration((dir / "cal.yaml").string(), cal);
+  const RunResult r =
+      runSafedrive("run --camera " + (dir / "clip.mp4").string() + " --db " + (dir / "db").string() +
+                   " --out " + (dir / "out").string() + " --record " + (dir / "rec").string() +
+                   " --set camera.calibration=" + (dir / "cal.yaml").string() + " --no-progress");
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  const json summary = readJson(dir / "out" / "summary.json");
+  CHECK(summary["camera"].get<std::string>().find("undistorted by " + (dir / "cal.yaml").string()) !=
+        std::string::npos);
+  // the recorded frames are the clip's frames through the same undistortion
+  VideoFrameSource clip((dir / "clip.mp4").string()), rec((dir / "rec" / "video.mp4").string());
+  UndistortSource und(clip, (dir / "cal.yaml").string());
+  auto a = und.next(), b = rec.next();
+  REQUIRE(a.has_value());
+  REQUIRE(b.has_value());
+  const double psnr_undistorted = cv::PSNR(a.value()->image, b.value()->image);
+  VideoFrameSource clip2((dir / "clip.mp4").string());
+  const double psnr_raw = cv::PSNR(clip2.next().value()->image, b.value()->image);
+  MESSAGE("recorded frame vs the undistorted clip frame: PSNR " << psnr_undistorted << " dB; vs the raw one "
+                                                                << psnr_raw << " dB");
+  CHECK(psnr_undistorted > 30);  // the same picture up to the two encodings
+  CHECK(psnr_raw < psnr_undistorted - 5);
 }
