@@ -3,11 +3,14 @@
 #include <CLI/CLI.hpp>
 
 #include "app/cmd_align.h"
+#include "app/cmd_calibrate.h"
 #include "app/cmd_db.h"
 #include "app/cmd_demo.h"
+#include "app/cmd_devices.h"
 #include "app/cmd_eval.h"
 #include "app/cmd_poses.h"
 #include "app/cmd_replay.h"
+#include "app/cmd_run.h"
 #include "app/cmd_synth.h"
 
 namespace sd {
@@ -27,6 +30,9 @@ int runCli(int argc, char** argv) {
   addDemoCommand(app);
   addDbCommand(app);
   addPosesCommand(app);
+  addCalibrateCommand(app);
+  addDevicesCommand(app);
+  addRunCommand(app);
   CLI11_PARSE(app, argc, argv);
   return 0;
 }
