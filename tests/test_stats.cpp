@@ -13,6 +13,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <random>
 #include <thread>
 
 #include "core/latency_stats.h"
@@ -126,6 +127,67 @@ TEST_CASE("latency stats: concurrent records and drops are exact, table and JSON
   st.clear();
   CHECK(st.summary().empty());
   CHECK(st.drops().empty());
+}
+
+TEST_CASE(
+    "latency stats: a long run keeps bounded memory, and its percentiles stay within 0.5 % of the exact "
+    "ones") {
+  // A million samples (about 9 hours of frames at 30 fps): log-normal around 20 ms with a tail of spikes,
+  // compared with the exact nearest-rank percentiles of the same samples.
+  LatencyStats st;
+  std::mt19937 rng(7);
+  std::lognormal_distribution<double> body(std::log(20.0), 0.6);
+  std::exponential_distribution<double> spike(1.0 / 300.0);
+  std::uniform_real_distribution<double> u(0, 1);
+  const int kN = 1'000'000;
+  std::vector<double> exact;
+  exact.reserve(kN);
+  double sum = 0;
+  for (int i = 0; i < kN; ++i) {
+    const double ms = u(rng) < 0.02 ? 50 + spike(rng) : body(rng);
+    exact.push_back(ms);
+    sum += ms;
+    st.record("end_to_end", ms);
+    st.record("small", i % 100 + 1);  // integers 1..100, many ties
+  }
+  // Every sample kept would be 2 * 8 MB; the histograms hold a few tens of KiB.
+  MESSAGE("memory for 2 x " << kN << " samples: " << st.memoryBytes() << " bytes");
+  CHECK(st.memoryBytes() <= 2 * 32 * 1024);
+  const auto s = st.summary();
+  REQUIRE(s.size() == 2);
+  CHECK(s[0].count == kN);
+  CHECK(s[0].mean_ms == doctest::Approx(sum / kN).epsilon(1e-9));
+  CHECK(s[0].max_ms == *std::max_element(exact.begin(), exact.end()));
+  const double tol = LatencyHistogram::kRelativeError * (1 + 1e-9);
+  for (const auto& [p, got] :
+       std::vector<std::pair<double, double>>{{50, s[0].p50_ms}, {95, s[0].p95_ms}, {99, s[0].p99_ms}}) {
+    const double want = LatencyStats::percentile(exact, p);
+    CAPTURE(p);
+    CAPTURE(want);
+    CAPTURE(got);
+    CHECK(std::abs(got - want) <= tol * want);
+  }
+  for (double p : {50.0, 95.0, 99.0}) {  // ties: 1..100, exact percentile p
+    CAPTURE(p);
+    const double got = p == 50 ? s[1].p50_ms : p == 95 ? s[1].p95_ms : s[1].p99_ms;
+    CHECK(std::abs(got - p) <= tol * p);
+  }
+  CHECK(s[1].max_ms == 100.0);
+
+  // Every value the histogram can hold is reported within the stated accuracy, bucket edges included.
+  for (double v = LatencyHistogram::kMinMs; v < 1e6; v *= 1.0007) {
+    const double r = LatencyHistogram::representative(LatencyHistogram::bucketOf(v));
+    CAPTURE(v);
+    REQUIRE(std::abs(r - v) <= tol * v);
+  }
+  CHECK(LatencyHistogram::representative(LatencyHistogram::bucketOf(0.0)) <= LatencyHistogram::kMinMs);
+
+  // Below the cap percentiles are exact; a stage of zeros stays 0 after the switch (clamped to the range).
+  LatencyHistogram zeros;
+  for (std::size_t i = 0; i <= LatencyHistogram::kExactCap; ++i) zeros.add(0.0);
+  CHECK(zeros.approximate());
+  CHECK(zeros.percentile(50) == 0.0);
+  CHECK(zeros.percentile(100) == 0.0);
 }
 
 TEST_CASE("latest slot: newest wins, versions, never a torn value") {
