@@ -10,7 +10,8 @@ target_compile_definitions(sd_test_main PUBLIC SAFEDRIVE_DATA_DIR="${SAFEDRIVE_S
                                                SAFEDRIVE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                SAFEDRIVE_BIN="$<TARGET_FILE:safedrive>")
 
-set(SAFEDRIVE_TSAN_TESTS test_prefetch test_trace test_stats test_pipeline test_pipeline_realtime)
+set(SAFEDRIVE_TSAN_TESTS test_prefetch test_trace test_stats test_pipeline test_pipeline_realtime
+                         test_pipeline_faults)
 file(GLOB _tests CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp")
 list(FILTER _tests EXCLUDE REGEX ".*/test_(main|support)\\.cpp$")
 foreach(_t ${_tests})

@@ -10,6 +10,62 @@
 
 namespace sd {
 
+const char* toString(Stage s) {
+  switch (s) {
+    case Stage::kCapture:
+      return "capture";
+    case Stage::kPose:
+      return "pose";
+    case Stage::kAnalyze:
+      return "analyze";
+    case Stage::kScore:
+      return "score";
+    case Stage::kEcc:
+      return "ecc";
+    case Stage::kRender:
+      return "render";
+  }
+  return "?";
+}
+
+std::optional<Stage> stageFromName(std::string_view name) {
+  for (Stage s : {Stage::kCapture, Stage::kPose, Stage::kAnalyze, Stage::kScore, Stage::kEcc, Stage::kRender})
+    if (name == toString(s)) return s;
+  return std::nullopt;
+}
+
+const char* toString(AlignmentSource s) {
+  switch (s) {
+    case AlignmentSource::kRelocalized:
+      return "relocalized";
+    case AlignmentSource::kPropagated:
+      return "propagated";
+    case AlignmentSource::kNone:
+      return "none";
+  }
+  return "?";
+}
+
+const char* toString(DropReason r) {
+  switch (r) {
+    case DropReason::kGateFull:
+      return "gate_full";
+    case DropReason::kScorerBusy:
+      return "scorer_busy";
+    case DropReason::kStaleAtScore:
+      return "stale_at_score";
+    case DropReason::kStaleAtEcc:
+      return "stale_at_ecc";
+    case DropReason::kStaleAtRender:
+      return "stale_at_render";
+    case DropReason::kNoMatch:
+      return "no_match";
+    case DropReason::kRunFailed:
+      return "run_failed";
+  }
+  return "?";
+}
+
 Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
                    std::shared_ptr<const ViewSource> views, const ViewRequest& shape)
     : cfg_(cfg),
@@ -31,19 +87,52 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
       cfg.prefetch, *views_, [this](const GeoPose& g) { return reloc_.search().gridRequests(g, shape_); },
       [&matcher, &lanes](const ViewRequest&, View&& v) { return prepareView(std::move(v), matcher, lanes); });
   provider_ = std::make_unique<CachedViewProvider>(*prefetcher_, *views_, matcher, lanes);
+  for (int r = 0; r < kDropReasons; ++r) drop_keys_[r] = stats_.dropKey(toString(static_cast<DropReason>(r)));
+  for (Stage st : {Stage::kPose, Stage::kAnalyze, Stage::kScore, Stage::kEcc, Stage::kRender}) {
+    latency_keys_[static_cast<int>(st)] = stats_.stageKey(toString(st));
+    start_age_keys_[static_cast<int>(st)] = stats_.stageKey(std::string("start_age_") + toString(st));
+  }
+  if (!cfg.pipeline.inject_fault_stage.empty()) fault_stage_ = stageFromName(cfg.pipeline.inject_fault_stage);
+}
+
+void Pipeline::injectFault(Stage stage, std::uint64_t seq) const {
+  if (fault_stage_ != stage || cfg_.pipeline.inject_fault_frame < 0 ||
+      seq < static_cast<std::uint64_t>(cfg_.pipeline.inject_fault_frame))
+    return;
+  if (fault_fired_.exchange(true)) return;
+  throw std::runtime_error(std::string("injected fault (pipeline.inject_fault_stage=") + toString(stage) +
+                           ")");
 }
 
 Pipeline::~Pipeline() = default;
 
 bool Pipeline::tooOld(FrameJob& job, const char* stage) {
+  const std::optional<Stage> s = stageFromName(stage);
+  if (!s) throw std::logic_error(std::string("Pipeline::tooOld: no stage ") + stage);
+  return tooOld(job, *s);
+}
+
+bool Pipeline::tooOld(FrameJob& job, Stage stage) {
   if (!realtime) return false;
   const double age_ms = nsToMs(steadyNowNs() - job.frame->t_capture_ns);
   if (age_ms > cfg_.pipeline.max_age_ms) {
-    stats_.drop(std::string("stale_at_") + stage);
+    switch (stage) {
+      case Stage::kScore:
+        drop(DropReason::kStaleAtScore);
+        break;
+      case Stage::kEcc:
+        drop(DropReason::kStaleAtEcc);
+        break;
+      case Stage::kRender:
+        drop(DropReason::kStaleAtRender);
+        break;
+      default:
+        stats_.drop(std::string("stale_at_") + toString(stage));  // no age check there today
+    }
     return true;
   }
-  job.age_at_start_ms[stage] = age_ms;
-  stats_.record(std::string("start_age_") + stage, age_ms);
+  job.age_at_start_ms[toString(stage)] = age_ms;
+  stats_.record(start_age_keys_[static_cast<int>(stage)], age_ms);
   return false;
 }
 
@@ -57,7 +146,7 @@ void Pipeline::stepPose(FrameJob& job) {
     stats_.drop("no_pose_" + job.pose.code);
   }
   job.latency_ms["pose"] = sw.ms();
-  stats_.record("pose", job.latency_ms["pose"]);
+  stats_.record(latency_keys_[static_cast<int>(Stage::kPose)], job.latency_ms["pose"]);
 }
 
 void Pipeline::stepAnalyze(FrameJob& job) {
@@ -69,7 +158,7 @@ void Pipeline::stepAnalyze(FrameJob& job) {
   job.motion = motion_.track(job.frame->image);
   job.live_lanes = reloc_.laneDetector().detect(job.frame->image);
   job.latency_ms["analyze"] = sw.ms();
-  stats_.record("analyze", job.latency_ms["analyze"]);
+  stats_.record(latency_keys_[static_cast<int>(Stage::kAnalyze)], job.latency_ms["analyze"]);
 }
 
 bool Pipeline::wantsRelocalization(const FrameJob& job) const {
@@ -81,7 +170,7 @@ bool Pipeline::stepScore(FrameJob& job) {
     job.reloc_skip = "no pose: " + job.pose.reason;
     return false;
   }
-  if (tooOld(job, "score")) {
+  if (tooOld(job, Stage::kScore)) {
     job.reloc_skip = "stale before scoring";
     return false;
   }
@@ -93,10 +182,10 @@ bool Pipeline::stepScore(FrameJob& job) {
   job.live_features = reloc_.matcher().extract(job.frame->image);
   SearchResult s = reloc_.search().search(job.live_features, *job.pose.pose, shape_, *provider_);
   job.latency_ms["score"] = sw.ms();
-  stats_.record("score", job.latency_ms["score"]);
+  stats_.record(latency_keys_[static_cast<int>(Stage::kScore)], job.latency_ms["score"]);
   if (!s.ok) {
     job.reloc_skip = s.reason;
-    stats_.drop("no_match");
+    drop(DropReason::kNoMatch);
     return priorAlignment(job);
   }
   Alignment a;
@@ -188,6 +277,9 @@ void Pipeline::stepRefine(FrameJob& job) {
 void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest, bool draw) {
   TraceScope t("render");
   Stopwatch sw;
+  if (cfg_.pipeline.inject_render_delay_ms > 0)  // testing: a slow render, so that analysis runs ahead
+    std::this_thread::sleep_for(
+        std::chrono::duration<double, std::milli>(cfg_.pipeline.inject_render_delay_ms));
   const std::uint64_t seq = job.frame->seq;
   motions_[seq] = job.motion.H;
   motion_ok_[seq] = job.motion.ok;
@@ -204,8 +296,11 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
       job.source_reason = "motion lost: " + job.motion.reason;
     }
   }
-  // A newer alignment (this frame's own, or one finished since on an earlier frame) replaces it.
+  // A newer alignment (this frame's own, or one finished since on an earlier frame) replaces it. One measured
+  // on a later frame (analysis runs ahead of rendering in real time) is in that frame's pixels, and the
+  // motion back to this one is not known: it waits until its own frame is rendered.
   std::optional<Alignment> fresh = job.alignment ? job.alignment : newest;
+  if (fresh && fresh->seq > seq) fresh.reset();
   // A prior alignment (poses only) does not replace one measured from features.
   if (fresh && (!current_ || fresh->seq > current_->seq) &&
       (!fresh->from_prior || !current_ || current_->from_prior)) {
@@ -221,17 +316,17 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     if (carried) current_ = a;
   }
   if (current_ && current_->seq == seq) {
-    job.source = "relocalized";
+    job.source = AlignmentSource::kRelocalized;
   } else if (current_) {
-    job.source = "propagated";
+    job.source = AlignmentSource::kPropagated;
     job.source_reason = "alignment of frame " + std::to_string(current_->seq);
   } else {
-    job.source = "none";
+    job.source = AlignmentSource::kNone;
     if (job.source_reason.empty())
       job.source_reason = job.reloc_skip.empty() ? "no alignment yet" : job.reloc_skip;
   }
   if (!draw) {
-    job.source = "none";
+    job.source = AlignmentSource::kNone;
     job.source_reason = "dropped: stale before rendering";
   } else if (current_) {
     // Checked against the lanes the live frame still shows: corrected to fit them, or rejected when it
@@ -250,7 +345,7 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     else if (job.fusion.decision == FusionDecision::kRejected)
       drop = "alignment contradicts the live lanes (agreement ";
     if (!drop.empty()) {
-      job.source = "none";
+      job.source = AlignmentSource::kNone;
       job.source_reason = drop + std::to_string(job.fusion.agreement_after) + ")";
       current_.reset();
       job.overlay = job.frame->image.clone();
@@ -281,7 +376,7 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     overlay_.drawLines(job.overlay, job.live_lanes.lanes);
   }
   job.latency_ms["render"] = sw.ms();
-  stats_.record("render", job.latency_ms["render"]);
+  stats_.record(latency_keys_[static_cast<int>(Stage::kRender)], job.latency_ms["render"]);
 }
 
 }  // namespace sd

@@ -11,6 +11,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "app/cached_views.h"
@@ -24,6 +25,34 @@
 #include "stages/visibility_gate.h"
 
 namespace sd {
+
+/// The pipeline's stages, as named in drop reasons, ages, errors and the fault-injection option.
+enum class Stage { kCapture, kPose, kAnalyze, kScore, kEcc, kRender };
+const char* toString(Stage s);
+/// The stage of a name ("capture", "pose", ...); nullopt for any other.
+std::optional<Stage> stageFromName(std::string_view name);
+
+/// Where a frame's drawn alignment comes from (frames.jsonl "source").
+enum class AlignmentSource {
+  kRelocalized,  ///< measured on this frame
+  kPropagated,   ///< measured on an earlier frame, carried by the tracked motion
+  kNone,         ///< none drawn
+};
+const char* toString(AlignmentSource s);
+
+/// Why a frame or a relocalization was dropped (summary.json "drops", frames.jsonl "drop_reason"); the
+/// pose lookup's own codes ("no_pose_<code>") are counted beside these.
+enum class DropReason {
+  kGateFull,       ///< real time: all credits taken when the frame arrived
+  kScorerBusy,     ///< real time: the relocalizer was busy with an earlier frame
+  kStaleAtScore,   ///< older than max_age_ms before scoring
+  kStaleAtEcc,     ///< older than max_age_ms before ECC
+  kStaleAtRender,  ///< older than max_age_ms before rendering
+  kNoMatch,        ///< the candidate search found no database view
+  kRunFailed,      ///< in flight when another frame's stage failed: the run ended without it
+};
+constexpr int kDropReasons = 7;
+const char* toString(DropReason r);
 
 /// The newest alignment of database imagery to a live frame.
 struct Alignment {
@@ -60,7 +89,7 @@ struct FrameJob {
   std::string reloc_skip;              ///< why it was not (or why relocalization failed)
   std::optional<Alignment> alignment;  ///< this frame's own alignment, when relocalized successfully
   // render stage (outputs)
-  std::string source = "none";    ///< "relocalized", "propagated" or "none"
+  AlignmentSource source = AlignmentSource::kNone;
   std::string source_reason;      ///< why "none" (or how old the propagated alignment is)
   std::optional<Alignment> used;  ///< the alignment drawn, carried to this frame
   ProjectedLanes lanes;           ///< lanes drawn, in this frame's pixels
@@ -69,6 +98,9 @@ struct FrameJob {
   cv::Mat overlay;
   std::map<std::string, double> latency_ms;       ///< per stage, plus "end_to_end"
   std::map<std::string, double> age_at_start_ms;  ///< real time: frame age when each costly stage started
+  // failure (the run ends with it)
+  std::optional<Stage> failed_stage;  ///< the stage that threw on this frame
+  std::string failure;                ///< what it threw
 };
 using JobPtr = std::shared_ptr<FrameJob>;
 
@@ -94,7 +126,15 @@ class Pipeline {
   /// stage goes ahead and its start age is kept in job.age_at_start_ms and the statistics
   /// ("start_age_<stage>"). Lossless runs record no ages: there frames wait for credits by design, and the
   /// outputs stay the same from run to run.
-  bool tooOld(FrameJob& job, const char* stage);
+  bool tooOld(FrameJob& job, Stage stage);
+  bool tooOld(FrameJob& job, const char* stage);  ///< by name (stageFromName)
+
+  /// Counts a drop (no string built or compared: the reasons are registered once).
+  void drop(DropReason r) { stats_.drop(drop_keys_[static_cast<int>(r)]); }
+  /// Testing (pipeline.inject_fault_stage/_frame): throws std::runtime_error once, on the first frame at or
+  /// after inject_fault_frame that reaches the stage told to fail (in real time frame N itself may be
+  /// dropped before it, or the relocalizer busy). The drivers call it where each stage starts.
+  void injectFault(Stage stage, std::uint64_t seq) const;
 
   /// Lossless policy: should this frame be relocalized? (deterministic: by order and pose).
   bool wantsRelocalization(const FrameJob& job) const;
@@ -123,6 +163,11 @@ class Pipeline {
   LaneProjector projector_;
   OverlayRenderer overlay_;
   LatencyStats stats_;
+  LatencyStats::Key drop_keys_[kDropReasons] = {};
+  LatencyStats::Key latency_keys_[6] = {};    // by Stage: the stage's own time
+  LatencyStats::Key start_age_keys_[6] = {};  // by Stage: "start_age_<stage>"
+  std::optional<Stage> fault_stage_;          // pipeline.inject_fault_stage, parsed once
+  mutable std::atomic<bool> fault_fired_{false};
   // render state (touched by stepRender only, which runs serially)
   std::optional<Alignment> current_;              // carried to the last rendered frame
   std::map<std::uint64_t, cv::Matx33d> motions_;  // recent frame-to-frame motions by seq, for async results

@@ -18,7 +18,9 @@
 // thread can wait for a credit (lossless) on a condition variable, with no race between a refused put and
 // the decrement that would have let it in; render returns the credit when a frame leaves the graph.
 #include <tbb/flow_graph.h>
+#include <tbb/task_arena.h>
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdio>
 #include <mutex>
@@ -61,17 +63,22 @@ class Progress {
 };
 
 struct Counters {
-  std::int64_t in = 0, out = 0, relocalized = 0, propagated = 0, none = 0;
+  std::int64_t in = 0, out = 0, relocalized = 0, propagated = 0, none = 0, failed = 0;
 };
 
 void account(Counters& c, const FrameJob& job) {
   ++c.out;
-  if (job.source == "relocalized")
-    ++c.relocalized;
-  else if (job.source == "propagated")
-    ++c.propagated;
-  else
-    ++c.none;
+  switch (job.source) {
+    case AlignmentSource::kRelocalized:
+      ++c.relocalized;
+      break;
+    case AlignmentSource::kPropagated:
+      ++c.propagated;
+      break;
+    case AlignmentSource::kNone:
+      ++c.none;
+      break;
+  }
 }
 
 void finishLatency(Pipeline& p, FrameJob& job) {
@@ -80,39 +87,120 @@ void finishLatency(Pipeline& p, FrameJob& job) {
   p.stats().record("end_to_end", e2e);
 }
 
-// Reads the next frame, restamping its capture time now (the moment it enters the system).
-FramePtr readFrame(FrameSource& src, std::string& error, bool& ended) {
-  FrameRead r = src.read();
-  if (r.status == FrameStatus::kFrame) {
-    auto f = std::make_shared<Frame>(*r.frame);
-    f->t_capture_ns = steadyNowNs();
-    return f;
+// The first failure of a run (the frame, the stage, what it threw): the run ends with it. Failures of frames
+// still in flight after it are not kept.
+class RunFailure {
+ public:
+  /// Records a failure; false when one was recorded already.
+  bool set(std::uint64_t frame, Stage stage, const std::string& what) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (failed_.load(std::memory_order_relaxed)) return false;
+    frame_ = frame;
+    stage_ = stage;
+    what_ = what;
+    failed_.store(true, std::memory_order_release);
+    return true;
   }
-  ended = true;
-  if (r.status == FrameStatus::kError) error = r.error;
-  return nullptr;
+  bool failed() const { return failed_.load(std::memory_order_acquire); }
+  /// "frame N: <stage> failed: <what>"; empty when nothing failed.
+  std::string message() const {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!failed_.load(std::memory_order_relaxed)) return {};
+    return "frame " + std::to_string(frame_) + ": " + toString(stage_) + " failed: " + what_;
+  }
+  /// Copies the failure into `job` when it is the failed frame's (true).
+  bool describe(FrameJob& job) const {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!failed_.load(std::memory_order_relaxed) || frame_ != job.frame->seq) return false;
+    job.failed_stage = stage_;
+    job.failure = what_;
+    return true;
+  }
+
+ private:
+  mutable std::mutex mu_;
+  std::atomic<bool> failed_{false};
+  std::uint64_t frame_ = 0;
+  Stage stage_ = Stage::kCapture;
+  std::string what_;
+};
+
+// Runs one stage of a job unless the job or the run failed already. An exception marks the job failed (its
+// stage and message), records the run's failure and calls on_failure; nothing is thrown on, so that every
+// job still reaches render and returns its credit (a lost credit stalls a lossless run for good).
+template <class F, class OnFailure>
+bool guarded(Pipeline& p, RunFailure& fail, FrameJob& job, Stage stage, OnFailure&& on_failure, F&& f) {
+  if (job.failed_stage || fail.failed()) return false;
+  std::string what;
+  try {
+    p.injectFault(stage, job.frame->seq);
+    f();
+    return true;
+  } catch (const std::exception& e) {
+    what = e.what();
+  } catch (...) {
+    what = "unknown exception";
+  }
+  job.failed_stage = stage;
+  job.failure = what;
+  if (fail.set(job.frame->seq, stage, what)) on_failure();
+  return false;
+}
+
+// Reads the next frame. `read_start` is when the read (and decoding) began: a frame's latency counts its
+// decoding. Testing: a slower decoder (inject_read_delay_ms), a source that throws on a frame
+// (inject_fault_stage=capture).
+std::shared_ptr<Frame> readFrame(Pipeline& p, FrameSource& src, std::string& error, Nanos& read_start) {
+  read_start = steadyNowNs();
+  FrameRead r = src.read();
+  if (r.status != FrameStatus::kFrame) {
+    if (r.status == FrameStatus::kError) error = r.error;
+    return nullptr;
+  }
+  if (p.options().inject_read_delay_ms > 0)
+    std::this_thread::sleep_for(std::chrono::duration<double, std::milli>(p.options().inject_read_delay_ms));
+  p.injectFault(Stage::kCapture, r.frame->seq);
+  return std::make_shared<Frame>(*r.frame);
 }
 
 void runSequential(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptions& opt, Counters& c,
                    std::string& error) {
   Progress progress(opt.progress, src.frameCount());
-  bool ended = false;
+  RunFailure fail;
+  auto none = [] {};
   while (!(opt.stop && opt.stop->load())) {
-    FramePtr f = readFrame(src, error, ended);
+    Nanos read_start = 0;
+    std::shared_ptr<Frame> f;
+    try {
+      f = readFrame(p, src, error, read_start);
+    } catch (const std::exception& e) {
+      fail.set(static_cast<std::uint64_t>(c.in), Stage::kCapture, e.what());
+      break;
+    }
     if (!f) break;
+    f->t_capture_ns = read_start;
     auto job = std::make_shared<FrameJob>();
     job->frame = f;
     job->order = static_cast<std::uint64_t>(c.in++);
-    p.stepPose(*job);
-    p.stepAnalyze(*job);
-    if (p.wantsRelocalization(*job) && p.stepScore(*job)) p.stepRefine(*job);
-    p.stepRender(*job, std::nullopt);
+    guarded(p, fail, *job, Stage::kPose, none, [&] { p.stepPose(*job); });
+    guarded(p, fail, *job, Stage::kAnalyze, none, [&] { p.stepAnalyze(*job); });
+    bool scored = false;
+    if (p.wantsRelocalization(*job))
+      guarded(p, fail, *job, Stage::kScore, none, [&] { scored = p.stepScore(*job); });
+    if (scored) guarded(p, fail, *job, Stage::kEcc, none, [&] { p.stepRefine(*job); });
+    guarded(p, fail, *job, Stage::kRender, none, [&] { p.stepRender(*job, std::nullopt); });
+    if (job->failed_stage) {
+      sinks.writeFailed(*job);
+      ++c.failed;
+      break;
+    }
     finishLatency(p, *job);
     sinks.writeFrame(*job);
     account(c, *job);
     progress.tick(c.out);
   }
   progress.done();
+  if (fail.failed()) error = fail.message();
 }
 
 void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptions& opt, Counters& c,
@@ -128,23 +216,44 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
   const int max_in_flight = p.options().max_in_flight;
   LatestSlot<Alignment> newest;
   std::mutex out_mu;  // sinks and counters: written by render only, read at the end
+  RunFailure fail;
+  // A failure wakes the capture thread, which then reads no more; the frames in flight skip their stages
+  // and leave through render (returning their credits), so wait_for_all() returns.
+  auto on_failure = [&] {
+    { std::lock_guard<std::mutex> lock(credit_mu); }
+    credit_cv.notify_all();
+  };
+  // Relocalization holds one thread (see the header comment): the scorer's nested parallel_for runs in an
+  // arena of its own with one slot, so it neither takes the frame path's thread nor lets the waiting
+  // scorer pick up frame-path tasks.
+  tbb::task_arena reloc_arena(1);
 
   function_node<JobPtr, JobPtr> pose(g, serial, [&](JobPtr j) {
     Trace::global().nameThread("pipeline worker");
-    p.stepPose(*j);
+    guarded(p, fail, *j, Stage::kPose, on_failure, [&] { p.stepPose(*j); });
     return j;
   });
   function_node<JobPtr, continue_msg> render(g, serial, [&](JobPtr j) {
-    const bool stale = p.tooOld(*j, "render");
-    p.stepRender(*j, newest.get(), !stale);
-    finishLatency(p, *j);
+    FrameJob& job = *j;
+    bool stale = false;
+    const bool rendered = guarded(p, fail, job, Stage::kRender, on_failure, [&] {
+      stale = p.tooOld(job, Stage::kRender);
+      p.stepRender(job, newest.get(), !stale);
+      finishLatency(p, job);
+    });
     {
       std::lock_guard<std::mutex> lock(out_mu);
-      if (stale) {
-        sinks.writeDropped(*j->frame, "stale_at_render");
-      } else {
-        sinks.writeFrame(*j);
-        account(c, *j);
+      if (rendered && stale) {
+        sinks.writeDropped(*job.frame, DropReason::kStaleAtRender);
+      } else if (rendered) {
+        sinks.writeFrame(job);
+        account(c, job);
+      } else if (job.failed_stage || fail.describe(job)) {  // this frame failed (here or beside the path)
+        sinks.writeFailed(job);
+        ++c.failed;
+      } else {  // in flight when another frame failed
+        p.drop(DropReason::kRunFailed);
+        sinks.writeDropped(*job.frame, DropReason::kRunFailed);
       }
       progress.tick(c.out);
     }
@@ -160,27 +269,34 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
   // Real-time relocalization, off the frame path: score and ECC in one serial node, so that relocalization
   // holds at most one of the arena's threads (two on this machine) and the frame path always has another.
   function_node<JobPtr, continue_msg, rejecting> score(g, serial, [&](JobPtr j) {
-    if (p.stepScore(*j)) p.stepRefine(*j);
-    if (j->alignment) newest.put(*j->alignment);
+    reloc_arena.execute([&] {
+      bool scored = false;
+      guarded(p, fail, *j, Stage::kScore, on_failure, [&] { scored = p.stepScore(*j); });
+      if (scored) guarded(p, fail, *j, Stage::kEcc, on_failure, [&] { p.stepRefine(*j); });
+    });
+    if (j->alignment && !j->failed_stage) newest.put(*j->alignment);
     return continue_msg();
   });
   // Lossless relocalization, on the frame path, restored to frame order before rendering.
   function_node<JobPtr, JobPtr> relocalize(
       g, static_cast<std::size_t>(p.options().lossless_reloc_concurrency), [&](JobPtr j) {
-        if (p.wantsRelocalization(*j) && p.stepScore(*j)) p.stepRefine(*j);
+        bool scored = false;
+        if (p.wantsRelocalization(*j))
+          guarded(p, fail, *j, Stage::kScore, on_failure, [&] { scored = p.stepScore(*j); });
+        if (scored) guarded(p, fail, *j, Stage::kEcc, on_failure, [&] { p.stepRefine(*j); });
         return j;
       });
   sequencer_node<JobPtr> order(g, [](const JobPtr& j) { return static_cast<std::size_t>(j->order); });
 
   function_node<JobPtr, JobPtr> analyze(g, serial, [&](JobPtr j) {
-    p.stepAnalyze(*j);
-    if (realtime && j->pose.ok()) {
+    const bool analyzed = guarded(p, fail, *j, Stage::kAnalyze, on_failure, [&] { p.stepAnalyze(*j); });
+    if (realtime && analyzed && j->pose.ok()) {
       // A private copy for the relocalization branch: render and score never share a job.
       auto r = std::make_shared<FrameJob>();
       r->frame = j->frame;
       r->order = j->order;
       r->pose = j->pose;
-      if (!score.try_put(r)) p.stats().drop("scorer_busy");
+      if (!score.try_put(r)) p.drop(DropReason::kScorerBusy);
     }
     return j;
   });
@@ -194,60 +310,87 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
     make_edge(order, render);
   }
 
+  auto stopped = [&] { return opt.stop && opt.stop->load(); };
   g.reserve_wait();  // the capture thread is outside the graph: keep wait_for_all() waiting for it
   std::thread capture([&] {
     Trace::global().nameThread("capture");
     Nanos t0_wall = 0, t0_media = 0;
     std::uint64_t admitted = 0;
-    while (!(opt.stop && opt.stop->load())) {
-      FrameRead r = src.read();
-      if (r.status != FrameStatus::kFrame) {
-        if (r.status == FrameStatus::kError) error = r.error;
-        break;
-      }
-      if (realtime) {  // a live camera delivers frames at their own pace
-        if (c.in == 0) {
-          t0_wall = steadyNowNs();
-          t0_media = r.frame->t_media_ns;
+    try {
+      while (!stopped() && !fail.failed()) {
+        Nanos read_start = 0;
+        std::shared_ptr<Frame> f = readFrame(p, src, error, read_start);
+        if (!f) break;
+        if (realtime) {
+          // As a camera delivers it: taken at its time stamp (paced from the first frame's read), handed
+          // over once decoded. Its age starts when it was taken, so that decoding and any lag of the reader
+          // count in its latency and its age checks.
+          if (c.in == 0) {
+            t0_wall = read_start;
+            t0_media = f->t_media_ns;
+          }
+          const Nanos taken = t0_wall + (f->t_media_ns - t0_media);
+          const Nanos decoded = taken + (steadyNowNs() - read_start);
+          std::this_thread::sleep_until(
+              std::chrono::steady_clock::time_point(std::chrono::nanoseconds(decoded)));
+          f->t_capture_ns = taken;
         } else {
-          std::this_thread::sleep_until(std::chrono::steady_clock::time_point(
-              std::chrono::nanoseconds(t0_wall + (r.frame->t_media_ns - t0_media))));
+          f->t_capture_ns = read_start;  // lossless: from the start of its read, credit wait included
         }
+        ++c.in;
+        auto job = std::make_shared<FrameJob>();
+        job->frame = f;
+        int depth = 0;
+        if (realtime) {
+          bool admit = false;
+          {
+            std::lock_guard<std::mutex> lock(credit_mu);
+            admit = in_flight < max_in_flight;
+            if (admit) depth = ++in_flight;
+          }
+          if (!admit) {
+            p.drop(DropReason::kGateFull);
+            std::lock_guard<std::mutex> lock(out_mu);
+            sinks.writeDropped(*f, DropReason::kGateFull);
+            continue;
+          }
+        } else {
+          TraceScope t("wait for credit", "queue");
+          std::unique_lock<std::mutex> lock(credit_mu);
+          // A returned credit and a failure notify; SIGINT cannot (a signal handler must not touch a
+          // condition variable), so the stop flag is looked at every 50 ms while waiting.
+          while (!credit_cv.wait_for(lock, std::chrono::milliseconds(50), [&] {
+            return in_flight < max_in_flight || fail.failed() || stopped();
+          })) {
+          }
+          if (in_flight >= max_in_flight) {  // stopped or failed while waiting: the frame was read, not run
+            lock.unlock();
+            --c.in;
+            break;
+          }
+          depth = ++in_flight;
+        }
+        job->order = admitted++;
+        Trace::global().counter("frames in flight", {{"frames", depth}});
+        pose.try_put(job);
       }
-      auto f = std::make_shared<Frame>(*r.frame);
-      f->t_capture_ns = steadyNowNs();
-      ++c.in;
-      auto job = std::make_shared<FrameJob>();
-      job->frame = f;
-      int depth = 0;
-      if (realtime) {
-        bool admit = false;
-        {
-          std::lock_guard<std::mutex> lock(credit_mu);
-          admit = in_flight < max_in_flight;
-          if (admit) depth = ++in_flight;
-        }
-        if (!admit) {
-          p.stats().drop("gate_full");
-          std::lock_guard<std::mutex> lock(out_mu);
-          sinks.writeDropped(*f, "gate_full");
-          continue;
-        }
-      } else {
-        TraceScope t("wait for credit", "queue");
-        std::unique_lock<std::mutex> lock(credit_mu);
-        credit_cv.wait(lock, [&] { return in_flight < max_in_flight; });
-        depth = ++in_flight;
-      }
-      job->order = admitted++;
-      Trace::global().counter("frames in flight", {{"frames", depth}});
-      pose.try_put(job);
+    } catch (const std::exception& e) {  // the source (or the pacing) threw: the run ends with it
+      fail.set(static_cast<std::uint64_t>(c.in), Stage::kCapture, e.what());
+    } catch (...) {
+      fail.set(static_cast<std::uint64_t>(c.in), Stage::kCapture, "unknown exception");
     }
     g.release_wait();
   });
-  g.wait_for_all();
+  try {
+    g.wait_for_all();
+  } catch (const std::exception& e) {  // not from a stage (those are caught where they run)
+    fail.set(0, Stage::kCapture, std::string("flow graph: ") + e.what());
+    on_failure();
+    g.wait_for_all();
+  }
   capture.join();
   progress.done();
+  if (fail.failed()) error = fail.message();
 }
 
 nlohmann::json prefetchJson(const ViewPrefetcher& pf) {
@@ -289,6 +432,7 @@ RunSummary runPipeline(Pipeline& p, FrameSource& source, const RunOptions& opt) 
   s.json["relocalized"] = c.relocalized;
   s.json["propagated"] = c.propagated;
   s.json["no_overlay"] = c.none;
+  s.json["frames_failed"] = c.failed;
   s.json["mode"] = opt.use_graph ? (opt.realtime ? "realtime" : "lossless") : "sequential";
   s.json["end_reason"] = s.end_reason;
   s.json["wall_s"] = wall_s;

@@ -11,6 +11,14 @@ struct PipelineOptions {
   double inject_score_delay_ms = 0;  ///< testing: extra time spent in the scoring stage, per frame
   /// testing: extra time spent in the analysis stage (on the frame path), per frame: makes frames queue
   double inject_analyze_delay_ms = 0;
+  /// testing: extra time spent in the render stage, per frame: analysis runs ahead of rendering
+  double inject_render_delay_ms = 0;
+  /// testing: extra time spent reading (decoding) each frame, inside the frame's latency
+  double inject_read_delay_ms = 0;
+  /// testing: the stage that throws, once, on the first frame at or after inject_fault_frame to reach it:
+  /// capture (the frame source), pose, analyze, score, ecc or render; empty: none
+  std::string inject_fault_stage;
+  int inject_fault_frame = -1;  ///< testing: the first frame (seq) inject_fault_stage may throw on; -1: none
   int lossless_reloc_concurrency = 2;  ///< lossless graph: frames relocalized at once
   bool merge_live_lanes = true;  ///< also draw the lanes detected on the live frame where it shows paint
   bool write_masks = true;       ///< write each frame's drawn lane mask (PNG) for `safedrive eval`
@@ -22,6 +30,10 @@ struct PipelineOptions {
     v("relocalize_every", relocalize_every);
     v("inject_score_delay_ms", inject_score_delay_ms);
     v("inject_analyze_delay_ms", inject_analyze_delay_ms);
+    v("inject_render_delay_ms", inject_render_delay_ms);
+    v("inject_read_delay_ms", inject_read_delay_ms);
+    v("inject_fault_stage", inject_fault_stage);
+    v("inject_fault_frame", inject_fault_frame);
     v("lossless_reloc_concurrency", lossless_reloc_concurrency);
     v("merge_live_lanes", merge_live_lanes);
     v("write_masks", write_masks);

@@ -32,7 +32,7 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
     j["pose"] = nullptr;
     j["pose_reason"] = job.pose.reason;
   }
-  j["source"] = job.source;
+  j["source"] = toString(job.source);
   if (!job.source_reason.empty()) j["source_reason"] = job.source_reason;
   j["relocalized_here"] = job.alignment.has_value();
   if (!job.reloc_skip.empty()) j["relocalization"] = job.reloc_skip;
@@ -103,10 +103,21 @@ void RunSinks::writeFrame(const FrameJob& job) {
   }
 }
 
-void RunSinks::writeDropped(const Frame& frame, const std::string& reason) {
+void RunSinks::writeDropped(const Frame& frame, DropReason reason) {
+  nlohmann::json j = {{"frame", frame.seq},  {"t_s", nsToS(frame.t_media_ns)},
+                      {"status", "dropped"}, {"drop_reason", toString(reason)},
+                      {"source", "none"},    {"lane_mask", nullptr},
+                      {"candidate", nullptr}};
+  if (!jsonl_.write(j) && error_.empty()) error_ = jsonl_.error();
+}
+
+void RunSinks::writeFailed(const FrameJob& job) {
+  const Frame& f = *job.frame;
   nlohmann::json j = {
-      {"frame", frame.seq}, {"t_s", nsToS(frame.t_media_ns)}, {"status", "dropped"}, {"drop_reason", reason},
-      {"source", "none"},   {"lane_mask", nullptr},           {"candidate", nullptr}};
+      {"frame", f.seq},       {"t_s", nsToS(f.t_media_ns)},
+      {"status", "failed"},   {"failed_stage", job.failed_stage ? toString(*job.failed_stage) : "?"},
+      {"error", job.failure}, {"source", "none"},
+      {"lane_mask", nullptr}, {"candidate", nullptr}};
   if (!jsonl_.write(j) && error_.empty()) error_ = jsonl_.error();
 }
 

@@ -18,7 +18,9 @@ class RunSinks {
   /// A rendered frame. Never throws; a write error is kept and reported by error().
   void writeFrame(const FrameJob& job);
   /// A frame read but not processed (dropped before rendering).
-  void writeDropped(const Frame& frame, const std::string& reason);
+  void writeDropped(const Frame& frame, DropReason reason);
+  /// A frame on which a stage threw (job.failed_stage, job.failure): the run ends with that error.
+  void writeFailed(const FrameJob& job);
   void close();
   const std::string& error() const { return error_; }
   std::int64_t linesWritten() const { return jsonl_.lines(); }
