@@ -228,3 +228,87 @@ TEST_CASE("realtime: SIGINT ends a real-time run cleanly, with its outputs flush
   checkOneLinePerFrame(lines, s);
   fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
 }
+
+TEST_CASE(
+    "realtime: a frame's age starts when it was taken, so decoding and the reader's lag are inside its "
+    "latency (lossless: from the start of its read)") {
+  // Each read made slower than the frame interval (pipeline.inject_read_delay_ms, as a slow decoder): the
+  // reader falls further behind the drive's clock with every frame. Frame k, taken at t0 + (t_k - t_0),
+  // cannot be read before t0 + (k + 1) * delay (t0: when the first read began), so its end-to-end latency is
+  // at least (k + 1) * delay - (t_k - t_0), and in lossless replay at least one delay.
+  const Drive d = makeWornDrive("rt-origin", 15);
+  const double delay_ms = 1.5 * d.frameIntervalMs();
+  for (const bool realtime : {true, false}) {
+    CAPTURE(realtime);
+    const fs::path out = d.dir.parent_path() / (realtime ? "realtime" : "lossless");
+    std::vector<std::string> extra = {"--set", "pipeline.inject_read_delay_ms=" + std::to_string(delay_ms),
+                                      "--set", "pipeline.max_age_ms=60000",
+                                      "--set", "search.angle_search=none"};
+    if (realtime) extra.emplace_back("--realtime");
+    const RunResult r = runSafedrive(shellJoin(d.replayArgs(out, extra)));
+    {
+      INFO(r.output);
+      REQUIRE(r.exit_code == 0);
+    }
+    const std::vector<json> lines = readJsonl(out / "frames.jsonl");
+    const std::vector<json> done = processedByFrame(lines);
+    REQUIRE(!done.empty());
+    const double t0_s = lines.front()["t_s"].get<double>();
+    double worst_margin = 1e9;
+    for (const auto& l : done) {
+      const int k = l["frame"].get<int>();
+      CAPTURE(k);
+      const double e2e = l["latency_ms"]["end_to_end"].get<double>();
+      const double floor_ms =
+          realtime ? (k + 1) * delay_ms - 1000.0 * (l["t_s"].get<double>() - t0_s) : delay_ms;
+      worst_margin = std::min(worst_margin, e2e - floor_ms);
+      CHECK(e2e >= floor_ms);
+      if (realtime) CHECK(l["age_at_start_ms"]["render"].get<double>() >= floor_ms);
+    }
+    MESSAGE((realtime ? "real time" : "lossless")
+            << ", read delay " << delay_ms << " ms: " << done.size()
+            << " frames drawn, end-to-end minus its floor >= " << worst_margin << " ms");
+  }
+  fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
+}
+
+TEST_CASE(
+    "realtime: with a slow render, analysis and relocalization run ahead, and no frame is drawn with an "
+    "alignment measured on a later frame") {
+  // Rendering made 3x slower than the frame interval on purpose: up to max_in_flight analysed frames wait
+  // for it, and the relocalizer finishes alignments on frames that have not been rendered yet. Those are in
+  // the later frame's pixels: drawn on an earlier one they would be off by the motion in between.
+  const Drive d = makeWornDrive("rt-ahead", 30);
+  const double delay_ms = 3 * d.frameIntervalMs();
+  const fs::path out = d.dir.parent_path() / "run";
+  const RunResult r = runSafedrive(shellJoin(
+      d.replayArgs(out, {"--realtime", "--set", "pipeline.inject_render_delay_ms=" + std::to_string(delay_ms),
+                         "--set", "pipeline.max_age_ms=60000", "--set", "pipeline.max_in_flight=3", "--set",
+                         "search.angle_search=none"})));
+  {
+    INFO(r.output);
+    REQUIRE(r.exit_code == 0);
+  }
+  const json s = readJson(out / "summary.json");
+  const std::vector<json> lines = readJsonl(out / "frames.jsonl");
+  checkOneLinePerFrame(lines, s);
+  int drawn = 0, ahead = 0, carried = 0;
+  for (const auto& l : processedByFrame(lines)) {
+    if (l["source"] == "none") continue;
+    ++drawn;
+    const int frame = l["frame"].get<int>(), on = l["aligned_on_frame"].get<int>();
+    CAPTURE(frame);
+    CAPTURE(on);
+    ahead += on > frame;
+    carried += on < frame;
+    CHECK(on <= frame);
+    CHECK((l["source"] == "relocalized") == (on == frame));
+  }
+  MESSAGE("render delay " << delay_ms << " ms: " << drawn << " of " << s["frames_out"].get<int>()
+                          << " frames drawn with an alignment, " << carried
+                          << " carried from earlier frames, " << ahead << " from later frames; drops "
+                          << s["drops"].dump());
+  CHECK(ahead == 0);
+  CHECK(drawn >= 1);
+  fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
+}
