@@ -265,9 +265,9 @@ TEST_CASE(
       CHECK(e2e >= floor_ms);
       if (realtime) CHECK(l["age_at_start_ms"]["render"].get<double>() >= floor_ms);
     }
-    MESSAGE((realtime ? "real time" : "lossless")
-            << ", read delay " << delay_ms << " ms: " << done.size()
-            << " frames drawn, end-to-end minus its floor >= " << worst_margin << " ms");
+    const std::string mode = realtime ? "real time" : "lossless";
+    MESSAGE(mode << ", read delay " << delay_ms << " ms: " << done.size()
+                 << " frames drawn, end-to-end minus its floor >= " << worst_margin << " ms");
   }
   fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
 }
