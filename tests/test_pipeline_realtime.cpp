@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <map>
 #include <set>
+#include <thread>
 
 #include "app/config_loader.h"
 #include "test_support.h"
@@ -310,5 +311,29 @@ TEST_CASE(
                           << s["drops"].dump());
   CHECK(ahead == 0);
   CHECK(drawn >= 1);
+  fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
+}
+
+TEST_CASE(
+    "realtime: relocalization holds one thread, as the graph promises: the scorer's nested parallel_for runs "
+    "in a one-thread arena of its own") {
+  // Scoring and ECC share one serial node so that the frame path always has a thread of its own; the
+  // candidate search's parallel_for inside it used to spread over every thread of the graph's arena all
+  // the same (2 on this machine). summary.json's relocalization_threads is the concurrency of the arena the
+  // relocalizer's view look-ups ran in (the search makes them from inside its parallel_for).
+  const Drive d = makeWornDrive("rt-arena", 40);
+  const fs::path out = d.dir.parent_path() / "run";
+  const RunResult r = runSafedrive(shellJoin(d.replayArgs(
+      out, {"--realtime", "--set", "search.angle_search=none", "--set", "pipeline.max_age_ms=5000"})));
+  {
+    INFO(r.output);
+    REQUIRE(r.exit_code == 0);
+  }
+  const json s = readJson(out / "summary.json");
+  MESSAGE("real time: relocalization ran with " << s["relocalization_threads"].get<int>() << " thread(s), "
+                                                << std::thread::hardware_concurrency()
+                                                << " hardware threads");
+  REQUIRE(s["stages"].contains("score"));  // the premise: relocalization ran
+  CHECK(s["relocalization_threads"] == 1);
   fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
 }

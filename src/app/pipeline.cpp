@@ -1,5 +1,7 @@
 #include "app/pipeline.h"
 
+#include <tbb/task_arena.h>
+
 #include <chrono>
 #include <cmath>
 #include <thread>
@@ -66,6 +68,31 @@ const char* toString(DropReason r) {
   return "?";
 }
 
+namespace {
+
+// The view provider as relocalization sees it, also noting the number of threads of the arena each call
+// runs in: the candidate search calls it from inside its parallel_for, so the largest value seen is the
+// number of threads relocalization could use.
+class ThreadNotingProvider : public PreparedViewProvider {
+ public:
+  ThreadNotingProvider(std::unique_ptr<PreparedViewProvider> inner, std::atomic<int>& max_threads)
+      : inner_(std::move(inner)), max_threads_(max_threads) {}
+  std::string key(const ViewRequest& req) const override { return inner_->key(req); }
+  PreparedViewPtr get(const ViewRequest& req, std::string* why) const override {
+    const int n = tbb::this_task_arena::max_concurrency();
+    int seen = max_threads_.load(std::memory_order_relaxed);
+    while (n > seen && !max_threads_.compare_exchange_weak(seen, n, std::memory_order_relaxed)) {
+    }
+    return inner_->get(req, why);
+  }
+
+ private:
+  std::unique_ptr<PreparedViewProvider> inner_;
+  std::atomic<int>& max_threads_;
+};
+
+}  // namespace
+
 Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
                    std::shared_ptr<const ViewSource> views, const ViewRequest& shape)
     : cfg_(cfg),
@@ -86,7 +113,8 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
   prefetcher_ = std::make_unique<ViewPrefetcher>(
       cfg.prefetch, *views_, [this](const GeoPose& g) { return reloc_.search().gridRequests(g, shape_); },
       [&matcher, &lanes](const ViewRequest&, View&& v) { return prepareView(std::move(v), matcher, lanes); });
-  provider_ = std::make_unique<CachedViewProvider>(*prefetcher_, *views_, matcher, lanes);
+  provider_ = std::make_unique<ThreadNotingProvider>(
+      std::make_unique<CachedViewProvider>(*prefetcher_, *views_, matcher, lanes), reloc_threads_);
   for (int r = 0; r < kDropReasons; ++r) drop_keys_[r] = stats_.dropKey(toString(static_cast<DropReason>(r)));
   for (Stage st : {Stage::kPose, Stage::kAnalyze, Stage::kScore, Stage::kEcc, Stage::kRender}) {
     latency_keys_[static_cast<int>(st)] = stats_.stageKey(toString(st));

@@ -140,6 +140,8 @@ class Pipeline {
   bool wantsRelocalization(const FrameJob& job) const;
 
   LatencyStats& stats() { return stats_; }
+  /// The most threads relocalization could use (the concurrency of the arena it ran in; 0: none ran).
+  int relocalizationThreads() const { return reloc_threads_.load(); }
   ViewPrefetcher& prefetcher() { return *prefetcher_; }
   const SafeDriveConfig& config() const { return cfg_; }
   const PipelineOptions& options() const { return cfg_.pipeline; }
@@ -168,6 +170,7 @@ class Pipeline {
   LatencyStats::Key start_age_keys_[6] = {};  // by Stage: "start_age_<stage>"
   std::optional<Stage> fault_stage_;          // pipeline.inject_fault_stage, parsed once
   mutable std::atomic<bool> fault_fired_{false};
+  std::atomic<int> reloc_threads_{0};
   // render state (touched by stepRender only, which runs serially)
   std::optional<Alignment> current_;              // carried to the last rendered frame
   std::map<std::uint64_t, cv::Matx33d> motions_;  // recent frame-to-frame motions by seq, for async results

@@ -433,6 +433,7 @@ RunSummary runPipeline(Pipeline& p, FrameSource& source, const RunOptions& opt) 
   s.json["propagated"] = c.propagated;
   s.json["no_overlay"] = c.none;
   s.json["frames_failed"] = c.failed;
+  s.json["relocalization_threads"] = p.relocalizationThreads();
   s.json["mode"] = opt.use_graph ? (opt.realtime ? "realtime" : "lossless") : "sequential";
   s.json["end_reason"] = s.end_reason;
   s.json["wall_s"] = wall_s;
