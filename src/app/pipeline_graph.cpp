@@ -9,14 +9,23 @@
 //     -> render (serial) -> gate.decrementer
 //   analyze also offers the frame to score + ECC (one serial, rejecting node: a busy relocalizer skips the
 //     frame) -> the newest alignment (LatestSlot), which render picks up and carries forward by the tracked
-//     motion. Score and ECC share one node so that relocalization never holds more than one of the arena's
-//     threads: as two serial nodes on a 2-core machine they held both, and frames waited behind them.
+//     motion; one measured on a frame not rendered yet (analysis runs ahead) waits for that frame. Score and
+//     ECC share one node so that relocalization never holds more than one of the arena's threads: as two
+//     serial nodes on a 2-core machine they held both, and frames waited behind them. The node runs them in
+//     a one-slot task_arena of its own: the candidate search's nested parallel_for otherwise spread over
+//     both threads all the same (summary.json relocalization_threads: 2 without it, 1 with it).
 // The calling thread waits in wait_for_all() while the capture thread runs, so that it works in the arena
 // too (joining the capture thread first left a single worker thread for the whole graph).
-// Every costly stage checks the frame's age first (max_age_ms) and skips it when stale; drops are counted
-// by reason. The gate is an exact credit count kept here rather than a limiter_node, so that the capture
-// thread can wait for a credit (lossless) on a condition variable, with no race between a refused put and
-// the decrement that would have let it in; render returns the credit when a frame leaves the graph.
+// A frame's age starts when it was taken: in real time at its paced time stamp, so that decoding and any lag
+// of the reader count (lossless: when its read began). Every costly stage checks the frame's age first
+// (max_age_ms) and skips it when stale; drops are counted by reason.
+// A stage that throws marks its frame failed and the run failed: the capture thread reads no more, frames
+// in flight skip their stages and leave through render (writing their line, returning their credit), and
+// the run ends with "frame N: <stage> failed: <what>". No exception leaves a node or the capture thread: one
+// that did left a lossless run waiting for a credit for good, and a real-time one in std::terminate.
+// The gate is an exact credit count kept here rather than a limiter_node, so that the capture thread can wait
+// for a credit (lossless) on a condition variable, with no race between a refused put and the decrement that
+// would have let it in; render returns the credit when a frame leaves the graph.
 #include <tbb/flow_graph.h>
 #include <tbb/task_arena.h>
 
