@@ -3,7 +3,8 @@
 // (pipeline.inject_analyze_delay_ms), frames older than pipeline.max_age_ms are dropped and none reaches the
 // sink; under a slow scorer (pipeline.inject_score_delay_ms, off the frame path) drops are counted and no
 // costly stage starts on a stale frame; alignments finished on earlier frames are carried forward without
-// blinking; SIGINT ends a real-time run cleanly.
+// blinking; SIGINT ends a real-time run cleanly. Issue 8: a frame's latency starts when it was taken (slow
+// reads count); a slow render never draws an alignment from a later frame; relocalization holds one thread.
 // Concurrent: runs under ThreadSanitizer too (label "tsan"; the replays are children of this process).
 #include <doctest/doctest.h>
 
