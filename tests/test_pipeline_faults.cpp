@@ -98,7 +98,8 @@ std::vector<std::string> faultArgs(const std::string& stage, int frame) {
           "pipeline.inject_fault_frame=" + std::to_string(frame)};
 }
 
-constexpr int kFrames = 24;
+constexpr int kFrames = 24;          // real time: the scorer may be busy or the frame stale from frame 4 on
+constexpr int kLosslessFrames = 16;  // lossless and sequential: frame 4 is reached exactly
 constexpr int kFaultFrame = 4;
 constexpr double kLimitS = 20;  // a run of this drive takes a few seconds; a deadlock never ends
 
@@ -107,7 +108,7 @@ constexpr double kLimitS = 20;  // a run of this drive takes a few seconds; a de
 TEST_CASE(
     "faults: a stage that throws on one frame ends a lossless run with that error (frame and stage), "
     "promptly and with every frame accounted for") {
-  const Drive d = makeWornDrive("fault-lossless", kFrames);
+  const Drive d = makeWornDrive("fault-lossless", kLosslessFrames);
   for (const std::string stage : {"capture", "pose", "analyze", "score", "ecc", "render"}) {
     CAPTURE(stage);
     const fs::path out = d.dir.parent_path() / ("lossless-" + stage);
@@ -115,7 +116,7 @@ TEST_CASE(
                                  d.dir.parent_path() / (stage + ".log"), kLimitS);
     MESSAGE("lossless, " << stage << " throws on frame " << kFaultFrame << ": ended after " << o.wall_s
                          << " s, exit code " << o.code);
-    const int failed = checkFailedRun(o, out, stage, kFaultFrame, kFrames);
+    const int failed = checkFailedRun(o, out, stage, kFaultFrame, kLosslessFrames);
     CHECK(failed == kFaultFrame);  // lossless: every frame reaches every stage, in order
   }
   fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
@@ -145,14 +146,14 @@ TEST_CASE(
 }
 
 TEST_CASE("faults: a stage that throws ends a sequential run with that error, naming the frame and stage") {
-  const Drive d = makeWornDrive("fault-sequential", kFrames);
+  const Drive d = makeWornDrive("fault-sequential", kLosslessFrames);
   for (const std::string stage : {"analyze", "ecc"}) {
     CAPTURE(stage);
     const fs::path out = d.dir.parent_path() / ("sequential-" + stage);
     std::vector<std::string> extra = faultArgs(stage, kFaultFrame);
     extra.emplace_back("--sequential");
     const Outcome o = runWatched(d.replayArgs(out, extra), d.dir.parent_path() / (stage + ".log"), kLimitS);
-    CHECK(checkFailedRun(o, out, stage, kFaultFrame, kFrames) == kFaultFrame);
+    CHECK(checkFailedRun(o, out, stage, kFaultFrame, kLosslessFrames) == kFaultFrame);
   }
   fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
 }
