@@ -184,11 +184,13 @@ relative_pose:
   # the road plane is fitted from the feature homography and from the pose's, the higher road ZNCC kept
   # (the feature homography's rotation can lead the fit astray: lanes 100+ px off, the pose within 5 cm)
   road_best_of_starts: true
-  # night and mixed weather: too few ORB corners match the structure; then the SIFT features (already
+  # night: too few ORB corners match the structure; with robust_features the SIFT features (already
   # computed by the search's robust tier, kept with each view) are triangulated and matched too, near where
-  # the view's homography puts them (20 px), in one PnP that needs 16 inliers (60-frame drives, seeds 1/2:
-  # night F1@3px 0.809/0.786 -> 0.879/0.884; unguided 0.838/0.801; mixed 0.177/0.167 -> 0.216/0.129)
-  robust_features: true
+  # the view's homography puts them (20 px), in one PnP that needs 16 inliers. Off: in mixed weather the
+  # poses it gives are often a metre off sideways (60-frame drives, seeds 1/2, on: night F1@3px 0.809/0.786
+  # -> 0.879/0.884, mixed 0.177/0.167 -> 0.216/0.129; test_robust_matching's mixed seeds 3/4: 0.32 -> 0.25,
+  # below its floor of 0.28, also with 20 inliers)
+  robust_features: false
   guide_radius_px: 20
   robust_min_inliers: 16
 

@@ -139,7 +139,8 @@ TEST_CASE(
   fs::remove_all(drive);
 }
 
-TEST_CASE("relative pose: at night the robust tier's features give the metric pose the corners cannot") {
+TEST_CASE(
+    "relative pose: at night the robust tier's features give the metric pose the corners cannot (option)") {
   // Night: headlights, street lights, noise and blur leave too few ORB corners matching the triangulated
   // structure; the SIFT features the search computed anyway are pooled in. Scored against the exact truth.
   const fs::path drive = test::tempDir("pose-night");
@@ -148,9 +149,9 @@ TEST_CASE("relative pose: at night the robust tier's features give the metric po
       {"live.frames=32", "live.video=false", "panoramas.enabled=false", "database.end_m=70"}, 9);
   sim::synthesize(cfg, drive.string());
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
-  const PoseScores ours = run(drive, truth, "default");
-  const PoseScores corners = run(drive, truth, "default", {"relative_pose.robust_features=false"});
-  MESSAGE("night, default: metric pose on "
+  const PoseScores ours = run(drive, truth, "default", {"relative_pose.robust_features=true"});
+  const PoseScores corners = run(drive, truth, "default");
+  MESSAGE("night, robust_features on: metric pose on "
           << ours.with_pose << "/" << ours.frames << " frames, lateral error median "
           << median(ours.lateral_err) << " m, lane F1@3px " << mean(ours.f1_3)
           << "; corners only: " << corners.with_pose << "/" << corners.frames << ", lateral "

@@ -90,7 +90,8 @@ TEST_CASE(
   CHECK(summary["gps"]["fixes"].get<int>() >= 25);
   CHECK(summary["recorded"]["frames"] == 75);
   // every frame read has its line (processed or dropped as a live camera drops them)
-  CHECK(readJsonl(dir / "out" / "frames.jsonl").size() == 75);
+  const auto lines = readJsonl(dir / "out" / "frames.jsonl");
+  CHECK(lines.size() == 75);
 
   // The recording, read by the replay readers: the video with its frame times (the reader checks the counts)
   VideoFrameSource video((dir / "rec" / "video.mp4").string(), (dir / "rec" / "frame_times.csv").string());
@@ -128,6 +129,20 @@ TEST_CASE(
   // the run started with the first fix (--gps-wait): the fixes lie inside the frames' span
   CHECK(got.front().t_s >= times.front() - 0.5);
   CHECK(got.back().t_s <= times.back());
+  // The live fixes reach the pose stage as they come (causal): frames with fixes before them have a pose,
+  // no frame recorded before the first fix has one.
+  int with_pose = 0, early_with_pose = 0;
+  for (const json& l : lines) {
+    if (!l.contains("pose") || !l["pose"].is_object()) continue;
+    ++with_pose;
+    const int f = l["frame"].get<int>();
+    REQUIRE(f >= 0);
+    REQUIRE(f < 75);
+    if (times[static_cast<std::size_t>(f)] < got.front().t_s) ++early_with_pose;
+  }
+  MESSAGE(with_pose << " of 75 frames with a pose from the live fixes");
+  CHECK(with_pose >= 15);
+  CHECK(early_with_pose == 0);
   const PoseReadResult raw = readPoses((dir / "rec" / "gpsd.jsonl").string());
   CHECK(raw.format == "gpsd");
   CHECK(raw.poses.samples.size() == got.size());

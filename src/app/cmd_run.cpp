@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <mutex>
 #include <thread>
 
@@ -160,6 +161,11 @@ class GpsFeed {
     std::lock_guard<std::mutex> lock(mu_);
     return log_;
   }
+  /// Every committed fix is also handed to `sink` (the pipeline's pose stage), from the feed's thread.
+  void setSink(std::function<void(const PoseSample&)> sink) {
+    std::lock_guard<std::mutex> lock(mu_);
+    sink_ = std::move(sink);
+  }
   GpsdStatus status() const { return src_.status(); }
   std::string describe() const { return src_.describe(); }
 
@@ -189,6 +195,7 @@ class GpsFeed {
   void commit(const PoseSample& s) {  // under mu_
     if (!log_.samples.empty() && s.t_s <= log_.samples.back().t_s) return;
     log_.samples.push_back(s);
+    if (sink_) sink_(s);
   }
 
   GpsdSource src_;
@@ -200,6 +207,7 @@ class GpsFeed {
   std::optional<PoseSample> pending_;
   PoseLog log_;
   std::int64_t fixes_ = 0;
+  std::function<void(const PoseSample&)> sink_;
   std::atomic<bool> done_{false};
   std::thread thread_;
 };
@@ -261,7 +269,29 @@ LiveRunSummary runLive(const RunArgs& a) {
         undistortedCamera(CameraIntrinsics::loadCalibration(cfg.camera.calibration), size.width, size.height)
             .hfovDeg();
   cfg.pose.mode = "causal";  // live: only fixes at or before each frame exist
+  // Each fix as it comes (an epoch is committed when the next one begins), after the ones so far.
   Pipeline pipeline(cfg, PoseInterpolator(cfg.pose, {}, std::move(imu)), views, shape);
+  if (gps) {
+    // The feed's fixes are on the recording's clock (seconds since the run began); frames carry the steady
+    // clock itself (the driver's CLOCK_MONOTONIC time stamps, or the file camera's pacing).
+    gps->setSink([&pipeline, origin](const PoseSample& s) {
+      PoseSample steady = s;
+      steady.t_s += nsToS(origin);
+      pipeline.addPose(steady);
+    });
+    // fixes committed between the copy and the sink: added now (addPose refuses what it has already)
+    for (PoseSample s : gps->log().samples) {
+      s.t_s += nsToS(origin);
+      pipeline.addPose(s);
+    }
+  }
+  // The feed outlives the pipeline: its sink is removed first, also when the run throws.
+  struct SinkGuard {
+    GpsFeed* feed;
+    ~SinkGuard() {
+      if (feed) feed->setSink(nullptr);
+    }
+  } sink_guard{gps.get()};
   RunOptions opt;
   opt.realtime = true;
   opt.use_graph = true;

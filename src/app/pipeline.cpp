@@ -164,10 +164,23 @@ bool Pipeline::tooOld(FrameJob& job, Stage stage) {
   return false;
 }
 
+std::string Pipeline::addPose(const PoseSample& s) {
+  std::lock_guard<std::mutex> lock(poses_mu_);
+  return poses_.add(s);
+}
+
+std::string Pipeline::addImu(const ImuSample& s) {
+  std::lock_guard<std::mutex> lock(poses_mu_);
+  return poses_.addImu(s);
+}
+
 void Pipeline::stepPose(FrameJob& job) {
   TraceScope t("pose");
   Stopwatch sw;
-  job.pose = poses_.at(job.frame->t_media_ns);
+  {
+    std::lock_guard<std::mutex> lock(poses_mu_);
+    job.pose = poses_.at(job.frame->t_media_ns);
+  }
   if (job.pose.ok()) {
     prefetcher_->ahead(*job.pose.pose, job.pose.speed_mps);
   } else {

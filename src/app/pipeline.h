@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -114,6 +115,11 @@ class Pipeline {
            const ViewRequest& shape);
   ~Pipeline();
 
+  /// Live use (`safedrive run`): a GPS fix (or IMU sample) as it arrives, on the frames' media clock.
+  /// Thread-safe against stepPose. Returns what is wrong (empty when accepted): times must increase.
+  std::string addPose(const PoseSample& s);
+  std::string addImu(const ImuSample& s);
+
   // The steps, one per stage. Each is a plain call; the drivers decide threads and order.
   void stepPose(FrameJob& job);     ///< pose at the frame's time; asks the prefetcher ahead
   void stepAnalyze(FrameJob& job);  ///< motion from the previous frame, live lanes (serial)
@@ -153,6 +159,7 @@ class Pipeline {
   SafeDriveConfig cfg_;
   Relocalizer reloc_;
   PoseInterpolator poses_;
+  mutable std::mutex poses_mu_;  ///< guards poses_ while live fixes are added (addPose) during a run
   std::shared_ptr<const ViewSource> views_;
   ViewRequest shape_;
   std::unique_ptr<ViewPrefetcher> prefetcher_;
