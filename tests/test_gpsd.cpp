@@ -149,10 +149,15 @@ TEST_CASE("gpsd source: gpsfake's fixes match the NMEA log, no-fix periods are m
     CHECK(again->sample.lat_deg == e.sample.lat_deg);
   }
   CHECK(connected == 1);
-  // Every fix of the log arrives, once.
-  CHECK(seen.size() == fix_at.size());
+  // Every fix of the log arrives, once, from the first one received on. The lead-in lets gpsd lock on
+  // before the first fix, but on a loaded machine (CI, the suite at -j2) the first epoch can still go by
+  // before its packet sniffer has synchronised: at most the first of the log's fixes may be missing.
+  REQUIRE(!seen.empty());
+  const long first_fix = std::lround(nmeaEpochUtc({10}));
+  CHECK(seen.begin()->first <= first_fix + 1);
+  CHECK(seen.size() + static_cast<std::size_t>(seen.begin()->first - first_fix) == fix_at.size());
   for (const auto& [t, n] : seen) CHECK(n == 1);
-  for (long t = std::lround(nmeaEpochUtc({10})); t <= std::lround(last_t); ++t)
+  for (long t = seen.begin()->first; t <= std::lround(last_t); ++t)
     if (fix_at.count(t)) CHECK_MESSAGE(seen.count(t), "no fix received for the log's epoch at " << t);
   CHECK(nofix_in_gap);
   const GpsdStatus st = src.status();

@@ -31,7 +31,7 @@ Eigen::Vector3d restingForce(double pitch_deg, double roll_deg) {
 }
 }  // namespace
 
-TEST_CASE("imu quaternion FRD->NED: pitch and roll recovered whatever the yaw; nose up is positive pitch") {
+TEST_CASE("imu quaternion FRD->NED: pitch and roll recovered whatever the yaw, nose up is positive pitch") {
   for (double yaw : {0.0, 37.0, 181.0, -95.0})
     for (double pitch : {-12.0, 0.0, 3.5, 20.0})
       for (double roll : {-8.0, 0.0, 2.0, 15.0}) {
