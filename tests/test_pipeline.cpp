@@ -165,3 +165,70 @@ TEST_CASE("pipeline: SIGINT ends a lossless run cleanly, with its outputs flushe
   }
   fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
 }
+
+TEST_CASE(
+    "pipeline: with tracking on, the frames between relocalizations are measured by tracking, both drivers "
+    "write the same frames.jsonl, and the lanes are not worse than those carried by motion alone") {
+  const Drive d = makeWornDrive("pipe-track", 40);
+  const sim::TruthSet truth = sim::TruthSet::load(d.dir.string());
+  const std::vector<std::string> every3 = {"--set", "pipeline.relocalize_every=3"};
+  // Carried by motion alone (tracking off), the reference.
+  const fs::path plain = d.dir.parent_path() / "plain";
+  {
+    const RunResult r = runSafedrive(shellJoin(d.replayArgs(plain, every3)));
+    INFO(r.output);
+    REQUIRE(r.exit_code == 0);
+  }
+  const std::vector<json> plain_lines = readJsonl(plain / "frames.jsonl");
+  const RunF1 f1_plain = meanLaneF1(truth, plain, plain_lines);
+  std::vector<std::vector<json>> runs;
+  for (const bool sequential : {true, false}) {
+    CAPTURE(sequential);
+    const fs::path out = d.dir.parent_path() / (sequential ? "sequential" : "graph");
+    std::vector<std::string> extra = every3;
+    extra.insert(extra.end(), {"--set", "track.enabled=true"});
+    if (sequential) extra.emplace_back("--sequential");
+    const RunResult r = runSafedrive(shellJoin(d.replayArgs(out, extra)));
+    INFO(r.output);
+    REQUIRE(r.exit_code == 0);
+    const json s = readJson(out / "summary.json");
+    std::vector<json> lines = readJsonl(out / "frames.jsonl");
+    REQUIRE(lines.size() == 40);
+    checkOverlayContinuity(lines);
+    int relocalized = 0, tracked = 0, predicted = 0, none = 0;
+    for (const auto& l : lines) {
+      const std::string src = l["source"];
+      relocalized += src == "relocalized";
+      tracked += src == "tracked";
+      predicted += src == "predicted";
+      none += src == "none";
+      CHECK(src != "propagated");  // tracking on: measured by tracking, or predicted
+      const double c = l["confidence"].get<double>();
+      CHECK(c >= 0);
+      CHECK(c <= 1);
+      if (src == "none") CHECK(c == 0);
+      if (src == "tracked") {
+        CHECK(l["track"]["ok"] == true);
+        CHECK(l["frame"].get<int>() % 3 != 0);
+      }
+    }
+    CHECK(s["tracked"] == tracked);
+    CHECK(s["predicted"] == predicted);
+    CHECK(s["propagated"] == 0);
+    MESSAGE("tracking on: " << relocalized << " relocalized, " << tracked << " tracked, " << predicted
+                            << " predicted, " << none << " none");
+    // Measured on this drive at commit time: every frame between relocalizations tracked (26 of 26).
+    CHECK(relocalized >= 10);
+    CHECK(tracked >= 20);
+    runs.push_back(std::move(lines));
+  }
+  for (std::size_t i = 0; i < runs[0].size(); ++i) {
+    CAPTURE(i);
+    CHECK(withoutTimings(runs[0][i]) == withoutTimings(runs[1][i]));
+  }
+  const RunF1 f1 = meanLaneF1(truth, d.dir.parent_path() / "graph", runs[1]);
+  MESSAGE("relocalized every 3rd frame: lane F1@3px " << f1.at3 << " tracked, " << f1_plain.at3
+                                                      << " carried by motion alone");
+  CHECK(f1.at3 >= f1_plain.at3 - 0.01);
+  fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
+}

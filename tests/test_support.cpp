@@ -165,15 +165,20 @@ int checkOverlayContinuity(const std::vector<json>& lines) {
     if (source == "none") {
       const std::string why = l.value("source_reason", "");
       CHECK(!why.empty());
-      if (aligned) CHECK(why.rfind("motion lost", 0) == 0);
-      aligned = aligned && why.rfind("motion lost", 0) != 0;
+      // Lost with the motion, or (tracking on) when its confidence decayed away.
+      const bool lost = why.rfind("motion lost", 0) == 0 || why.rfind("tracking lost", 0) == 0;
+      if (aligned) CHECK(lost);
+      aligned = aligned && !lost;
       CHECK(l["candidate"].is_null());
     } else {
-      CHECK((source == "relocalized" || source == "propagated"));
+      CHECK((source == "relocalized" || source == "propagated" || source == "tracked" ||
+             source == "predicted"));
       CHECK(l["candidate"].is_object());
       CHECK(l["aligned_on_frame"].get<int>() <= l["frame"].get<int>());
       if (source == "relocalized") CHECK(l["aligned_on_frame"].get<int>() == l["frame"].get<int>());
-      if (source == "propagated") CHECK(!l.value("source_reason", "").empty());
+      if (source != "relocalized") CHECK(!l.value("source_reason", "").empty());
+      if (source == "tracked") CHECK(l["measured_on_frame"].get<int>() == l["frame"].get<int>());
+      if (source == "predicted") CHECK(l["measured_on_frame"].get<int>() < l["frame"].get<int>());
       aligned = true;
       ++drawn;
     }

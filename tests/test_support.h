@@ -114,7 +114,8 @@ RunF1 meanLaneF1(const sim::TruthSet& truth, const fs::path& run, const std::vec
 
 /// The overlay never blinks: once a frame has been drawn with an alignment, every later processed frame is
 
-/// "relocalized" or "propagated" unless the tracked motion was lost, and every "none" says why. Frames
+/// "relocalized" or "propagated" (tracking on: "tracked" or "predicted") unless the tracked motion was lost
+/// (or, tracking on, the alignment's confidence decayed away), and every "none" says why. Frames
 
 /// without a pose say why too. Returns the number of processed frames drawn with an alignment.
 

@@ -7,6 +7,8 @@
 #include "io/folder_view_source.h"
 #include "io/mapillary_provider.h"
 #include "io/streetview_provider.h"
+#include "stages/alignment_state.h"
+#include "stages/alignment_tracker.h"
 #include "stages/candidate_search.h"
 #include "stages/ecc_refiner.h"
 #include "stages/feature_matcher.h"
@@ -56,6 +58,8 @@ struct SafeDriveConfig {
   PoseInterpolatorOptions pose;
   PrefetcherOptions prefetch;
   MotionTrackerOptions motion;
+  AlignmentTrackerOptions track;      ///< tracking of the alignment on every frame (issue 8)
+  AlignmentStateOptions track_state;  ///< its confidence over time
   VisibilityGateOptions visibility;
   PipelineOptions pipeline;
   StreetViewOptions streetview;  ///< `safedrive db fetch-gsv`
@@ -80,6 +84,8 @@ struct SafeDriveConfig {
     f("pose", pose);
     f("prefetch", prefetch);
     f("motion", motion);
+    f("track", track);
+    f("track_state", track_state);
     f("visibility", visibility);
     f("pipeline", pipeline);
     f("streetview", streetview);

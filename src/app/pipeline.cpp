@@ -8,6 +8,7 @@
 
 #include "core/camera.h"
 #include "core/homography.h"
+#include "core/image_util.h"
 #include "core/trace.h"
 
 namespace sd {
@@ -42,6 +43,10 @@ const char* toString(AlignmentSource s) {
       return "relocalized";
     case AlignmentSource::kPropagated:
       return "propagated";
+    case AlignmentSource::kTracked:
+      return "tracked";
+    case AlignmentSource::kPredicted:
+      return "predicted";
     case AlignmentSource::kNone:
       return "none";
   }
@@ -106,7 +111,9 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
       prior_(cfg.prior),
       prior_fusion_(cfg.prior.fitOptions(cfg.fusion)),
       projector_(cfg.projector),
-      overlay_(cfg.overlay) {
+      overlay_(cfg.overlay),
+      tracker_(cfg.track),
+      state_(cfg.track_state) {
   if (auto err = cfg.pipeline.check(); !err.empty()) throw std::invalid_argument("pipeline: " + err);
   const FeatureMatcher& matcher = reloc_.matcher();
   const LaneDetector& lanes = reloc_.laneDetector();
@@ -206,6 +213,31 @@ bool Pipeline::wantsRelocalization(const FrameJob& job) const {
   return job.pose.ok() && job.order % static_cast<std::uint64_t>(cfg_.pipeline.relocalize_every) == 0;
 }
 
+bool Pipeline::wantsRealtimeRelocalization(const FrameJob& job) {
+  const AlignmentTrackerOptions& o = cfg_.track;
+  if (!o.enabled || o.reloc_every_frames <= 1 || !offered_any_ || !job.pose.ok()) return true;
+  if (!tracking_holds_.load(std::memory_order_acquire)) return true;
+  if (job.order >= last_offered_order_ + static_cast<std::uint64_t>(o.reloc_every_frames)) return true;
+  ViewRequest req = shape_;
+  req.lat_deg = job.pose.pose->lat_deg;
+  req.lon_deg = job.pose.pose->lon_deg;
+  req.heading_deg = job.pose.pose->heading_deg;
+  req.pitch_deg = job.pose.pose->pitch_deg;
+  return provider_->key(req) != offered_view_key_;
+}
+
+void Pipeline::offered(const FrameJob& job) {
+  offered_any_ = true;
+  last_offered_order_ = job.order;
+  if (!job.pose.ok() || cfg_.track.reloc_every_frames <= 1) return;
+  ViewRequest req = shape_;
+  req.lat_deg = job.pose.pose->lat_deg;
+  req.lon_deg = job.pose.pose->lon_deg;
+  req.heading_deg = job.pose.pose->heading_deg;
+  req.pitch_deg = job.pose.pose->pitch_deg;
+  offered_view_key_ = provider_->key(req);
+}
+
 bool Pipeline::stepScore(FrameJob& job) {
   if (!job.pose.ok()) {
     job.reloc_skip = "no pose: " + job.pose.reason;
@@ -231,6 +263,7 @@ bool Pipeline::stepScore(FrameJob& job) {
   }
   Alignment a;
   a.seq = job.frame->seq;
+  a.measured_seq = a.seq;
   a.H = s.match.H;
   a.db = s.best;
   a.inliers = s.match.inliers;
@@ -261,6 +294,7 @@ bool Pipeline::priorAlignment(FrameJob& job) {
   }
   Alignment a;
   a.seq = job.frame->seq;
+  a.measured_seq = a.seq;
   a.H = r.H;
   a.db = db;
   a.db_lanes = lanesOf(*db, reloc_.laneDetector());
@@ -328,12 +362,19 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     motion_ok_.erase(motions_.begin()->first);
     motions_.erase(motions_.begin());
   }
-  // Carry the last drawn alignment to this frame.
+  const bool tracking = cfg_.track.enabled;
+  const double t_s = nsToS(job.frame->t_media_ns);
+  // Carry the last drawn alignment to this frame. With tracking, an alignment whose motion was lost is
+  // kept where it was, as the start of tracking (lost with it when tracking fails too).
+  bool motion_lost = false;
   if (current_) {
     if (job.motion.ok) {
       current_->H = normalizeH(job.motion.H * current_->H);
+    } else if (tracking && !current_->from_prior) {
+      motion_lost = true;
     } else {
       current_.reset();
+      state_.reset();
       job.source_reason = "motion lost: " + job.motion.reason;
     }
   }
@@ -354,14 +395,22 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
       }
       a.H = normalizeH(it->second * a.H);
     }
-    if (carried) current_ = a;
+    if (carried && tracking && !acceptRelocalization(job, a)) carried = false;
+    if (carried) {
+      current_ = a;
+      motion_lost = false;
+      if (tracking) state_.measured(t_s, 1.0);  // measured (on frame a.seq)
+    }
   }
   if (current_ && current_->seq == seq) {
     job.source = AlignmentSource::kRelocalized;
+  } else if (current_ && tracking) {
+    trackCurrent(job, motion_lost);  // kTracked, kPredicted, or lost (current_ reset)
   } else if (current_) {
     job.source = AlignmentSource::kPropagated;
     job.source_reason = "alignment of frame " + std::to_string(current_->seq);
-  } else {
+  }
+  if (!current_) {
     job.source = AlignmentSource::kNone;
     if (job.source_reason.empty())
       job.source_reason = job.reloc_skip.empty() ? "no alignment yet" : job.reloc_skip;
@@ -389,6 +438,7 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
       job.source = AlignmentSource::kNone;
       job.source_reason = drop + std::to_string(job.fusion.agreement_after) + ")";
       current_.reset();
+      state_.reset();
       job.overlay = job.frame->image.clone();
       job.visibility = gate_.assess(job.live_lanes, {}, 0.0);
     } else {
@@ -397,6 +447,14 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
       job.used = current_;
       job.lanes = projector_.project(*current_->db_lanes, job.fusion.H, size);
       job.overlay = overlay_.render(job.frame->image, current_->db->view.image, job.fusion.H, job.lanes);
+      job.confidence = current_->confidence;
+      if (tracking) {
+        // The overlay fades as the confidence decays (it stops when the alignment is lost, above).
+        job.confidence = state_.confidence();
+        job.opacity = state_.opacity();
+        if (job.opacity < 1.0)
+          cv::addWeighted(job.overlay, job.opacity, job.frame->image, 1.0 - job.opacity, 0.0, job.overlay);
+      }
       job.visibility = gate_.assess(job.live_lanes, job.lanes.lanes, current_->confidence);
     }
   } else {
@@ -416,8 +474,85 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     }
     overlay_.drawLines(job.overlay, job.live_lanes.lanes);
   }
+  if (tracking) {
+    if (!job.used) {
+      job.confidence = 0;
+      job.opacity = 0;
+    }
+    // Tracking holds (the relocalizer may wait for its schedule) while it measures with confidence.
+    tracking_holds_.store(job.used && job.source != AlignmentSource::kPredicted && !job.used->from_prior &&
+                              job.confidence >= cfg_.track.reloc_check_confidence,
+                          std::memory_order_release);
+    if (job.tracked) stats_.record("track", job.track.time_ms);
+  }
   job.latency_ms["render"] = sw.ms();
   stats_.record(latency_keys_[static_cast<int>(Stage::kRender)], job.latency_ms["render"]);
+}
+
+bool Pipeline::acceptRelocalization(FrameJob& job, const Alignment& a) {
+  const AlignmentTrackerOptions& o = cfg_.track;
+  if (!(o.reloc_consistency_px > 0) || !current_ || current_->from_prior || a.from_prior) return true;
+  if (state_.confidence() < o.reloc_check_confidence) {
+    job.reloc_decision = "accepted: the tracked state is not confident";
+    return true;
+  }
+  if (a.db->view.key != current_->db->view.key) {
+    job.reloc_decision = "accepted: another database view";
+    return true;
+  }
+  const double shift = tracker_.roadShift(a.H, current_->H, a.db->view.image.size());
+  if (shift <= o.reloc_consistency_px) {
+    job.reloc_decision = "accepted: consistent with tracking (" + formatNumber(shift) + " px)";
+    return true;
+  }
+  tracker_.setFrame(job.frame->seq, job.frame->image);
+  const double by_reloc = tracker_.score(a.db->view.key, a.db->view.image, a.H);
+  const double by_track = tracker_.score(current_->db->view.key, current_->db->view.image, current_->H);
+  const std::string figures = "(" + formatNumber(shift) + " px from tracking; score " +
+                              formatNumber(by_reloc) + " vs " + formatNumber(by_track) + ")";
+  if (by_reloc >= by_track + o.reloc_better_margin) {
+    job.reloc_decision = "accepted: clearly better than tracking " + figures;
+    return true;
+  }
+  job.reloc_decision = "refused: inconsistent with tracking " + figures;
+  return false;
+}
+
+bool Pipeline::trackCurrent(FrameJob& job, bool motion_lost) {
+  const std::uint64_t seq = job.frame->seq;
+  const double t_s = nsToS(job.frame->t_media_ns);
+  const AlignmentTrackerOptions& o = cfg_.track;
+  if (!current_->from_prior) {
+    tracker_.setFrame(seq, job.frame->image);
+    job.track = tracker_.track(current_->db->view.key, current_->db->view.image, current_->H);
+    job.tracked = true;
+    if (job.track.ok) {
+      current_->H = job.track.H;
+      current_->measured_seq = seq;
+      // Quality 0.5 (the fading threshold by default) at min_correlation, 1 at a perfect correlation.
+      const double q = 0.5 + 0.5 * std::clamp((job.track.correlation - o.min_correlation) /
+                                                  std::max(1e-6, 1.0 - o.min_correlation),
+                                              0.0, 1.0);
+      state_.measured(t_s, q);
+      job.source = AlignmentSource::kTracked;
+      job.source_reason = "alignment of frame " + std::to_string(current_->seq) + ", tracked";
+      return true;
+    }
+  }
+  const double conf = state_.predicted(t_s);
+  const std::string why =
+      job.tracked ? "tracking failed: " + job.track.reason : "from the poses, not tracked";
+  if (motion_lost || !state_.usable()) {
+    job.source_reason = motion_lost ? "motion lost: " + job.motion.reason + "; " + why
+                                    : "tracking lost (confidence " + formatNumber(conf) + "): " + why;
+    current_.reset();
+    state_.reset();
+    return false;
+  }
+  job.source = AlignmentSource::kPredicted;
+  job.source_reason = "alignment of frame " + std::to_string(current_->seq) + ", predicted since frame " +
+                      std::to_string(current_->measured_seq) + " (" + why + ")";
+  return true;
 }
 
 }  // namespace sd

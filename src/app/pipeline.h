@@ -21,6 +21,8 @@
 #include "core/frame.h"
 #include "core/latency_stats.h"
 #include "io/frame_source.h"
+#include "stages/alignment_state.h"
+#include "stages/alignment_tracker.h"
 #include "stages/motion_tracker.h"
 #include "stages/pose_interpolator.h"
 #include "stages/visibility_gate.h"
@@ -36,8 +38,10 @@ std::optional<Stage> stageFromName(std::string_view name);
 /// Where a frame's drawn alignment comes from (frames.jsonl "source").
 enum class AlignmentSource {
   kRelocalized,  ///< measured on this frame
-  kPropagated,   ///< measured on an earlier frame, carried by the tracked motion
-  kNone,         ///< none drawn
+  kPropagated,   ///< measured on an earlier frame, carried by the tracked motion (tracking off)
+  kTracked,  ///< tracking on: an earlier alignment carried by motion, then measured on this frame by tracking
+  kPredicted,  ///< tracking on: carried by motion, tracking failed on this frame (confidence decays)
+  kNone,       ///< none drawn
 };
 const char* toString(AlignmentSource s);
 
@@ -70,6 +74,8 @@ struct Alignment {
   bool from_prior = false;
   /// The search's view was replaced by the one just behind the live camera (relative_pose.reanchor_back_m).
   bool reanchored = false;
+  /// The last frame the alignment was measured on (relocalized on `seq`, or tracked since).
+  std::uint64_t measured_seq = 0;
   /// Real time: the age of frame `seq` when scoring and ECC started on it (empty in lossless runs).
   std::map<std::string, double> age_at_start_ms;
 };
@@ -95,7 +101,12 @@ struct FrameJob {
   std::optional<Alignment> used;  ///< the alignment drawn, carried to this frame
   ProjectedLanes lanes;           ///< lanes drawn, in this frame's pixels
   VisibilityResult visibility;
-  LaneFusionResult fusion;  ///< the projection checked against (and fitted to) the live lanes
+  double confidence = 0;       ///< tracking on: the temporal state's confidence in the drawn alignment
+  double opacity = 1;          ///< tracking on: overlay opacity (fades as the confidence decays)
+  bool tracked = false;        ///< tracking ran on this frame
+  TrackResult track;           ///< its result
+  std::string reloc_decision;  ///< tracking on: why a relocalization result was accepted or refused
+  LaneFusionResult fusion;     ///< the projection checked against (and fitted to) the live lanes
   cv::Mat overlay;
   std::map<std::string, double> latency_ms;       ///< per stage, plus "end_to_end"
   std::map<std::string, double> age_at_start_ms;  ///< real time: frame age when each costly stage started
@@ -144,6 +155,12 @@ class Pipeline {
 
   /// Lossless policy: should this frame be relocalized? (deterministic: by order and pose).
   bool wantsRelocalization(const FrameJob& job) const;
+  /// Real-time policy, called by the serial analysis stage for a frame with a pose: offer it to the
+  /// relocalizer? Always without tracking (or track.reloc_every_frames = 1); with it, when tracking is not
+  /// holding, when the view nearest the pose changed, and every reloc_every_frames-th frame. offered() tells
+  /// it the relocalizer took the frame.
+  bool wantsRealtimeRelocalization(const FrameJob& job);
+  void offered(const FrameJob& job);
 
   LatencyStats& stats() { return stats_; }
   /// The most threads relocalization could use (the concurrency of the arena it ran in; 0: none ran).
@@ -178,7 +195,19 @@ class Pipeline {
   std::optional<Stage> fault_stage_;          // pipeline.inject_fault_stage, parsed once
   mutable std::atomic<bool> fault_fired_{false};
   std::atomic<int> reloc_threads_{0};
+  /// Tracking on: measures current_ on this frame (tracking), or lets its confidence decay; false when it
+  /// is lost (current_ is then reset).
+  bool trackCurrent(FrameJob& job, bool motion_lost);
+  /// Tracking on: should the relocalized alignment `a` (carried to this frame) replace the tracked current_?
+  bool acceptRelocalization(FrameJob& job, const Alignment& a);
+  AlignmentTracker tracker_;
+  // relocalization schedule (real time; touched by the serial analysis stage only)
+  std::uint64_t last_offered_order_ = 0;
+  bool offered_any_ = false;
+  std::string offered_view_key_;
+  std::atomic<bool> tracking_holds_{false};  // written by render, read by analysis
   // render state (touched by stepRender only, which runs serially)
+  AlignmentState state_;
   std::optional<Alignment> current_;              // carried to the last rendered frame
   std::map<std::uint64_t, cv::Matx33d> motions_;  // recent frame-to-frame motions by seq, for async results
   std::map<std::uint64_t, bool> motion_ok_;
@@ -197,8 +226,9 @@ struct RunSummary {
   std::int64_t frames_in = 0;   ///< frames read from the source
   std::int64_t frames_out = 0;  ///< frames rendered and written
   std::int64_t relocalized = 0, propagated = 0, no_overlay = 0;
-  std::string end_reason;  ///< "end of stream", "stopped", or the source's error
-  nlohmann::json json;     ///< summary.json contents
+  std::int64_t tracked = 0, predicted = 0;  ///< tracking on (propagated stays 0)
+  std::string end_reason;                   ///< "end of stream", "stopped", or the source's error
+  nlohmann::json json;                      ///< summary.json contents
 };
 
 /// Runs a whole stream through the pipeline and writes the outputs; returns the end-of-run summary.

@@ -72,7 +72,8 @@ class Progress {
 };
 
 struct Counters {
-  std::int64_t in = 0, out = 0, relocalized = 0, propagated = 0, none = 0, failed = 0;
+  std::int64_t in = 0, out = 0, relocalized = 0, propagated = 0, tracked = 0, predicted = 0, none = 0,
+               failed = 0;
 };
 
 void account(Counters& c, const FrameJob& job) {
@@ -83,6 +84,12 @@ void account(Counters& c, const FrameJob& job) {
       break;
     case AlignmentSource::kPropagated:
       ++c.propagated;
+      break;
+    case AlignmentSource::kTracked:
+      ++c.tracked;
+      break;
+    case AlignmentSource::kPredicted:
+      ++c.predicted;
       break;
     case AlignmentSource::kNone:
       ++c.none;
@@ -299,13 +306,17 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
 
   function_node<JobPtr, JobPtr> analyze(g, serial, [&](JobPtr j) {
     const bool analyzed = guarded(p, fail, *j, Stage::kAnalyze, on_failure, [&] { p.stepAnalyze(*j); });
-    if (realtime && analyzed && j->pose.ok()) {
+    if (realtime && analyzed && j->pose.ok() && p.wantsRealtimeRelocalization(*j)) {
       // A private copy for the relocalization branch: render and score never share a job.
       auto r = std::make_shared<FrameJob>();
       r->frame = j->frame;
       r->order = j->order;
       r->pose = j->pose;
-      if (!score.try_put(r)) p.drop(DropReason::kScorerBusy);
+      if (score.try_put(r)) {
+        p.offered(*j);
+      } else {
+        p.drop(DropReason::kScorerBusy);
+      }
     }
     return j;
   });
@@ -433,6 +444,8 @@ RunSummary runPipeline(Pipeline& p, FrameSource& source, const RunOptions& opt) 
   s.frames_out = c.out;
   s.relocalized = c.relocalized;
   s.propagated = c.propagated;
+  s.tracked = c.tracked;
+  s.predicted = c.predicted;
   s.no_overlay = c.none;
   s.end_reason = !error.empty() ? error : (opt.stop && opt.stop->load()) ? "stopped" : "end of stream";
   s.json = p.stats().json();
@@ -440,6 +453,8 @@ RunSummary runPipeline(Pipeline& p, FrameSource& source, const RunOptions& opt) 
   s.json["frames_out"] = c.out;
   s.json["relocalized"] = c.relocalized;
   s.json["propagated"] = c.propagated;
+  s.json["tracked"] = c.tracked;
+  s.json["predicted"] = c.predicted;
   s.json["no_overlay"] = c.none;
   s.json["frames_failed"] = c.failed;
   s.json["relocalization_threads"] = p.relocalizationThreads();

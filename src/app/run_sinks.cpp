@@ -33,9 +33,16 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
     j["pose_reason"] = job.pose.reason;
   }
   j["source"] = toString(job.source);
+  j["confidence"] = job.confidence;
   if (!job.source_reason.empty()) j["source_reason"] = job.source_reason;
   j["relocalized_here"] = job.alignment.has_value();
   if (!job.reloc_skip.empty()) j["relocalization"] = job.reloc_skip;
+  if (!job.reloc_decision.empty()) j["relocalization_decision"] = job.reloc_decision;
+  if (job.tracked) {
+    j["track"] = {
+        {"ok", job.track.ok}, {"correlation", job.track.correlation}, {"shift_px", job.track.shift_px}};
+    if (!job.track.ok) j["track"]["reason"] = job.track.reason;
+  }
   if (job.used) {
     const Alignment& a = *job.used;
     nlohmann::json c = toJson(a.db->view.pose);
@@ -43,6 +50,8 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
     c["key"] = a.db->view.key;
     j["candidate"] = c;
     j["aligned_on_frame"] = a.seq;
+    j["measured_on_frame"] = a.measured_seq;
+    j["opacity"] = job.opacity;
     j["aligned_by"] = a.from_prior ? "poses" : "features";
     j["reanchored"] = a.reanchored;
     j["H"] = toJson(job.fusion.H);  // as drawn: after the fit to the live lanes
