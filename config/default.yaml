@@ -246,3 +246,10 @@ mapillary:
   backoff_s: 0.5
   backoff_max_s: 8.0
   licence: "CC BY-SA 4.0, Mapillary"
+
+track:
+  # Tracking of the alignment on every frame between relocalizations (issue 8): the motion-carried alignment
+  # corrected by low-resolution ECC on the database view's road region. Off: measured on the worn synthetic
+  # drives it measures most frames between relocalizations but draws no better lanes than the motion alone
+  # (README "Figures"); relocalization runs on every frame in lossless replay.
+  enabled: false

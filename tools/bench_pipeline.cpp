@@ -32,6 +32,8 @@ struct ModeFigures {
   std::int64_t frames_in = 0, frames_out = 0;
   double fps = 0, p50 = 0, p95 = 0, p99 = 0, max = 0;
   std::string drops;
+  std::int64_t measured = 0;  ///< drawn with an alignment measured on the frame (relocalized or tracked)
+  std::int64_t aligned = 0;   ///< drawn with any alignment
 };
 
 ModeFigures figuresOf(const std::string& mode, const RunSummary& s) {
@@ -48,6 +50,8 @@ ModeFigures figuresOf(const std::string& mode, const RunSummary& s) {
     f.max = e.value("max_ms", 0.0);
   }
   f.drops = s.json.contains("drops") ? s.json["drops"].dump() : "{}";
+  f.measured = s.relocalized + s.tracked;
+  f.aligned = s.relocalized + s.tracked + s.propagated + s.predicted;
   return f;
 }
 
@@ -148,6 +152,11 @@ int main(int argc, char** argv) {
                   static_cast<long long>(m.frames_in), static_cast<long long>(m.frames_out), m.fps, m.p50,
                   m.p95, m.p99, m.max, decode_fps > 0 ? m.fps / decode_fps : 0.0);
     for (const auto& m : modes) std::printf("drops %-9s %s\n", m.mode.c_str(), m.drops.c_str());
+    for (const auto& m : modes)
+      std::printf("alignment %-9s drawn with one %lld of %lld frames, measured on the frame %lld (%.1f%%)\n",
+                  m.mode.c_str(), static_cast<long long>(m.aligned), static_cast<long long>(m.frames_out),
+                  static_cast<long long>(m.measured),
+                  m.frames_out > 0 ? 100.0 * static_cast<double>(m.measured) / m.frames_out : 0.0);
     std::printf("(latencies in ms; real time is paced by the video's time stamps; outputs in %s)\n",
                 out.c_str());
   } catch (const std::exception& e) {

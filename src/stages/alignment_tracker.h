@@ -21,17 +21,19 @@
 namespace sd {
 
 struct AlignmentTrackerOptions {
-  bool enabled = false;         ///< false: alignments are carried by the frame-to-frame motion, unmeasured
-  double working_scale = 0.25;  ///< both images are resized by this before ECC (640x480 -> 160x120)
+  bool enabled = false;        ///< false: alignments are carried by the frame-to-frame motion, unmeasured
+  double working_scale = 0.5;  ///< both images are resized by this before ECC (640x480 -> 320x240)
   /// the correction ECC fits, in live pixels: translation, euclidean (shift and rotation), affine, homography
   std::string model = "translation";
   int max_iterations = 20;  ///< ECC iterations
   double epsilon = 1e-4;    ///< ECC stops when the correlation gains less than this
   int gauss_filt_size = 3;  ///< Gaussian filter ECC applies to both images (odd)
   double road_top_fraction =
-      0.5;                       ///< the ECC mask covers the database rows below this fraction of the height
-  double min_correlation = 0.6;  ///< a refinement with a lower final correlation is a tracking failure
-  double max_shift_px = 25;      ///< full-size pixels: a refinement moving a road point farther is rejected
+      0.5;  ///< the ECC mask covers the database rows below this fraction of the height
+  /// a lower final correlation is a tracking failure (database view and live frame differ in light and paint:
+  /// 0.35-0.5 at the motion-carried alignment on the worn synthetic drive)
+  double min_correlation = 0.3;
+  double max_shift_px = 25;        ///< full-size pixels: a refinement moving a road point farther is rejected
   double min_mask_fraction = 0.1;  ///< share of the road region that must land inside the live frame
   /// Relocalization against the tracked state: a relocalized alignment that moves the road region by more
   /// than this (mean, full-size pixels) from a confidently tracked one is accepted only when its own score
