@@ -19,6 +19,11 @@ foreach(_t ${_tests})
   add_executable(${_n} ${_t})
   target_link_libraries(${_n} PRIVATE sd_test_main)
   add_dependencies(${_n} safedrive)
+  # A test case name with ';' fails the build (ctest would split it into two tests that run nothing).
+  add_custom_command(TARGET ${_n} POST_BUILD
+                     COMMAND "${CMAKE_COMMAND}" -D "TEST_EXECUTABLE=$<TARGET_FILE:${_n}>" -D "TEST_SOURCE=${_t}" -P
+                             "${CMAKE_CURRENT_SOURCE_DIR}/check_test_names.cmake"
+                     VERBATIM)
   # Labels: "long" for test_long_* (run on purpose: ctest -L long), "tsan" for the concurrent code that must
   # run clean under ThreadSanitizer (ctest --preset tsan).
   set(_labels "")
@@ -33,6 +38,9 @@ foreach(_t ${_tests})
     doctest_discover_tests(${_n} WORKING_DIRECTORY "${PROJECT_BINARY_DIR}" PROPERTIES TIMEOUT 900)
   endif()
 endforeach()
+# tools/tsan.sh builds this target: the tests of the label "tsan" and what they run, nothing else.
+add_custom_target(safedrive_tsan_tests)
+add_dependencies(safedrive_tsan_tests safedrive ${SAFEDRIVE_TSAN_TESTS})
 
 # The fuzz readers (fuzz/readers/*.cpp) run on their seeds and former crashes in the normal suite.
 file(GLOB _fuzz_readers CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/fuzz/readers/*.cpp")
