@@ -18,6 +18,13 @@ foreach(_t ${_tests})
   get_filename_component(_n ${_t} NAME_WE)
   add_executable(${_n} ${_t})
   target_link_libraries(${_n} PRIVATE sd_test_main)
+  # GCC 12 at -O1 with the sanitizers (the asan/tsan presets) warns "may be used uninitialized" inside
+  # libstdc++'s <regex> (std::function moved in regex_automaton.h), a false positive of its flow analysis: off
+  # for the tests that include <regex>, in sanitizer builds only (the Release build keeps it as an error).
+  file(STRINGS "${_t}" _uses_regex REGEX "^#include <regex>")
+  if(SAFEDRIVE_SANITIZE AND _uses_regex)
+    target_compile_options(${_n} PRIVATE -Wno-maybe-uninitialized)
+  endif()
   add_dependencies(${_n} safedrive)
   # A test case name with ';' fails the build (ctest would split it into two tests that run nothing).
   add_custom_command(TARGET ${_n} POST_BUILD
