@@ -8,6 +8,7 @@
 #include <openssl/hmac.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -17,6 +18,7 @@
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <optional>
+#include <set>
 
 #include "core/camera.h"
 #include "core/geodesy.h"
@@ -750,6 +752,12 @@ struct FakeMapillary {
   sim::Scene scene{world(), 4};
   sim::Renderer renderer{scene};
   std::function<std::optional<HttpTestReply>(const HttpTestRequest&)> inject;
+  // Paging as the Graph API does it: page_size results per answer, "paging": {"next": URL with the token and
+  // an "after" cursor}; 0 = everything in one answer. next_origin replaces the link's scheme://host:port,
+  // next_token = false leaves the token out of the link, next_repeats makes every link the first page's.
+  int page_size = 0;
+  std::string next_origin;
+  bool next_token = true, next_repeats = false;
 
   struct Img {
     std::string id;
@@ -778,9 +786,20 @@ struct FakeMapillary {
         return jsonReply({{"error", "bbox"}}, 400);
       CHECK(q.params.at("fields").find("thumb_1024_url") != std::string::npos);
       nlohmann::json data = nlohmann::json::array();
-      for (const auto& im : images()) {
+      // In reverse station order: with paging, the nearest images are not on the first page.
+      std::vector<Img> all = images();
+      std::reverse(all.begin(), all.end());
+      const int after = q.params.count("after") ? std::stoi(q.params.at("after")) : 0;
+      int index = -1;
+      bool more = false;
+      for (const auto& im : all) {
         if (im.pose.lon_deg < x0 || im.pose.lon_deg > x1 || im.pose.lat_deg < y0 || im.pose.lat_deg > y1)
           continue;
+        ++index;
+        if (page_size > 0 && (index < after || index >= after + page_size)) {
+          more |= index >= after + page_size;
+          continue;
+        }
         nlohmann::json j = {
             {"id", im.id},
             {"computed_geometry", {{"type", "Point"}, {"coordinates", {im.pose.lon_deg, im.pose.lat_deg}}}},
@@ -791,7 +810,15 @@ struct FakeMapillary {
         if (im.has_params) j["camera_parameters"] = {0.8, 0.0, 0.0};  // focal 0.8 x the larger side
         data.push_back(j);
       }
-      return jsonReply({{"data", data}});
+      nlohmann::json answer = {{"data", data}};
+      if (more) {
+        std::string link = (next_origin.empty() ? base : next_origin) + "/images?";
+        if (next_token) link += "access_token=" + HttpClient::escape(token) + "&";
+        link += "bbox=" + q.params.at("bbox") + "&fields=" + q.params.at("fields") +
+                "&after=" + std::to_string(next_repeats ? 0 : after + page_size);
+        answer["paging"] = {{"cursors", {{"after", std::to_string(after + page_size)}}}, {"next", link}};
+      }
+      return jsonReply(answer);
     }
     if (q.path.rfind("/thumb/", 0) == 0) {
       const std::string id = q.path.substr(7);
@@ -889,6 +916,101 @@ TEST_CASE("Mapillary: bbox search, the nearest images along the route stored wit
   checkNoSecret(trace, "trace", kToken);
   checkNoSecret(r.message, "message", kToken);
   checkNoSecretInFiles(dir, kToken);
+}
+
+TEST_CASE("Mapillary: paging.next is followed to the nearest images, never off the service's host") {
+  EnvVar tok("SAFEDRIVE_MAPILLARY_TOKEN", kToken);
+  FakeMapillary fake;
+  HttpTestServer server([&](const HttpTestRequest& q) { return fake(q); });
+  fake.base = server.base();
+  const fs::path dir = tempDir("mly_paging");
+  MapillaryOptions o = mlyOptions(server);
+  o.search_radius_m = 12;  // station 40: images at 30..50 m (5 perspective + 2 panoramas in the box)
+  o.max_per_point = 2;
+
+  // Everything in one answer: the reference of what the nearest images are.
+  std::set<std::string> nearest;
+  {
+    ImageryStore store((dir / "one.sqlite").string(), ImageryStore::Mode::kCreate);
+    MapillaryProvider p(o);
+    const FetchOutcome r = p.fetchInto(requestAt(40), store);
+    REQUIRE_MESSAGE(r.status == FetchStatus::kStored, r.message);
+    CHECK(p.searchPages() == 1);
+    for (const auto& v : store.all()) nearest.insert(v.source_key);
+  }
+  REQUIRE(nearest.size() == 2);
+
+  // Two results a page, the nearest last: every page read (the token on each), the same images stored.
+  fake.page_size = 2;
+  const int before = server.count("/images");
+  {
+    ImageryStore store((dir / "paged.sqlite").string(), ImageryStore::Mode::kCreate);
+    MapillaryProvider p(o);
+    const FetchOutcome r = p.fetchInto(requestAt(40), store);
+    INFO(r.message);
+    REQUIRE(r.status == FetchStatus::kStored);
+    const int pages = server.count("/images") - before;
+    CHECK(pages >= 3);
+    CHECK(p.searchPages() == pages);
+    std::set<std::string> got;
+    for (const auto& v : store.all()) got.insert(v.source_key);
+    CHECK(got == nearest);
+    int with_cursor = 0;
+    for (const auto& t : server.targets())
+      if (t.rfind("/images?", 0) == 0 && t.find("after=") != std::string::npos) {
+        ++with_cursor;
+        CHECK(t.find(HttpClient::escape(kToken)) != std::string::npos);
+      }
+    CHECK(with_cursor == pages - 1);
+  }
+
+  // max_pages: the walk stops, the message says so, the first page's images are used.
+  {
+    ImageryStore store((dir / "capped.sqlite").string(), ImageryStore::Mode::kCreate);
+    MapillaryOptions c = o;
+    c.max_pages = 1;
+    MapillaryProvider p(c);
+    const FetchOutcome r = p.fetchInto(requestAt(40), store);
+    CHECK(p.searchPages() == 1);
+    CHECK_MESSAGE(r.message.find("max_pages") != std::string::npos, r.message);
+  }
+
+  // A link without the token gets it; a link that repeats a page ends the walk.
+  fake.next_token = false;
+  {
+    ImageryStore store((dir / "notoken.sqlite").string(), ImageryStore::Mode::kCreate);
+    MapillaryProvider p(o);
+    const FetchOutcome r = p.fetchInto(requestAt(40), store);
+    CHECK_MESSAGE(r.status == FetchStatus::kStored, r.message);
+    std::set<std::string> got;
+    for (const auto& v : store.all()) got.insert(v.source_key);
+    CHECK(got == nearest);
+  }
+  fake.next_token = true;
+  fake.next_repeats = true;
+  {
+    ImageryStore store((dir / "loop.sqlite").string(), ImageryStore::Mode::kCreate);
+    MapillaryProvider p(o);
+    const FetchOutcome r = p.fetchInto(requestAt(40), store);
+    CHECK(p.searchPages() == 2);  // the first page, its link (after=0 is another URL), then the repeat
+    CHECK_MESSAGE(r.message.find("repeats an earlier page") != std::string::npos, r.message);
+  }
+  fake.next_repeats = false;
+
+  // A link to another host (here "localhost": the same server under another name) is not followed.
+  fake.next_origin = "http://localhost:" + std::to_string(server.port());
+  {
+    ImageryStore store((dir / "foreign.sqlite").string(), ImageryStore::Mode::kCreate);
+    MapillaryProvider p(o);
+    const int n0 = server.count("/images");
+    const FetchOutcome r = p.fetchInto(requestAt(40), store);
+    CHECK(server.count("/images") - n0 == 1);
+    CHECK_MESSAGE(r.message.find("not followed") != std::string::npos, r.message);
+    checkNoSecret(r.message, "message", kToken);
+  }
+  CHECK(urlOrigin("HTTPS://Graph.Mapillary.com:443/images?x=1") == "https://graph.mapillary.com:443");
+  CHECK(urlOrigin("https://graph.mapillary.com@evil.example/images") == "https://evil.example");
+  CHECK(urlOrigin("no scheme") == "");
 }
 
 TEST_CASE("db fetch-mapillary shares fetch-gsv's walk: a store along the route, the token nowhere") {

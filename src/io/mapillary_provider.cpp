@@ -1,9 +1,11 @@
 #include "io/mapillary_provider.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <stdexcept>
 
 #include "core/geodesy.h"
@@ -19,6 +21,7 @@ std::string MapillaryOptions::check() const {
     return "max_heading_diff_deg must be in (0, 180]";
   if (max_per_point < 1) return "max_per_point must be >= 1";
   if (limit < 1 || limit > 2000) return "limit must be in [1, 2000] (the API's limit)";
+  if (max_pages < 1 || max_pages > 100) return "max_pages must be in [1, 100]";
   if (!(default_fov_deg == 0 || (default_fov_deg > 1 && default_fov_deg < 179)))
     return "default_fov_deg must be 0 or in (1, 179)";
   if (!(max_pixels >= 4096)) return "max_pixels must be >= 4096";
@@ -85,25 +88,74 @@ FetchOutcome MapillaryProvider::fetchInto(const ProviderRequest& req, ImagerySto
        "parameters"
        "&limit=" +
        std::to_string(opt_.limit);
-  const HttpResponse resp = http_.get(u, "mapillary search");
-  if (!resp.ok()) return httpFailureOutcome(resp, what, opt_.token_env);
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(resp.body);
-  } catch (const std::exception&) {
-    return outcome(FetchStatus::kFailed, what + ": the answer is not JSON");
+  // The search, page after page through paging.next (same origin only: the token goes with the link).
+  std::vector<nlohmann::json> items;
+  std::string paging_note;
+  const std::string origin = urlOrigin(opt_.base_url);
+  std::vector<std::string> visited;
+  for (std::string next = u; !next.empty();) {
+    const int page = static_cast<int>(visited.size()) + 1;
+    visited.push_back(next);
+    ++search_pages_;
+    const HttpResponse resp = http_.get(next, "mapillary search");
+    const std::string pwhat = page == 1 ? what : what + " (page " + std::to_string(page) + ")";
+    next.clear();
+    if (!resp.ok()) {
+      FetchOutcome f = httpFailureOutcome(resp, pwhat, opt_.token_env);
+      if (page == 1 || f.status == FetchStatus::kDenied || f.status == FetchStatus::kOverQuota) {
+        f.message = http_.redact(f.message);
+        return f;
+      }
+      paging_note = "; " + f.message + ": the earlier pages' images used";
+      break;
+    }
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(resp.body);
+    } catch (const std::exception&) {
+      if (page == 1) return outcome(FetchStatus::kFailed, what + ": the answer is not JSON");
+      paging_note = "; " + pwhat + ": the answer is not JSON: the earlier pages' images used";
+      break;
+    }
+    if (!j.is_object() || !j.contains("data") || !j["data"].is_array()) {
+      if (page == 1) return outcome(FetchStatus::kFailed, what + ": the answer has no \"data\" array");
+      paging_note = "; " + pwhat + ": the answer has no \"data\" array: the earlier pages' images used";
+      break;
+    }
+    for (auto& it : j["data"]) items.push_back(std::move(it));
+    if (!j.contains("paging") || !j["paging"].is_object() || !j["paging"].contains("next") ||
+        !j["paging"]["next"].is_string() || j["data"].empty())
+      break;
+    std::string link = j["paging"]["next"];
+    if (urlOrigin(link) != origin) {
+      paging_note = "; the next page's link leaves " + origin + " (" + http_.redact(urlOrigin(link)) +
+                    "): not followed, so the token does not go there";
+      break;
+    }
+    if (link.find("access_token=") == std::string::npos)
+      link += (link.find('?') == std::string::npos ? "?" : "&") + std::string("access_token=") +
+              HttpClient::escape(token_);
+    if (std::find(visited.begin(), visited.end(), link) != visited.end()) {
+      paging_note = "; the next page's link repeats an earlier page: paging stopped";
+      break;
+    }
+    if (page >= opt_.max_pages) {
+      paging_note = "; more pages than max_pages (" + std::to_string(opt_.max_pages) + "): the rest not read";
+      break;
+    }
+    next = std::move(link);
   }
-  if (!j.is_object() || !j.contains("data") || !j["data"].is_array())
-    return outcome(FetchStatus::kFailed, what + ": the answer has no \"data\" array");
 
   std::vector<Candidate> cands;
+  std::set<std::string> ids;  // pages may overlap: each image once
   int skipped_fov = 0;
-  for (const auto& it : j["data"]) {
+  for (const auto& it : items) {
     if (!it.is_object() || !it.contains("id") || !it.contains("thumb_1024_url") ||
         !it["thumb_1024_url"].is_string())
       continue;
     Candidate c;
     c.id = it["id"].is_string() ? it["id"].get<std::string>() : it["id"].dump();
+    if (!ids.insert(c.id).second) continue;
     c.thumb = it["thumb_1024_url"];
     const auto& g = it.contains("computed_geometry") ? it["computed_geometry"] : nlohmann::json();
     if (!g.is_object() || !g.contains("coordinates") || !g["coordinates"].is_array() ||
@@ -201,7 +253,20 @@ FetchOutcome MapillaryProvider::fetchInto(const ProviderRequest& req, ImagerySto
         (skipped_fov ? " (" + std::to_string(skipped_fov) + " without camera parameters skipped)" : "");
   }
   if (failed > 0 && o.stored > 0) o.message += " (" + std::to_string(failed) + " failed: " + failures + ")";
-  o.message = http_.redact(o.message);
+  o.message = http_.redact(o.message + paging_note);
+  return o;
+}
+
+std::string urlOrigin(const std::string& url) {
+  const std::size_t scheme = url.find("://");
+  if (scheme == std::string::npos) return {};
+  std::size_t end = url.find_first_of("/?#", scheme + 3);
+  if (end == std::string::npos) end = url.size();
+  std::string o = url.substr(0, end);
+  // userinfo@ would let a link name any host after a harmless-looking prefix: compare what follows it
+  if (const std::size_t at = o.find('@', scheme + 3); at != std::string::npos)
+    o.erase(scheme + 3, at - scheme - 2);
+  for (char& c : o) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return o;
 }
 
