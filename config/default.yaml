@@ -236,6 +236,8 @@ mapillary:
   max_heading_diff_deg: 60.0
   max_per_point: 2
   limit: 200
+  # search pages followed through the answer's paging.next link (same host only)
+  max_pages: 5
   panoramas: true
   # images without camera_parameters are skipped (0) or given this fov
   default_fov_deg: 0.0
@@ -246,3 +248,21 @@ mapillary:
   backoff_s: 0.5
   backoff_max_s: 8.0
   licence: "CC BY-SA 4.0, Mapillary"
+
+provider:
+  # the network service behind an imagery store (--db STORE.sqlite) in replay, demo and align: none, gsv
+  # (the streetview section) or mapillary (the mapillary section). The prefetcher offers it the positions it
+  # predicts; a fill thread asks the service only where the store has no view, off the frame path, and
+  # stores every view it fetches, so a second run over the same road asks nothing
+  service: none
+  # the store "has a view" when one lies this near, looking within this of the request
+  fill_distance_m: 10.0
+  fill_heading_diff_deg: 30.0
+  # a cell of this size and heading sector is asked about once per run
+  cell_m: 5.0
+  cell_heading_deg: 30.0
+  max_queued: 64
+  # a failed cell is asked again after this long; failures in a row (or a quota answer) pause the asking
+  retry_failed_s: 30.0
+  max_consecutive_failures: 3
+  pause_s: 60.0

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "app/cached_views.h"
 #include "app/config_loader.h"
 #include "app/json_out.h"
 #include "app/relocalizer.h"
@@ -60,7 +61,8 @@ int runAlign(const AlignArgs& a) {
     result = reloc.alignDirect(live, db, a.db_image);
   } else {
     const GeoPose guess = parseGuess(a.guess);
-    const std::shared_ptr<ViewSource> views = openViewSource(a.db_dir, cfg.folder);
+    std::shared_ptr<ProviderViewSource> filled;
+    const std::shared_ptr<ViewSource> views = openDatabase(a.db_dir, cfg, &filled);
     const ViewSource& source = *views;
     double fov = a.fov_deg > 0 ? a.fov_deg : cfg.camera.hfov_deg;
     if (a.fov_deg <= 0 && !cfg.camera.calibration.empty())
@@ -69,6 +71,13 @@ int runAlign(const AlignArgs& a) {
     shape.fov_deg = fov;
     shape.width = live.cols;
     shape.height = live.rows;
+    if (filled) {  // one frame, no frame path: the store is filled at the guess first, on this thread
+      ViewRequest f = shape;
+      f.lat_deg = guess.lat_deg;
+      f.lon_deg = guess.lon_deg;
+      f.heading_deg = guess.heading_deg;
+      filled->fillNow(f);
+    }
     DirectViewProvider provider(source, reloc.matcher());
     result = reloc.alignSearch(live, guess, shape, provider);
   }

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <opencv2/core/utility.hpp>
 
+#include "app/cached_views.h"
 #include "app/json_out.h"
 #include "core/camera.h"
 #include "io/pose_log.h"
@@ -50,6 +51,7 @@ void printSummary(const RunSummary& s, const Pipeline& p, const std::string& out
   std::printf("%s", const_cast<Pipeline&>(p).stats().table().c_str());
   const auto& cache = s.json["cache"];
   std::printf("prefetch cache: %s\n", cache.dump().c_str());
+  if (s.json.contains("provider")) std::printf("imagery provider: %s\n", s.json["provider"].dump().c_str());
   std::printf("throughput %.1f frames/s; outputs in %s\n", s.json["throughput_fps"].get<double>(),
               out.c_str());
 }
@@ -75,7 +77,8 @@ RunSummary runReplay(const ReplayArgs& a) {
   // An IMU log given on the command line wins over the orientation the pose format carries.
   ImuLog imu = a.imu.empty() ? std::move(read.imu) : readImuLog(a.imu);
   PoseInterpolator interp(cfg.pose, std::move(read.poses), std::move(imu));
-  std::shared_ptr<const ViewSource> views = openViewSource(a.db_dir, cfg.folder);
+  std::shared_ptr<ProviderViewSource> filled;  // set when a network provider fills the store
+  std::shared_ptr<const ViewSource> views = openDatabase(a.db_dir, cfg, &filled);
   ViewRequest shape;
   shape.width = source.size().width;
   shape.height = source.size().height;
@@ -95,6 +98,13 @@ RunSummary runReplay(const ReplayArgs& a) {
   UndistortSource live(source,
                        cfg.camera.calibration);  // a calibration: frames undistorted before the method
   RunSummary s = runPipeline(pipeline, live, opt);
+  if (filled) {
+    // A lossless run ends with what it planned stored (the next run asks nothing); a stopped one drops it.
+    if (a.realtime || g_stop.load()) filled->stop();
+    filled->waitIdle();
+    s.json["provider"] = filled->json();
+  }
+  s.json["derived"] = derivedJson();
   // Empty or unusable input is an error, never an empty success (one line, no summary of nothing).
   if (s.frames_in == 0 && s.end_reason != "stopped")
     throw std::runtime_error(s.end_reason == "end of stream" ? a.video + ": no frames" : s.end_reason);

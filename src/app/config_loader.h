@@ -6,6 +6,7 @@
 #include "app/pipeline_options.h"
 #include "io/folder_view_source.h"
 #include "io/mapillary_provider.h"
+#include "io/provider_view_source.h"
 #include "io/streetview_provider.h"
 #include "stages/candidate_search.h"
 #include "stages/ecc_refiner.h"
@@ -58,8 +59,9 @@ struct SafeDriveConfig {
   MotionTrackerOptions motion;
   VisibilityGateOptions visibility;
   PipelineOptions pipeline;
-  StreetViewOptions streetview;  ///< `safedrive db fetch-gsv`
-  MapillaryOptions mapillary;    ///< `safedrive db fetch-mapillary`
+  StreetViewOptions streetview;   ///< `safedrive db fetch-gsv`, provider.service gsv
+  MapillaryOptions mapillary;     ///< `safedrive db fetch-mapillary`, provider.service mapillary
+  StoreProviderOptions provider;  ///< the network service behind an imagery store (replay, demo, align)
 
   /// Calls f(section_name, options) for every section, in file order.
   template <class F>
@@ -84,6 +86,7 @@ struct SafeDriveConfig {
     f("pipeline", pipeline);
     f("streetview", streetview);
     f("mapillary", mapillary);
+    f("provider", provider);
   }
 };
 

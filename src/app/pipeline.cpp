@@ -112,7 +112,9 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
   const LaneDetector& lanes = reloc_.laneDetector();
   prefetcher_ = std::make_unique<ViewPrefetcher>(
       cfg.prefetch, *views_, [this](const GeoPose& g) { return reloc_.search().gridRequests(g, shape_); },
-      [&matcher, &lanes](const ViewRequest&, View&& v) { return prepareView(std::move(v), matcher, lanes); });
+      [&matcher, &lanes, src = views_.get()](const ViewRequest&, View&& v) {
+        return prepareView(std::move(v), matcher, lanes, src);  // src: derived data kept in a store
+      });
   provider_ = std::make_unique<ThreadNotingProvider>(
       std::make_unique<CachedViewProvider>(*prefetcher_, *views_, matcher, lanes), reloc_threads_);
   for (int r = 0; r < kDropReasons; ++r) drop_keys_[r] = stats_.dropKey(toString(static_cast<DropReason>(r)));

@@ -47,6 +47,8 @@ class ImageryProvider {
   virtual std::string source() const = 0;
   /// HTTP requests made so far (every attempt).
   virtual long long requests() const = 0;
+  /// The service and its base URL as messages name it ("Street View (https://...)"), never a key or token.
+  virtual std::string describe() const = 0;
 };
 
 /// A route's points every `every_m` metres along it (the first fix, then one each time the distance along

@@ -18,28 +18,82 @@ namespace sd {
 
 namespace {
 
-LocalEnu anchorOf(const ImageryStore& s) {
-  const auto first = s.get(s.firstId(), false);
-  if (!first) throw std::runtime_error(s.path() + ": the imagery store holds no view");
+std::optional<LocalEnu> anchorOf(const ImageryStore& s, bool allow_empty) {
+  const std::int64_t id = s.firstId();
+  const auto first = id > 0 ? s.get(id, false) : std::nullopt;
+  if (!first) {
+    if (allow_empty) return std::nullopt;
+    throw std::runtime_error(s.path() + ": the imagery store holds no view");
+  }
   return LocalEnu(first->lat_deg, first->lon_deg);
 }
 
 }  // namespace
 
-StoreViewSource::StoreViewSource(const std::string& path, FolderSourceOptions options)
+StoreViewSource::StoreViewSource(const std::string& path, FolderSourceOptions options, bool allow_empty)
     : path_(path),
       opt_(options),
       store_(std::make_unique<ImageryStore>(path, ImageryStore::Mode::kReadOnly)),
-      frame_(anchorOf(*store_)) {
+      frame_(anchorOf(*store_, allow_empty)) {
   if (auto err = opt_.check(); !err.empty()) throw std::invalid_argument("store source: " + err);
   const StoreInfo info = store_->info();
   count_ = info.images;
   panoramas_ = info.panoramas;
 }
 
+void StoreViewSource::invalidate() {
+  const StoreInfo info = store_->info();
+  count_ = info.images;
+  panoramas_ = info.panoramas;
+  std::lock_guard<std::mutex> lock(memo_mu_);
+  ++generation_;
+  memo_.clear();
+}
+
+bool StoreViewSource::splitKey(const std::string& view_key, std::int64_t* id, std::string* rest) const {
+  const std::string head = path_ + "#";
+  if (view_key.compare(0, head.size(), head) != 0) return false;
+  std::size_t i = head.size(), j = i;
+  while (j < view_key.size() && view_key[j] >= '0' && view_key[j] <= '9') ++j;
+  if (j == i || j - i > 18) return false;
+  *id = std::stoll(view_key.substr(i, j - i));
+  *rest = view_key.substr(j);
+  return true;
+}
+
+std::optional<std::string> StoreViewSource::loadDerived(const std::string& view_key, const std::string& kind,
+                                                        const std::string& params) const {
+  std::int64_t id = 0;
+  std::string rest;
+  if (!splitKey(view_key, &id, &rest)) return std::nullopt;
+  try {
+    return store_->derived(id, kind + rest, params);
+  } catch (const std::exception&) {
+    return std::nullopt;  // a damaged row: made again
+  }
+}
+
+bool StoreViewSource::saveDerived(const std::string& view_key, const std::string& kind,
+                                  const std::string& params, const std::string& data) const {
+  std::int64_t id = 0;
+  std::string rest;
+  if (!splitKey(view_key, &id, &rest)) return false;
+  std::lock_guard<std::mutex> lock(derived_mu_);
+  if (derived_readonly_) return false;
+  try {
+    if (!derived_writer_)
+      derived_writer_ = std::make_unique<ImageryStore>(path_, ImageryStore::Mode::kReadWrite);
+    derived_writer_->putDerived(id, kind + rest, params, data);
+    return true;
+  } catch (const std::exception&) {
+    derived_readonly_ = !derived_writer_;  // cannot open for writing: do not try at every view
+    return false;
+  }
+}
+
 std::string StoreViewSource::describe() const {
-  return "store " + path_ + " (" + std::to_string(count_) + " views, " + std::to_string(panoramas_) +
-         " panoramas)";
+  return "store " + path_ + " (" + std::to_string(count_.load()) + " views, " +
+         std::to_string(panoramas_.load()) + " panoramas)";
 }
 
 std::vector<StoredView> StoreViewSource::near(double lat_deg, double lon_deg, double radius_m,
@@ -57,6 +111,7 @@ std::shared_ptr<const StoredView> StoreViewSource::nearest(const ViewRequest& re
   std::memcpy(memo_key.data(), &req.lat_deg, sizeof(double));
   std::memcpy(memo_key.data() + sizeof(double), &req.lon_deg, sizeof(double));
   std::memcpy(memo_key.data() + 2 * sizeof(double), &req.heading_deg, sizeof(double));
+  std::uint64_t generation = 0;
   {
     std::lock_guard<std::mutex> lock(memo_mu_);
     auto it = memo_.find(memo_key);
@@ -64,12 +119,13 @@ std::shared_ptr<const StoredView> StoreViewSource::nearest(const ViewRequest& re
       if (!it->second.first && why) *why = it->second.second;
       return it->second.first;
     }
+    generation = generation_;
   }
   std::string reason;
   auto found = nearestUncached(req, &reason);
   std::lock_guard<std::mutex> lock(memo_mu_);
   if (memo_.size() >= 4096) memo_.clear();
-  memo_.emplace(memo_key, std::make_pair(found, reason));
+  if (generation == generation_) memo_.emplace(memo_key, std::make_pair(found, reason));
   if (!found && why) *why = reason;
   return found;
 }
@@ -79,13 +135,23 @@ std::shared_ptr<const StoredView> StoreViewSource::nearestUncached(const ViewReq
   // The R*Tree narrows the store to a box around a disc a little wider than max_distance_m; the choice among
   // those is the folder source's: distance in the local frame, the first in id order on a tie.
   const double radius = opt_.max_distance_m * 1.01 + 1.0;
+  const LocalEnu* frame = nullptr;  // once set, frame_ never changes: used outside the lock
+  {
+    std::lock_guard<std::mutex> lock(frame_mu_);
+    if (!frame_) frame_ = anchorOf(*store_, true);
+    if (!frame_) {
+      if (why) *why = path_ + ": the imagery store holds no view yet";
+      return nullptr;
+    }
+    frame = &*frame_;
+  }
   std::vector<StoredView> cands = store_->aroundBox(req.lat_deg, req.lon_deg, radius);
-  const Eigen::Vector3d p = frame_.toEnu(req.lat_deg, req.lon_deg);
+  const Eigen::Vector3d p = frame->toEnu(req.lat_deg, req.lon_deg);
   int best = -1;
   double best_d = std::numeric_limits<double>::infinity(), nearest_any = best_d;
   for (std::size_t i = 0; i < cands.size(); ++i) {
     const StoredView& s = cands[i];
-    const double d = (frame_.toEnu(s.lat_deg, s.lon_deg) - p).head<2>().norm();
+    const double d = (frame->toEnu(s.lat_deg, s.lon_deg) - p).head<2>().norm();
     nearest_any = std::min(nearest_any, d);
     if (!s.panorama && std::abs(angleDiffDeg(s.heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg)
       continue;

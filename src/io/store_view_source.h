@@ -7,9 +7,11 @@
 //
 // The options are the folder source's (same distances, heading tolerance, cache and snapping), so a store
 // imported from a folder answers every request with the same view and the same pixels as that folder.
+#include <atomic>
 #include <list>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -21,11 +23,29 @@
 
 namespace sd {
 
-class StoreViewSource : public ViewSource {
+/// A source that keeps data derived from its views (keypoints and descriptors, lane masks) in its store,
+/// keyed by the view (as viewKey() names it: the stored image and the angles, fov and size it was rendered
+/// at) and by the parameters that produced the data, so a second run does not recompute it and a config
+/// change does (app/cached_views.h uses it). Thread-safe.
+class DerivedDataStore {
+ public:
+  virtual ~DerivedDataStore() = default;
+  /// The data of `kind` made with `params` for the view named view_key; nullopt when absent (or made with
+  /// other parameters) or when view_key is none of this source's.
+  virtual std::optional<std::string> loadDerived(const std::string& view_key, const std::string& kind,
+                                                 const std::string& params) const = 0;
+  /// Stores it, replacing what other parameters made; false (never throws) when the store cannot be written
+  /// (a read-only file: the run goes on, recomputing).
+  virtual bool saveDerived(const std::string& view_key, const std::string& kind, const std::string& params,
+                           const std::string& data) const = 0;
+};
+
+class StoreViewSource : public ViewSource, public DerivedDataStore {
  public:
   /// Opens the store read-only; throws std::runtime_error naming the file (and what is wrong), or when it
-  /// holds no view.
-  explicit StoreViewSource(const std::string& path, FolderSourceOptions options = {});
+  /// holds no view (unless allow_empty: a store that a network provider fills, io/provider_view_source.h).
+  explicit StoreViewSource(const std::string& path, FolderSourceOptions options = {},
+                           bool allow_empty = false);
 
   std::string viewKey(const ViewRequest& req) const override;
   ViewResult fetch(const ViewRequest& req) const override;
@@ -38,6 +58,13 @@ class StoreViewSource : public ViewSource {
   /// The stored view that answers req (without bytes), or nullptr with *why set.
   std::shared_ptr<const StoredView> nearest(const ViewRequest& req, std::string* why) const;
   const ImageryStore& store() const { return *store_; }
+  /// Another connection stored views: forget the answers given so far (the memo) and count again.
+  void invalidate();
+
+  std::optional<std::string> loadDerived(const std::string& view_key, const std::string& kind,
+                                         const std::string& params) const override;
+  bool saveDerived(const std::string& view_key, const std::string& kind, const std::string& params,
+                   const std::string& data) const override;
 
   /// Decoded images larger than this are refused (a header can claim any size).
   static constexpr std::int64_t kMaxPixels = std::int64_t{64} << 20;
@@ -50,12 +77,24 @@ class StoreViewSource : public ViewSource {
   std::string path_;
   FolderSourceOptions opt_;
   std::unique_ptr<ImageryStore> store_;
-  std::int64_t count_ = 0, panoramas_ = 0;
-  LocalEnu frame_;  // around the first stored view, as the folder source's frame is around its first image
+  std::atomic<std::int64_t> count_{0}, panoramas_{0};
+  // Around the first stored view, as the folder source's frame is around its first image; set once that
+  // view exists (an empty store that a provider fills has none yet).
+  mutable std::mutex frame_mu_;
+  mutable std::optional<LocalEnu> frame_;
 
-  // nearest() by request (lat, lon, heading bits): the view (or nullptr) and the reason.
+  // nearest() by request (lat, lon, heading bits): the view (or nullptr) and the reason. generation_ counts
+  // invalidate() calls: an answer computed across one is not memoized.
   mutable std::mutex memo_mu_;
+  std::uint64_t generation_ = 0;
   mutable std::unordered_map<std::string, std::pair<std::shared_ptr<const StoredView>, std::string>> memo_;
+
+  // Derived data is written through a read-write connection opened at the first save (none when the file
+  // cannot be written: derived_readonly_).
+  bool splitKey(const std::string& view_key, std::int64_t* id, std::string* rest) const;
+  mutable std::mutex derived_mu_;
+  mutable std::unique_ptr<ImageryStore> derived_writer_;
+  mutable bool derived_readonly_ = false;
 
   mutable std::mutex mu_;
   mutable std::list<std::int64_t> lru_;

@@ -81,6 +81,7 @@ class StreetViewProvider : public ImageryProvider {
   FetchOutcome fetchInto(const ProviderRequest& req, ImageryStore& store) override;
   std::string source() const override { return kSource; }
   long long requests() const override { return http_.requests(); }
+  std::string describe() const override { return "Street View (" + http_.redact(opt_.base_url) + ")"; }
   long long imageRequests() const { return image_requests_; }
 
   /// The request URL (key and signature included) for an endpoint ("" = image, "/metadata") and query.

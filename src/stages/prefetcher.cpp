@@ -20,6 +20,7 @@
 
 #include "core/geodesy.h"
 #include "core/trace.h"
+#include "io/provider_view_source.h"
 
 namespace sd {
 
@@ -51,6 +52,7 @@ PrefetchEngine::PrefetchEngine(PrefetcherOptions options, const ViewSource& sour
                                Planner planner, Prepare prepare)
     : opt_(options),
       source_(source),
+      filler_(dynamic_cast<const ViewFiller*>(&source)),
       cache_(cache),
       planner_(std::move(planner)),
       prepare_(std::move(prepare)),
@@ -83,9 +85,25 @@ std::vector<GeoPose> PrefetchEngine::predict(const GeoPose& pose, double speed_m
 std::size_t PrefetchEngine::ahead(const GeoPose& pose, double speed_mps) {
   TraceScope scope("prefetch.ahead", "prefetch");
   std::vector<ViewRequest> reqs;
+  std::uint64_t offered = 0, queued = 0;
   for (const GeoPose& p : predict(pose, speed_mps)) {
     std::vector<ViewRequest> r = planner_(p);
+    if (filler_ && !r.empty()) {
+      // The predicted position itself, at the live camera's shape (the planner's requests carry it).
+      ViewRequest f = r.front();
+      f.lat_deg = p.lat_deg;
+      f.lon_deg = p.lon_deg;
+      f.heading_deg = wrap360(p.heading_deg);
+      f.pitch_deg = 0;
+      ++offered;
+      queued += filler_->want(f) ? 1 : 0;
+    }
     reqs.insert(reqs.end(), r.begin(), r.end());
+  }
+  if (offered > 0) {
+    std::lock_guard<std::mutex> lock(mu_);
+    c_.fills_offered += offered;
+    c_.fills_queued += queued;
   }
   return request(reqs);
 }

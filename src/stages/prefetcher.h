@@ -11,6 +11,11 @@
 //
 // Every enqueued request ends exactly once as fetched, as a failure (by reason) or as cancelled at shutdown;
 // counters() adds up exactly. Not a stage (it owns a thread), but ahead() and get() never block on I/O.
+//
+// A source that can be filled from the network (a ViewFiller: an imagery store with a provider behind it,
+// io/provider_view_source.h) is offered each predicted position by ahead() (the live camera's shape, the
+// predicted heading): it queues what it lacks for its own fill thread and never blocks here. Views it stores
+// appear as keys in a later plan and are fetched and prepared like any other.
 #include <algorithm>
 #include <condition_variable>
 #include <cstdint>
@@ -30,6 +35,8 @@
 #include "io/view_source.h"
 
 namespace sd {
+
+class ViewFiller;  // io/provider_view_source.h
 
 struct PrefetcherOptions {
   double horizon_s = 3.0;         ///< predict positions this far ahead (seconds at the current speed)
@@ -67,6 +74,8 @@ struct PrefetchCounters {
   std::uint64_t late = 0;               ///< get(): queued or being fetched
   std::uint64_t failed_gets = 0;        ///< get(): the fetch failed recently
   std::uint64_t evictions = 0;          ///< views the cache dropped for its budget
+  std::uint64_t fills_offered = 0;      ///< predicted positions offered to a fillable source
+  std::uint64_t fills_queued = 0;       ///< of those, queued by it for the network (the rest known)
   std::map<std::string, std::uint64_t> failures;  ///< fetch/prepare failures by reason
 
   std::uint64_t failureCount() const;
@@ -126,6 +135,7 @@ class PrefetchEngine {
 
   const PrefetcherOptions opt_;
   const ViewSource& source_;
+  const ViewFiller* filler_ = nullptr;  // source_ when it can be filled from the network
   ViewCacheBase& cache_;
   Planner planner_;
   Prepare prepare_;

@@ -1,0 +1,247 @@
+// An imagery store with the Street View provider behind it, in `safedrive replay`, against a local server on
+// 127.0.0.1 (a free port, listening before the first request) that speaks the Street View Static API
+// (../shared/reference/formats.md) and serves renders of the drive's own synthetic world: the store starts
+// empty, the prefetcher's positions are filled off the frame path, each view is requested once across two
+// replays and the second asks the service nothing; a dead service is one clear message (the service and its
+// URL, never the key) and a run that goes on without imagery.
+#include <doctest/doctest.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+
+#include "core/camera.h"
+#include "core/geodesy.h"
+#include "http_test_server.h"
+#include "io/http_client.h"
+#include "io/imagery_store.h"
+#include "sim/renderer.h"
+#include "sim/rng.h"
+#include "sim/scene.h"
+#include "sim/synth.h"
+#include "sim/world.h"
+#include "test_support.h"
+
+using namespace sd;
+using namespace sd::test;
+
+namespace {
+
+const char* const kKey = "AIzaSTOREFETCH-5d2e8c1b7a9f";
+
+struct EnvVar {
+  std::string name;
+  EnvVar(std::string n, const std::string& v) : name(std::move(n)) { ::setenv(name.c_str(), v.c_str(), 1); }
+  ~EnvVar() { ::unsetenv(name.c_str()); }
+};
+
+std::string readAll(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+}
+
+// Street View over the drive's world (scenario.yaml of the synth run): a panorama every 5 m along the
+// database lane, rendered in the database drive's clear conditions at the requested angles.
+struct DriveStreetView {
+  sim::SynthConfig cfg;
+  std::shared_ptr<const sim::World> world;
+  sim::Scene scene;
+  sim::Renderer renderer;
+  double spacing_m = 5;
+  bool down = false;  // every request answered 500
+  std::mutex mu;
+  std::map<std::string, int> images;  // image request (pano, angles, size) -> times requested
+  int metadata = 0;
+
+  explicit DriveStreetView(const fs::path& synth_dir)
+      : cfg(sim::loadScenario((synth_dir / "scenario.yaml").string(), {}, 1)),
+        world(std::make_shared<const sim::World>(cfg.world, cfg.seed)),
+        scene(world, sim::hashCombine(cfg.seed, sim::hashName("db"))),
+        renderer(scene) {}
+
+  GeoPose pano(int k) const {
+    return world->poseOnRoad(spacing_m * k, cfg.database.lateral_m, cfg.database.camera_height_m, 0, 0, 0);
+  }
+
+  HttpTestReply json(const nlohmann::json& j, int status = 200) {
+    HttpTestReply r;
+    r.status = status;
+    r.body = j.dump();
+    return r;
+  }
+
+  HttpTestReply operator()(const HttpTestRequest& q) {
+    if (down) return json({{"error", "down"}}, 500);
+    if (!q.params.count("key") || q.params.at("key") != kKey) return json({{"status", "REQUEST_DENIED"}});
+    if (q.path == "/maps/api/streetview/metadata") {
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        ++metadata;
+      }
+      double lat = 0, lon = 0;
+      if (std::sscanf(q.params.at("location").c_str(), "%lf,%lf", &lat, &lon) != 2)
+        return json({{"status", "INVALID_REQUEST"}});
+      int best = -1;
+      double best_d = 1e9;
+      for (int k = 0; spacing_m * k <= world->road().length(); ++k) {
+        const GeoPose p = pano(k);
+        const double d = distanceM(lat, lon, p.lat_deg, p.lon_deg);
+        if (d < best_d) best_d = d, best = k;
+      }
+      if (best < 0 || best_d > std::stod(q.params.at("radius"))) return json({{"status", "ZERO_RESULTS"}});
+      const GeoPose p = pano(best);
+      return json({{"status", "OK"},
+                   {"pano_id", "drive-" + std::to_string(best)},
+                   {"location", {{"lat", p.lat_deg}, {"lng", p.lon_deg}}},
+                   {"date", "2024-05"},
+                   {"copyright", "(c) test"}});
+    }
+    if (q.path != "/maps/api/streetview") return json({{"error", "no such path"}}, 404);
+    int w = 0, h = 0, k = -1;
+    if (std::sscanf(q.params.at("size").c_str(), "%dx%d", &w, &h) != 2 ||
+        std::sscanf(q.params.at("pano").c_str(), "drive-%d", &k) != 1)
+      return json({{"error", "bad request"}}, 400);
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      ++images[q.params.at("pano") + " h" + q.params.at("heading") + " p" + q.params.at("pitch") + " f" +
+               q.params.at("fov") + " " + q.params.at("size")];
+    }
+    GeoPose pose = pano(k);
+    pose.heading_deg = std::stod(q.params.at("heading"));
+    pose.pitch_deg = std::stod(q.params.at("pitch"));
+    const cv::Mat img =
+        renderer
+            .render(pose, CameraIntrinsics::fromFov(std::stod(q.params.at("fov")), w, h), cfg.db_conditions,
+                    sim::hashCombine(cfg.seed, static_cast<std::uint64_t>(k)))
+            .image;
+    std::vector<unsigned char> buf;
+    REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 92}));
+    HttpTestReply r;
+    r.content_type = "image/jpeg";
+    r.body.assign(buf.begin(), buf.end());
+    return r;
+  }
+
+  int imageRequests() {
+    std::lock_guard<std::mutex> lock(mu);
+    int n = 0;
+    for (const auto& [k, v] : images) n += v;
+    return n;
+  }
+};
+
+std::vector<std::string> replayAgainst(const Drive& d, const fs::path& out, const std::string& db,
+                                       const std::string& base_url) {
+  std::vector<std::string> args =
+      d.replayArgs(out, {"--set", "provider.service=gsv", "--set", "streetview.base_url=" + base_url, "--set",
+                         "streetview.retries=1", "--set", "streetview.backoff_s=0.01", "--set",
+                         "streetview.backoff_max_s=0.02", "--set", "streetview.total_timeout_s=5"});
+  const auto it = std::find(args.begin(), args.end(), "--db-dir");
+  REQUIRE(it != args.end());
+  *(it + 1) = db;
+  return args;
+}
+
+int relocalizedFrames(const fs::path& out) {
+  int n = 0;
+  for (const auto& l : readJsonl(out / "frames.jsonl")) n += l.value("source", "") == "relocalized" ? 1 : 0;
+  return n;
+}
+
+}  // namespace
+
+TEST_CASE("replay: a store in front of Street View: each view requested once across two replays") {
+  EnvVar key("SAFEDRIVE_GSV_KEY", kKey);
+  const Drive d = makeWornDrive("store-fetch", 24);
+  const fs::path root = d.dir.parent_path();
+  DriveStreetView fake(d.dir);
+  HttpTestServer server([&](const HttpTestRequest& q) { return fake(q); });
+  const std::string base = server.base() + "/maps/api/streetview";
+  const fs::path store = root / "gsv.sqlite";
+
+  // The first replay: the store does not exist; it is created and filled as the drive goes.
+  const RunResult r1 = runSafedrive(shellJoin(replayAgainst(d, root / "run1", store.string(), base)));
+  INFO(r1.output);
+  REQUIRE(r1.exit_code == 0);
+  const int images1 = fake.imageRequests(), metadata1 = fake.metadata;
+  std::int64_t stored = 0;
+  {
+    ImageryStore s(store.string());
+    stored = s.count();
+    CHECK(s.check().problems.empty());
+    for (const auto& v : s.all()) CHECK(v.source == "gsv");
+  }
+  CHECK(stored >= 4);
+  CHECK(images1 == stored);  // every image fetched is stored
+  const json p1 = readJson(root / "run1" / "summary.json")["provider"];
+  CHECK(p1["views_stored"].get<std::int64_t>() == stored);
+  CHECK(p1["failed"] == 0);
+
+  // The second replay over the same road: everything is stored, the service is asked nothing.
+  const RunResult r2 = runSafedrive(shellJoin(replayAgainst(d, root / "run2", store.string(), base)));
+  INFO(r2.output);
+  REQUIRE(r2.exit_code == 0);
+  CHECK(fake.imageRequests() == images1);
+  CHECK(fake.metadata == metadata1);
+  for (const auto& [view, n] : fake.images) {
+    CAPTURE(view);
+    CHECK(n == 1);
+  }
+  const json p2 = readJson(root / "run2" / "summary.json")["provider"];
+  CHECK(p2["asked"] == 0);
+  CHECK(p2["views_stored"] == 0);
+  CHECK(p2["covered"].get<int>() > 0);
+  CHECK(ImageryStore(store.string()).count() == stored);
+
+  // The fetched views are used: frames relocalize against them.
+  const int reloc1 = relocalizedFrames(root / "run1"), reloc2 = relocalizedFrames(root / "run2");
+  CHECK(reloc2 >= 8);
+  MESSAGE("store in front of Street View, 24 frames: " << stored << " views fetched (" << metadata1
+                                                       << " metadata requests); relocalized " << reloc1
+                                                       << " (filling) / " << reloc2 << " (filled)");
+
+  // The key is in no output and no file the runs left.
+  for (const std::string& out : {r1.output, r2.output}) CHECK(out.find(kKey) == std::string::npos);
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file() && (e.path().extension() == ".json" || e.path().extension() == ".jsonl" ||
+                                e.path().extension() == ".sqlite")) {
+      CAPTURE(e.path().string());
+      const std::string text = readAll(e.path());
+      CHECK(text.find(kKey) == std::string::npos);
+      CHECK(text.find(HttpClient::escape(kKey)) == std::string::npos);
+    }
+  fs::remove_all(root);
+}
+
+TEST_CASE("replay: a dead Street View is one clear message, the run goes on without imagery") {
+  EnvVar key("SAFEDRIVE_GSV_KEY", kKey);
+  const Drive d = makeWornDrive("store-fetch-dead", 12);
+  const fs::path root = d.dir.parent_path();
+  DriveStreetView fake(d.dir);
+  fake.down = true;
+  HttpTestServer server([&](const HttpTestRequest& q) { return fake(q); });
+  const std::string base = server.base() + "/maps/api/streetview";
+  const RunResult r =
+      runSafedrive(shellJoin(replayAgainst(d, root / "run", (root / "s.sqlite").string(), base)));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  // The service named with its URL, what failed, and what it means for the frames; never the key.
+  CHECK(r.output.find("Street View (" + base + ")") != std::string::npos);
+  CHECK(r.output.find("HTTP 500") != std::string::npos);
+  CHECK(r.output.find("no imagery") != std::string::npos);
+  CHECK(r.output.find(kKey) == std::string::npos);
+  CHECK(r.output.find(HttpClient::escape(kKey)) == std::string::npos);
+  // The frames went on: all processed, none relocalized; the asking paused after the failures in a row.
+  const auto lines = readJsonl(root / "run" / "frames.jsonl");
+  CHECK(lines.size() == 12);
+  CHECK(relocalizedFrames(root / "run") == 0);
+  const json p = readJson(root / "run" / "summary.json")["provider"];
+  CHECK(p["failed"].get<int>() >= 1);
+  CHECK(p["failed"].get<int>() <= 3);  // max_consecutive_failures, then paused
+  CHECK(p["views_stored"] == 0);
+  fs::remove_all(root);
+}
