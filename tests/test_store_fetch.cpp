@@ -14,6 +14,7 @@
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
 
+#include "app/cached_views.h"
 #include "core/camera.h"
 #include "core/geodesy.h"
 #include "http_test_server.h"
@@ -197,12 +198,22 @@ TEST_CASE("replay: a store in front of Street View: each view requested once acr
   CHECK(p2["covered"].get<int>() > 0);
   CHECK(ImageryStore(store.string()).count() == stored);
 
-  // The fetched views are used: frames relocalize against them.
+  // The fetched views are used: frames relocalize against them. Lane F1 against the truth beside the
+  // drive's own database folder (a clear frame every 2 m), measured in the same run.
   const int reloc1 = relocalizedFrames(root / "run1"), reloc2 = relocalizedFrames(root / "run2");
   CHECK(reloc2 >= 8);
+  const RunResult rf = runSafedrive(shellJoin(d.replayArgs(root / "folder")));
+  REQUIRE_MESSAGE(rf.exit_code == 0, rf.output);
+  const sim::TruthSet truth = sim::TruthSet::load(d.dir.string());
+  const RunF1 f1 = meanLaneF1(truth, root / "run1", readJsonl(root / "run1" / "frames.jsonl"));
+  const RunF1 f2 = meanLaneF1(truth, root / "run2", readJsonl(root / "run2" / "frames.jsonl"));
+  const RunF1 ff = meanLaneF1(truth, root / "folder", readJsonl(root / "folder" / "frames.jsonl"));
   MESSAGE("store in front of Street View, 24 frames: " << stored << " views fetched (" << metadata1
                                                        << " metadata requests); relocalized " << reloc1
-                                                       << " (filling) / " << reloc2 << " (filled)");
+                                                       << " (filling) / " << reloc2 << " (filled) / "
+                                                       << relocalizedFrames(root / "folder") << " (folder)");
+  MESSAGE("lane F1 @3px/@5px: filling " << f1.at3 << "/" << f1.at5 << ", filled " << f2.at3 << "/" << f2.at5
+                                        << ", folder of the clear drive " << ff.at3 << "/" << ff.at5);
 
   // The key is in no output and no file the runs left.
   for (const std::string& out : {r1.output, r2.output}) CHECK(out.find(kKey) == std::string::npos);
@@ -244,4 +255,25 @@ TEST_CASE("replay: a dead Street View is one clear message, the run goes on with
   CHECK(p["failed"].get<int>() <= 3);  // max_consecutive_failures, then paused
   CHECK(p["views_stored"] == 0);
   fs::remove_all(root);
+}
+
+TEST_CASE("provider config: the service is checked, a folder or a missing key is a clear error") {
+  CHECK(loadConfig("").provider.service == "none");
+  CHECK(projectConfig("paper").provider.service == "none");  // the paper's config: no network
+  CHECK(errorOf([] { loadConfig("", {"provider.service=bing"}); }).find("none, gsv or mapillary") !=
+        std::string::npos);
+  CHECK(errorOf([] { loadConfig("", {"provider.fill_distance_m=0"}); }).find("fill_distance_m") !=
+        std::string::npos);
+  CHECK(errorOf([] { loadConfig("", {"provider.key=abc"}); }).find("key") != std::string::npos);
+  const fs::path dir = tempDir("provider-cfg");
+  const SafeDriveConfig gsv = loadConfig("", {"provider.service=gsv"});
+  // A folder cannot be filled.
+  CHECK(errorOf([&] { openDatabase(dir.string(), gsv); }).find("must name a .sqlite store") !=
+        std::string::npos);
+  // No key: the variable is named and no store is created; without a service a missing store is an error.
+  ::unsetenv("SAFEDRIVE_GSV_KEY");
+  CHECK(errorOf([&] { openDatabase((dir / "s.sqlite").string(), gsv); }).find("SAFEDRIVE_GSV_KEY") !=
+        std::string::npos);
+  CHECK_FALSE(fs::exists(dir / "s.sqlite"));
+  CHECK(errorOf([&] { openDatabase((dir / "none.sqlite").string(), loadConfig("")); }) != "");
 }
