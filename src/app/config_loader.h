@@ -6,6 +6,7 @@
 #include "app/pipeline_options.h"
 #include "io/folder_view_source.h"
 #include "io/mapillary_provider.h"
+#include "io/provider_view_source.h"
 #include "io/streetview_provider.h"
 #include "stages/alignment_state.h"
 #include "stages/alignment_tracker.h"
@@ -62,8 +63,9 @@ struct SafeDriveConfig {
   AlignmentStateOptions track_state;  ///< its confidence over time
   VisibilityGateOptions visibility;
   PipelineOptions pipeline;
-  StreetViewOptions streetview;  ///< `safedrive db fetch-gsv`
-  MapillaryOptions mapillary;    ///< `safedrive db fetch-mapillary`
+  StreetViewOptions streetview;   ///< `safedrive db fetch-gsv`, provider.service gsv
+  MapillaryOptions mapillary;     ///< `safedrive db fetch-mapillary`, provider.service mapillary
+  StoreProviderOptions provider;  ///< the network service behind an imagery store (replay, demo, align)
 
   /// Calls f(section_name, options) for every section, in file order.
   template <class F>
@@ -90,6 +92,7 @@ struct SafeDriveConfig {
     f("pipeline", pipeline);
     f("streetview", streetview);
     f("mapillary", mapillary);
+    f("provider", provider);
   }
 };
 
