@@ -146,13 +146,16 @@ lanes:
   # out of the road within a square window that scales with the row (a quarter of the width at the bottom
   # row); stop lines, crosswalks, arrows and words are classified and drawn, never lanes; far dashes join the
   # line whose paint they lie on; one dash of a dashed line is a lane when it runs to the lines' vanishing
-  # point (test_sim_lanes: clear frames, lane lines F1 @3px 0.938 live, 0.960 database views)
+  # point; far lines seen only as dots (beyond an intersection, far dashes) are chains of dots on one line
+  # to the vanishing point (far_chains; test_sim_lanes: clear frames, lane lines F1 @3px live 0.938 -> 0.980,
+  # database views 0.960 -> 0.988; real annotated frames unchanged)
   tophat_width: 0.25
   tophat_per_row: true
   tophat_square: true
   classify_markings: true
   attach_far_paint: true
   short_lines: true
+  far_chains: true
   # beige concrete and dry grass are inside the paper's yellow range, but far less saturated than yellow
   # paint (real udacity-advanced test1/test5: precision 0.90 -> 0.97 against the hand-made truth)
   yellow_min_chroma: 0.25

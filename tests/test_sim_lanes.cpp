@@ -184,16 +184,18 @@ TEST_CASE("sim lanes: the classifying detector finds every lane line on clear fr
             << ", arrow " << c->found[4] << ", word " << c->found[5] << "; detect " << c->detect_ms
             << " ms CPU per frame on one core");
   }
-  // Issue 7 asks 0.95 for the lane lines. Database views every 16 m measured F1 0.960 (P 0.979); live frames
-  // over the whole drive (straight, intersection, curve) 0.938 (P 0.990): the frames at the intersection see
-  // only the far lines beyond it and the crossing street's, of which the thin far white lines are missed
-  // (F1 0.62-0.73 there, 0.97-0.99 on the other frames).
-  CHECK(live.lane_f1 >= 0.92);
+  // Issue 7 asks 0.95 for the lane lines. Before far_chains: database views every 16 m F1 0.960 (P 0.979),
+  // live frames 0.938 (P 0.990): at the intersection the live frames see only the far lines beyond it, thin
+  // dotted steps that no lane line reached (F1 0.62-0.73 there). With far_chains (dots on one line to the
+  // vanishing point): live 0.980 (P 0.977, R 0.983; 0.87-0.90 at the intersection, where crosswalk bars
+  // of the side street, seen edge-on, lie on such lines too), database views 0.988 (P 0.985); all paint
+  // 0.983 live, 0.997 database.
+  CHECK(live.lane_f1 >= 0.97);
   CHECK(live.lane_p >= 0.97);
-  CHECK(db.lane_f1 >= 0.95);
-  CHECK(db.lane_p >= 0.96);
-  CHECK(live.all_f1 >= 0.95);
-  CHECK(db.all_f1 >= 0.97);
+  CHECK(db.lane_f1 >= 0.98);
+  CHECK(db.lane_p >= 0.975);
+  CHECK(live.all_f1 >= 0.975);
+  CHECK(db.all_f1 >= 0.99);
   CHECK(db.all_p >= 0.99);          // what is drawn is paint
   CHECK(db.marking_recall >= 0.8);  // stop lines, crosswalks, arrows and words are drawn, not dropped
   CHECK(db.found[static_cast<size_t>(MarkingClass::kStopLine)] >= 1);

@@ -745,6 +745,129 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
   return tracks;
 }
 
+// far_chains: lane lines made of dots only. Paint blobs on no lane line and in no marking, each no wider than
+// a lane line at its row, that lie on one straight line through the vanishing point of the lines found
+// (their far-end tangents at the horizon; straight ahead without any) become a lane line of their own,
+// drawn where its dots are. Each dot seeds a ray from the vanishing point; the dots near the ray are refitted
+// to a free line twice (the vanishing point is known to a few pixels only) and the line is kept when it
+// still runs to it. The best-supported line is taken first, its dots removed, and so on.
+void farChains(const Fitter& f, Blobs& blobs, const std::vector<std::vector<Run>>& runs,
+               std::vector<Track>& tracks, double horizon, const RowScale& rs, int y0, int roi_h,
+               const LaneDetectorOptions& o) {
+  const double w = f.width();
+  const double yh = std::isnan(horizon) ? rs.y_h : horizon;
+  std::vector<double> xs;
+  for (const Track& t : tracks)
+    if (!t.alone && t.ymax - t.ymin + 1 >= o.min_lane_span * roi_h)
+      xs.push_back(f.x(t, t.ymin) + (yh - t.ymin) * f.slope(t, t.ymin));
+  double xv = 0.5 * w;
+  if (!xs.empty()) {
+    std::nth_element(xs.begin(), xs.begin() + static_cast<long>(xs.size() / 2), xs.end());
+    xv = xs[xs.size() / 2];
+  }
+  const double vp_tol = (xs.empty() ? 0.1 : 0.05) * w;
+  struct Dot {
+    int label;
+    double x, y, lw;  // centre (image pixels), lane-line paint width at its row
+    double area;
+  };
+  std::vector<Dot> dots;
+  for (size_t l = 1; l < blobs.blobs.size(); ++l) {
+    const Blob& b = blobs.blobs[l];
+    if (b.cls != MarkingClass::kNone || !(b.small || b.keep) || runs[l].empty() || b.area == 0) continue;
+    const double cy = y0 + b.sy / static_cast<double>(b.area), cx = b.sx / static_cast<double>(b.area);
+    if (cy < yh + 2) continue;  // paint lies below the horizon
+    const double lw = o.line_width * w * rs.at(cy);
+    if (b.width > 2 * lw + 2) continue;
+    dots.push_back({static_cast<int>(l), cx, cy, lw, static_cast<double>(b.area)});
+  }
+  // Bounds the work on frames full of speckle (the search is quadratic in the dots).
+  if (dots.size() > 400) return;
+  std::vector<char> used(dots.size(), 0);
+  // Distance of a dot from the line through p with unit direction d; the dot's tolerance.
+  auto dist = [](const Dot& q, const cv::Point2d& p, const cv::Point2d& d) {
+    return std::abs((q.x - p.x) * d.y - (q.y - p.y) * d.x);
+  };
+  auto tol = [](const Dot& q) { return 1.0 + 0.5 * q.lw; };
+  struct Line {
+    std::vector<size_t> members;
+    double score = 0;
+  };
+  auto lineFrom = [&](size_t seed) {
+    Line best;
+    cv::Point2d p(xv, yh), d(dots[seed].x - xv, dots[seed].y - yh);
+    const double n0 = std::hypot(d.x, d.y);
+    if (n0 < 1) return best;
+    d *= 1.0 / n0;
+    for (int iter = 0; iter < 3; ++iter) {
+      std::vector<size_t> m;
+      for (size_t j = 0; j < dots.size(); ++j)
+        if (!used[j] && dist(dots[j], p, d) <= (iter == 0 ? 3.0 : 1.0) * tol(dots[j])) m.push_back(j);
+      if (m.size() < 2) return Line{};
+      // Weighted total least squares: the line through the dots' centroid along their main axis.
+      double sw = 0, mx = 0, my = 0;
+      for (size_t j : m) sw += dots[j].area, mx += dots[j].area * dots[j].x, my += dots[j].area * dots[j].y;
+      mx /= sw, my /= sw;
+      double cxx = 0, cyy = 0, cxy = 0;
+      for (size_t j : m) {
+        const double dx = dots[j].x - mx, dy = dots[j].y - my;
+        cxx += dots[j].area * dx * dx, cyy += dots[j].area * dy * dy, cxy += dots[j].area * dx * dy;
+      }
+      const double th = 0.5 * std::atan2(2 * cxy, cxx - cyy);
+      p = {mx, my};
+      d = {std::cos(th), std::sin(th)};
+      best.members = m;
+    }
+    // Only the dots on the final line, all of whose paint lies on it (not a stop line it crosses).
+    std::vector<size_t> m;
+    for (size_t j : best.members) {
+      if (!(dist(dots[j], p, d) <= tol(dots[j]))) continue;
+      bool on = true;
+      for (const Run& r : runs[static_cast<size_t>(dots[j].label)]) {
+        const Dot a{0, static_cast<double>(r.minx), static_cast<double>(r.y), 0, 0};
+        const Dot c{0, static_cast<double>(r.maxx), static_cast<double>(r.y), 0, 0};
+        on = on && dist(a, p, d) <= tol(dots[j]) + 1.0 && dist(c, p, d) <= tol(dots[j]) + 1.0;
+      }
+      if (on) m.push_back(j);
+    }
+    best.members = m;
+    if (static_cast<int>(m.size()) < o.far_chain_min_dots) return Line{};
+    // It runs to the vanishing point, and along the road (not across it: a stop line, a crossing street).
+    if (std::abs(d.y) < 1e-3 || !(dist(Dot{0, xv, yh, 0, 0}, p, d) <= vp_tol)) return Line{};
+    if (std::atan2(std::abs(d.x), std::abs(d.y)) * 180.0 / kPi > 85.0) return Line{};
+    double lo = 1e18, hi = -1e18;
+    for (size_t j : m) {
+      const double s = (dots[j].x - p.x) * d.x + (dots[j].y - p.y) * d.y;
+      lo = std::min(lo, s), hi = std::max(hi, s);
+      best.score += dots[j].area;
+    }
+    if (hi - lo < 0.03 * w) return Line{};
+    return best;
+  };
+  while (tracks.size() < static_cast<size_t>(o.max_lanes)) {
+    Line best;
+    for (size_t i = 0; i < dots.size(); ++i) {
+      if (used[i]) continue;
+      Line l = lineFrom(i);
+      if (l.score > best.score) best = std::move(l);
+    }
+    if (best.members.empty()) break;
+    Track t;
+    for (size_t j : best.members) {
+      used[j] = 1;
+      const auto l = static_cast<size_t>(dots[j].label);
+      for (const Run& r : runs[l]) t.pts.emplace_back(r.sum / r.cnt, r.y, r.cnt);
+      t.labels.push_back(dots[j].label);
+      t.area += blobs.blobs[l].area;
+      t.yellow += blobs.blobs[l].yellow;
+      blobs.blobs[l].cls = MarkingClass::kLaneLine;
+    }
+    t.alone = true;
+    f.fit(t);
+    tracks.push_back(std::move(t));
+  }
+}
+
 }  // namespace
 
 const char* markingClassName(MarkingClass c) {
@@ -796,6 +919,8 @@ std::string LaneDetectorOptions::check() const {
     return "max_line_width_ratio must be >= 1, got " + num(max_line_width_ratio);
   if (min_crosswalk_bars < 2)
     return "min_crosswalk_bars must be >= 2, got " + std::to_string(min_crosswalk_bars);
+  if (far_chain_min_dots < 3)
+    return "far_chain_min_dots must be >= 3, got " + std::to_string(far_chain_min_dots);
   if (!(dashed_max_coverage >= 0 && dashed_max_coverage <= 1))
     return "dashed_max_coverage must be in [0, 1], got " + num(dashed_max_coverage);
   if (!(min_contrast >= 0 && min_contrast <= 255))
@@ -918,6 +1043,7 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
       // No refit: a dot far beyond a short line would bend its polynomial (the paint joins the mask only).
       // Pieces on no lane line are dropped: on real frames they are texture, kerbs and parts of cars, and
       // they come and go with the view (measured: test_lanes, a detection warped by a homography).
+      if (opt_.far_chains) farChains(fitter, blobs, runs, tracks, horizon, rs, y0, rh, opt_);
     }
     std::vector<char> row_has(static_cast<size_t>(h), 0);
     for (const Track& t : tracks) {

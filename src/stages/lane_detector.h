@@ -60,6 +60,12 @@ struct LaneDetectorOptions {
   /// A line shorter than min_lane_span (one dash of a dashed line) is a lane line when it runs towards the
   /// long lines' vanishing point (with classify_markings).
   bool short_lines = false;
+  /// Far lines beyond an intersection, or far dashes no lane line reaches, are chains of dots a few pixels
+  /// each (a thin line seen at a grazing angle breaks into one-row steps): dots that lie on one straight line
+  /// running to the lines' vanishing point, each no wider than the paint width at its row, make a lane line
+  /// of their own (with classify_markings; drawn only where its dots are).
+  bool far_chains = false;
+  int far_chain_min_dots = 4;        ///< blobs a chain holds at least (each on its own rows)
   double dashed_max_coverage = 0.8;  ///< a lane whose paint covers less of its rows than this is dashed
   double min_contrast = 20;          ///< by at least this much: grey level for white, min(R,G)-B for yellow
   int support_radius_px = 2;  ///< a blob boundary pixel counts as outlined within this distance of an edge
@@ -108,6 +114,8 @@ struct LaneDetectorOptions {
     v("min_crosswalk_bars", min_crosswalk_bars);
     v("attach_far_paint", attach_far_paint);
     v("short_lines", short_lines);
+    v("far_chains", far_chains);
+    v("far_chain_min_dots", far_chain_min_dots);
     v("dashed_max_coverage", dashed_max_coverage);
     v("min_contrast", min_contrast);
     v("support_radius_px", support_radius_px);
