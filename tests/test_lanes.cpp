@@ -250,6 +250,60 @@ TEST_CASE("lanes: paper settings against ours under a known homography (turned v
   CHECK(f1[1] > f1[0]);
 }
 
+// A thin far line seen at a grazing angle breaks into short steps of a few pixels each, none a lane piece on
+// its own: far_chains makes one lane line of them when they run to the vanishing point; as many dots strewn
+// at random make none, and neither does the same line turned away from the vanishing point.
+TEST_CASE("lanes: far_chains: a line of dots to the vanishing point is a lane line, strewn dots are not") {
+  auto road = [](std::uint64_t seed) {
+    cv::Mat im(480, 640, CV_8UC3, cv::Scalar(80, 80, 80));
+    cv::Mat noise(im.size(), CV_8UC3);
+    cv::theRNG().state = seed;
+    cv::randn(noise, cv::Scalar::all(0), cv::Scalar::all(6));
+    im += noise;
+    return im;
+  };
+  // Dashes 6 px long every 12 px along the line from the vanishing point (320, 240) to (0, 300).
+  auto dashes = [](cv::Mat& im, cv::Point2d from, cv::Point2d to) {
+    const cv::Point2d d = (to - from) / cv::norm(to - from);
+    for (double s = 10; s + 6 < cv::norm(to - from); s += 12)
+      cv::line(im, from + d * s, from + d * (s + 6), cv::Scalar(235, 235, 235), 1, cv::LINE_8);
+  };
+  LaneDetectorOptions on = defaultLanes(), off = on;
+  REQUIRE(on.far_chains);
+  off.far_chains = false;
+  cv::Mat line = road(1);
+  dashes(line, {320, 240}, {0, 300});
+  const LaneDetection d_on = LaneDetector(on).detect(line), d_off = LaneDetector(off).detect(line);
+  CHECK(d_off.lanes.empty());
+  REQUIRE(d_on.lanes.size() == 1);
+  // On the drawn line (y = 240 + (320 - x) * 60 / 320) within 2 px, over most of its length.
+  const auto& pts = d_on.lanes[0].points;
+  for (const auto& p : pts) CHECK(std::abs(p.y - (240 + (320 - p.x) * 60.0 / 320)) <= 2.0);
+  CHECK(std::abs(pts.front().x - pts.back().x) >= 200);
+  const cv::Mat lane = d_on.class_mask == static_cast<int>(MarkingClass::kLaneLine);
+  cv::Mat truth = cv::Mat::zeros(line.size(), CV_8U);
+  cv::Mat drawn = cv::Mat::zeros(line.size(), CV_8UC3);
+  dashes(drawn, {320, 240}, {0, 300});
+  cv::extractChannel(drawn, truth, 0);
+  truth.rowRange(0, 243).setTo(0);  // paint next to the horizon is not asked for
+  CHECK(scoreLanePixels(lane, truth, 1.0).recall >= 0.9);
+
+  // The same number of dots strewn at random below the horizon, in several frames: no lane line.
+  for (std::uint64_t seed = 2; seed < 12; ++seed) {
+    cv::Mat im = road(seed);
+    cv::RNG rng(seed);
+    for (int k = 0; k < 27; ++k) {
+      const cv::Point a(rng.uniform(0, 640), rng.uniform(245, 480));
+      cv::line(im, a, a + cv::Point(rng.uniform(-5, 6), rng.uniform(-1, 2)), cv::Scalar(235, 235, 235));
+    }
+    CHECK(LaneDetector(on).detect(im).lanes.empty());
+  }
+  // A line of dashes that does not run to the vanishing point (a line across the road, seen from aside).
+  cv::Mat across = road(13);
+  dashes(across, {100, 300}, {600, 330});
+  CHECK(LaneDetector(on).detect(across).lanes.empty());
+}
+
 TEST_CASE("lanes: odd inputs give empty detections, never exceptions") {
   LaneDetector det{defaultLanes()};
   LaneDetection d = det.detect(cv::Mat());
@@ -292,6 +346,7 @@ TEST_CASE("lanes: options check names the key at fault") {
       {"canny_input", [](auto& o) { o.canny_input = "colour"; }},
       {"tophat_width", [](auto& o) { o.tophat_width = 0.9; }},
       {"min_contrast", [](auto& o) { o.min_contrast = 300; }},
+      {"far_chain_min_dots", [](auto& o) { o.far_chain_min_dots = 2; }},
       {"support_radius_px", [](auto& o) { o.support_radius_px = -1; }},
       {"min_edge_support", [](auto& o) { o.min_edge_support = 1.5; }},
       {"min_component_px", [](auto& o) { o.min_component_px = -1; }},

@@ -835,13 +835,21 @@ void farChains(const Fitter& f, Blobs& blobs, const std::vector<std::vector<Run>
     // It runs to the vanishing point, and along the road (not across it: a stop line, a crossing street).
     if (std::abs(d.y) < 1e-3 || !(dist(Dot{0, xv, yh, 0, 0}, p, d) <= vp_tol)) return Line{};
     if (std::atan2(std::abs(d.x), std::abs(d.y)) * 180.0 / kPi > 85.0) return Line{};
-    double lo = 1e18, hi = -1e18;
+    // Paint covers a share of the line it makes (dashes 3 m in 12 m, a far line's steps almost all of
+    // it); dots strewn by chance along a ray are far apart.
+    double lo = 1e18, hi = -1e18, covered = 0;
     for (size_t j : m) {
-      const double s = (dots[j].x - p.x) * d.x + (dots[j].y - p.y) * d.y;
-      lo = std::min(lo, s), hi = std::max(hi, s);
+      double a = 1e18, c = -1e18;
+      for (const Run& r : runs[static_cast<size_t>(dots[j].label)])
+        for (const int x : {r.minx, r.maxx}) {
+          const double s = (x - p.x) * d.x + (r.y - p.y) * d.y;
+          a = std::min(a, s), c = std::max(c, s);
+        }
+      lo = std::min(lo, a), hi = std::max(hi, c);
+      covered += c - a + 1;
       best.score += dots[j].area;
     }
-    if (hi - lo < 0.03 * w) return Line{};
+    if (hi - lo < 0.03 * w || covered < 0.15 * (hi - lo + 1)) return Line{};
     return best;
   };
   while (tracks.size() < static_cast<size_t>(o.max_lanes)) {
