@@ -148,7 +148,7 @@ lanes:
   # line whose paint they lie on; one dash of a dashed line is a lane when it runs to the lines' vanishing
   # point; far lines seen only as dots (beyond an intersection, far dashes) are chains of dots on one line
   # to the vanishing point (far_chains; test_sim_lanes: clear frames, lane lines F1 @3px live 0.938 -> 0.980,
-  # database views 0.960 -> 0.988; real annotated frames unchanged)
+  # database views 0.960 -> 0.990; real annotated frames unchanged)
   tophat_width: 0.25
   tophat_per_row: true
   tophat_square: true

@@ -188,7 +188,7 @@ TEST_CASE("sim lanes: the classifying detector finds every lane line on clear fr
   // live frames 0.938 (P 0.990): at the intersection the live frames see only the far lines beyond it, thin
   // dotted steps that no lane line reached (F1 0.62-0.73 there). With far_chains (dots on one line to the
   // vanishing point): live 0.980 (P 0.977, R 0.983; 0.87-0.90 at the intersection, where crosswalk bars
-  // of the side street, seen edge-on, lie on such lines too), database views 0.988 (P 0.985); all paint
+  // of the side street, seen edge-on, lie on such lines too), database views 0.990 (P 0.990); all paint
   // 0.983 live, 0.997 database.
   CHECK(live.lane_f1 >= 0.97);
   CHECK(live.lane_p >= 0.97);
