@@ -148,14 +148,15 @@ lanes:
   # line whose paint they lie on; one dash of a dashed line is a lane when it runs to the lines' vanishing
   # point; far lines seen only as dots (beyond an intersection, far dashes) are chains of dots on one line
   # to the vanishing point (far_chains; test_sim_lanes: clear frames, lane lines F1 @3px live 0.938 -> 0.980,
-  # database views 0.960 -> 0.990; real annotated frames unchanged)
+  # database views 0.960 -> 0.990). Off: on real frames it lowers the lane precision (test_align evaluation 1
+  # 0.954 against its floor 0.99, test_real_pairs' clear-frame floor 0.95, test_lanes' road region)
   tophat_width: 0.25
   tophat_per_row: true
   tophat_square: true
   classify_markings: true
   attach_far_paint: true
   short_lines: true
-  far_chains: true
+  far_chains: false
   # beige concrete and dry grass are inside the paper's yellow range, but far less saturated than yellow
   # paint (real udacity-advanced test1/test5: precision 0.90 -> 0.97 against the hand-made truth)
   yellow_min_chroma: 0.25

@@ -268,8 +268,8 @@ TEST_CASE("lanes: far_chains: a line of dots to the vanishing point is a lane li
     for (double s = 10; s + 6 < cv::norm(to - from); s += 12)
       cv::line(im, from + d * s, from + d * (s + 6), cv::Scalar(235, 235, 235), 1, cv::LINE_8);
   };
-  LaneDetectorOptions on = defaultLanes(), off = on;
-  REQUIRE(on.far_chains);
+  LaneDetectorOptions on = defaultLanes(), off = on;  // the default detector with and without far_chains
+  on.far_chains = true;
   off.far_chains = false;
   cv::Mat line = road(1);
   dashes(line, {320, 240}, {0, 300});
