@@ -163,14 +163,14 @@ void scoreClearSeed(const LaneDetector& det, std::uint64_t seed, int n_live, dou
     db.add(d, out.marker, ms);
   }
 }
-}  // namespace
 
-// The default detector (config/default.yaml: the classifying detector of issue 7).
-TEST_CASE("sim lanes: the classifying detector finds every lane line on clear frames (issue 7)") {
+/// The default config's detector (with `overrides`) on the clear frames of seeds 1-3, live frames and
+/// database views every 16 m, timed on one core; the figures are printed.
+void scoreClearFrames(const std::vector<std::string>& overrides, ClearScores& live, ClearScores& db) {
   const int threads = cv::getNumThreads();
   cv::setNumThreads(1);  // the detection time is reported for one core
-  const LaneDetector det{loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml").lanes};
-  ClearScores live, db;
+  const LaneDetector det{
+      loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml", overrides).lanes};
   for (std::uint64_t seed : {1, 2, 3}) scoreClearSeed(det, seed, 8, 16.0, live, db);
   cv::setNumThreads(threads);
   live.finish();
@@ -184,6 +184,13 @@ TEST_CASE("sim lanes: the classifying detector finds every lane line on clear fr
             << ", arrow " << c->found[4] << ", word " << c->found[5] << "; detect " << c->detect_ms
             << " ms CPU per frame on one core");
   }
+}
+}  // namespace
+
+// The default detector (config/default.yaml: the classifying detector of issue 7).
+TEST_CASE("sim lanes: the classifying detector finds every lane line on clear frames (issue 7)") {
+  ClearScores live, db;
+  scoreClearFrames({}, live, db);
   // Issue 7 asks 0.95 for the lane lines. Database views every 16 m measured F1 0.960 (P 0.979); live frames
   // over the whole drive (straight, intersection, curve) 0.938 (P 0.990): the frames at the intersection see
   // only the far lines beyond it and the crossing street's, of which the thin far white lines are missed
@@ -207,25 +214,8 @@ TEST_CASE("sim lanes: the classifying detector finds every lane line on clear fr
 // The same detector with lanes.far_chains (off by default: on real frames it lowers the lane precision below
 // test_align's, test_lanes' and test_real_pairs' floors).
 TEST_CASE("sim lanes: with far_chains the classifying detector finds the far lines beyond an intersection") {
-  const int threads = cv::getNumThreads();
-  cv::setNumThreads(1);  // the detection time is reported for one core
-  const LaneDetector det{
-      loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml", {"lanes.far_chains=true"})
-          .lanes};
   ClearScores live, db;
-  for (std::uint64_t seed : {1, 2, 3}) scoreClearSeed(det, seed, 8, 16.0, live, db);
-  cv::setNumThreads(threads);
-  live.finish();
-  db.finish();
-  for (const auto* c : {&live, &db}) {
-    MESSAGE(std::string(c == &live ? "live" : "database")
-            << " clear frames (" << c->frames << ", seeds 1-3): lane lines F1 " << c->lane_f1 << " (P "
-            << c->lane_p << ", R " << c->lane_r << "); all paint F1 " << c->all_f1 << " (P " << c->all_p
-            << ", R " << c->all_r << "); markings' paint recall " << c->marking_recall << " over "
-            << c->marking_frames << " frames; reported stop " << c->found[2] << ", crosswalk " << c->found[3]
-            << ", arrow " << c->found[4] << ", word " << c->found[5] << "; detect " << c->detect_ms
-            << " ms CPU per frame on one core");
-  }
+  scoreClearFrames({"lanes.far_chains=true"}, live, db);
   // Issue 7 asks 0.95 for the lane lines. Before far_chains: database views every 16 m F1 0.960 (P 0.979),
   // live frames 0.938 (P 0.990): at the intersection the live frames see only the far lines beyond it, thin
   // dotted steps that no lane line reached (F1 0.62-0.73 there). With far_chains (dots on one line to the
