@@ -185,6 +185,19 @@ void scoreClearFrames(const std::vector<std::string>& overrides, ClearScores& li
             << " ms CPU per frame on one core");
   }
 }
+
+/// What both detectors' cases ask beyond their lane-line floors: what is drawn is paint, the other markings
+/// are found, and detection stays cheap.
+void checkPaintMarkingsAndTime(const ClearScores& live, const ClearScores& db) {
+  CHECK(db.all_p >= 0.99);          // what is drawn is paint
+  CHECK(db.marking_recall >= 0.8);  // stop lines, crosswalks, arrows and words are drawn, not dropped
+  CHECK(db.found[static_cast<size_t>(MarkingClass::kStopLine)] >= 1);
+  CHECK(db.found[static_cast<size_t>(MarkingClass::kCrosswalk)] >= 1);
+  // Measured 6.1 ms (live) and 6.3 ms (database views) of CPU per 640x480 frame; a generous ceiling, the
+  // machine is shared.
+  CHECK(live.detect_ms < 40.0);
+  CHECK(db.detect_ms < 40.0);
+}
 }  // namespace
 
 // The default detector (config/default.yaml: the classifying detector of issue 7).
@@ -201,14 +214,7 @@ TEST_CASE("sim lanes: the classifying detector finds every lane line on clear fr
   CHECK(db.lane_p >= 0.96);
   CHECK(live.all_f1 >= 0.95);
   CHECK(db.all_f1 >= 0.97);
-  CHECK(db.all_p >= 0.99);          // what is drawn is paint
-  CHECK(db.marking_recall >= 0.8);  // stop lines, crosswalks, arrows and words are drawn, not dropped
-  CHECK(db.found[static_cast<size_t>(MarkingClass::kStopLine)] >= 1);
-  CHECK(db.found[static_cast<size_t>(MarkingClass::kCrosswalk)] >= 1);
-  // Measured 6.1 ms (live) and 6.3 ms (database views) of CPU per 640x480 frame; a generous ceiling, the
-  // machine is shared.
-  CHECK(live.detect_ms < 40.0);
-  CHECK(db.detect_ms < 40.0);
+  checkPaintMarkingsAndTime(live, db);
 }
 
 // The same detector with lanes.far_chains (off by default: on real frames it lowers the lane precision below
@@ -228,12 +234,5 @@ TEST_CASE("sim lanes: with far_chains the classifying detector finds the far lin
   CHECK(db.lane_p >= 0.975);
   CHECK(live.all_f1 >= 0.975);
   CHECK(db.all_f1 >= 0.99);
-  CHECK(db.all_p >= 0.99);          // what is drawn is paint
-  CHECK(db.marking_recall >= 0.8);  // stop lines, crosswalks, arrows and words are drawn, not dropped
-  CHECK(db.found[static_cast<size_t>(MarkingClass::kStopLine)] >= 1);
-  CHECK(db.found[static_cast<size_t>(MarkingClass::kCrosswalk)] >= 1);
-  // Measured 6.1 ms (live) and 6.3 ms (database views) of CPU per 640x480 frame; a generous ceiling, the
-  // machine is shared.
-  CHECK(live.detect_ms < 40.0);
-  CHECK(db.detect_ms < 40.0);
+  checkPaintMarkingsAndTime(live, db);
 }
