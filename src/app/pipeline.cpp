@@ -75,6 +75,15 @@ const char* toString(DropReason r) {
 
 namespace {
 
+/// The view of the given shape (size, fov) at a live pose: position, heading and pitch.
+ViewRequest requestAt(ViewRequest shape, const GeoPose& pose) {
+  shape.lat_deg = pose.lat_deg;
+  shape.lon_deg = pose.lon_deg;
+  shape.heading_deg = pose.heading_deg;
+  shape.pitch_deg = pose.pitch_deg;
+  return shape;
+}
+
 // The view provider as relocalization sees it, also noting the number of threads of the arena each call
 // runs in: the candidate search calls it from inside its parallel_for, so the largest value seen is the
 // number of threads relocalization could use.
@@ -220,24 +229,14 @@ bool Pipeline::wantsRealtimeRelocalization(const FrameJob& job) {
   if (!o.enabled || o.reloc_every_frames <= 1 || !offered_any_ || !job.pose.ok()) return true;
   if (!tracking_holds_.load(std::memory_order_acquire)) return true;
   if (job.order >= last_offered_order_ + static_cast<std::uint64_t>(o.reloc_every_frames)) return true;
-  ViewRequest req = shape_;
-  req.lat_deg = job.pose.pose->lat_deg;
-  req.lon_deg = job.pose.pose->lon_deg;
-  req.heading_deg = job.pose.pose->heading_deg;
-  req.pitch_deg = job.pose.pose->pitch_deg;
-  return provider_->key(req) != offered_view_key_;
+  return provider_->key(requestAt(shape_, *job.pose.pose)) != offered_view_key_;
 }
 
 void Pipeline::offered(const FrameJob& job) {
   offered_any_ = true;
   last_offered_order_ = job.order;
   if (!job.pose.ok() || cfg_.track.reloc_every_frames <= 1) return;
-  ViewRequest req = shape_;
-  req.lat_deg = job.pose.pose->lat_deg;
-  req.lon_deg = job.pose.pose->lon_deg;
-  req.heading_deg = job.pose.pose->heading_deg;
-  req.pitch_deg = job.pose.pose->pitch_deg;
-  offered_view_key_ = provider_->key(req);
+  offered_view_key_ = provider_->key(requestAt(shape_, *job.pose.pose));
 }
 
 bool Pipeline::stepScore(FrameJob& job) {
@@ -278,13 +277,8 @@ bool Pipeline::stepScore(FrameJob& job) {
 bool Pipeline::priorAlignment(FrameJob& job) {
   if (!prior_.options().enabled || !job.pose.ok()) return false;
   Stopwatch sw;
-  ViewRequest req = shape_;
-  req.lat_deg = job.pose.pose->lat_deg;
-  req.lon_deg = job.pose.pose->lon_deg;
-  req.heading_deg = job.pose.pose->heading_deg;
-  req.pitch_deg = job.pose.pose->pitch_deg;
   std::string why;
-  const PreparedViewPtr db = provider_->get(req, &why);
+  const PreparedViewPtr db = provider_->get(requestAt(shape_, *job.pose.pose), &why);
   if (!db) return false;
   const cv::Size size = job.frame->image.size();
   const PriorAlignmentResult r = prior_.align(
