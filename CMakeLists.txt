@@ -16,6 +16,14 @@ if(CCACHE_PROGRAM)
   set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
 endif()
 
+# lld links the 60 executables about 5x faster than ld.bfd (one test: 8.4 s -> 1.7 s, measured on the 2-core
+# machine), a large part of a cold build; used where it is installed (tools/bootstrap.sh installs it).
+include(CheckLinkerFlag)
+check_linker_flag(CXX "-fuse-ld=lld" SAFEDRIVE_HAVE_LLD)
+if(SAFEDRIVE_HAVE_LLD)
+  add_link_options(-fuse-ld=lld)
+endif()
+
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d video videoio)
 find_package(TBB REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)

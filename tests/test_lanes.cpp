@@ -448,8 +448,11 @@ TEST_CASE("lanes: detect, project and render take a few milliseconds at 640x480"
                                             << median_ms(tr) << "; median CPU ms: detect " << median_ms(cd)
                                             << ", project " << median_ms(cp) << ", render " << median_ms(cr));
   CHECK(d.lanes.size() >= 2);
-  // Generous ceilings (the machine is shared); measured medians are a few ms, see the report.
-  CHECK(median_ms(cd) < 40.0);
-  CHECK(median_ms(cp) < 40.0);
-  CHECK(median_ms(cr) < 40.0);
+  // Generous ceilings (the machine is shared); measured medians are a few ms, see the report. Not under a
+  // sanitizer (kSanitizerBuild), which makes the same work several times slower.
+  if (!test::kSanitizerBuild) {
+    CHECK(median_ms(cd) < 40.0);
+    CHECK(median_ms(cp) < 40.0);
+    CHECK(median_ms(cr) < 40.0);
+  }
 }

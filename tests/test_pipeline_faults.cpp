@@ -4,6 +4,8 @@
 // std::terminate) and sequential. Every frame read has its line in frames.jsonl: processed, dropped (with
 // the reason) or failed (with the stage and the error). Each run is watched by a watchdog: a run that does
 // not end within its limit is killed and fails the test.
+// The real-time drive runs at machinePace().realtimeFps() (test_support.h), so that a relocalization reaches
+// the faulty frame before the drive ends on a slow build or a loaded machine too.
 // Concurrent: runs under ThreadSanitizer too (label "tsan"; the replays are children of this process).
 #include <doctest/doctest.h>
 
@@ -124,7 +126,7 @@ TEST_CASE(
 
 TEST_CASE(
     "faults: a stage that throws on one frame ends a real-time run with that error, with no std::terminate") {
-  const Drive d = makeWornDrive("fault-realtime", kFrames);
+  const Drive d = makeWornDrive("fault-realtime", kFrames, machinePace().realtimeFps());
   // Score and ECC run beside the frame path: the first frame at or after kFaultFrame they take throws.
   for (const std::string stage : {"capture", "analyze", "score", "ecc", "render"}) {
     CAPTURE(stage);

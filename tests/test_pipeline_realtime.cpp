@@ -5,6 +5,9 @@
 // costly stage starts on a stale frame; alignments finished on earlier frames are carried forward without
 // blinking; SIGINT ends a real-time run cleanly. Issue 8: a frame's latency starts when it was taken (slow
 // reads count); a slow render never draws an alignment from a later frame; relocalization holds one thread.
+// The drives run at machinePace().realtimeFps(): the scenario's 15 frames/s, or slower where this build on
+// this machine could not keep up with it (sanitizers, load), so that the premises (frames drawn, alignments
+// landing within the drive) hold and the checks test the pipeline, not the machine's speed.
 // Concurrent: runs under ThreadSanitizer too (label "tsan"; the replays are children of this process).
 #include <doctest/doctest.h>
 
@@ -69,7 +72,7 @@ TEST_CASE(
   // frames queue behind it (up to max_in_flight), so without the age check before rendering the frames at the
   // back of the queue would reach the sink older than max_age. The test counts them, from what the sink
   // wrote: a frame's age when it reached the render stage is its end-to-end latency less its render time.
-  const Drive d = makeWornDrive("rt-stale", 45);
+  const Drive d = makeWornDrive("rt-stale", 45, machinePace().realtimeFps());
   const double interval_ms = d.frameIntervalMs();
   const double delay_ms = 3 * interval_ms;
   // Two and a half delays: the first frame, which finds the path empty, is fresh even under ThreadSanitizer;
@@ -111,7 +114,7 @@ TEST_CASE(
 TEST_CASE(
     "realtime: with scoring 3x slower than the frame interval, the relocalizer skips frames while busy, no "
     "costly stage starts on a stale frame, and every drop is counted") {
-  const Drive d = makeWornDrive("rt-overload", 60);
+  const Drive d = makeWornDrive("rt-overload", 60, machinePace().realtimeFps());
   const PipelineOptions po = projectPipelineOptions();
   const double interval_ms = d.frameIntervalMs();
   const double delay_ms = 3 * interval_ms;
@@ -170,7 +173,7 @@ TEST_CASE(
 TEST_CASE(
     "realtime: alignments finished beside the frame path are drawn on the frames after, carried by the "
     "tracked motion, and the overlay never blinks") {
-  const Drive d = makeWornDrive("rt-carry", 90);
+  const Drive d = makeWornDrive("rt-carry", 90, machinePace().realtimeFps());
   // The grid search alone (no heading/pitch bisection) and a generous age limit, so that alignments land
   // within this short drive even under ThreadSanitizer (there a relocalization takes about 3 s); the
   // overload case above holds the default age limit.
@@ -209,7 +212,7 @@ TEST_CASE(
 }
 
 TEST_CASE("realtime: SIGINT ends a real-time run cleanly, with its outputs flushed and the summary printed") {
-  const Drive d = makeWornDrive("rt-sigint", 60);
+  const Drive d = makeWornDrive("rt-sigint", 60, machinePace().realtimeFps());
   const fs::path out = d.dir.parent_path() / "run";
   Child child(d.replayArgs(out, {"--realtime"}), d.dir.parent_path() / "replay.log");
   const bool started = child.waitForLines(out / "frames.jsonl", 5, 300);
@@ -238,7 +241,7 @@ TEST_CASE(
   // reader falls further behind the drive's clock with every frame. Frame k, taken at t0 + (t_k - t_0),
   // cannot be read before t0 + (k + 1) * delay (t0: when the first read began), so its end-to-end latency is
   // at least (k + 1) * delay - (t_k - t_0), and in lossless replay at least one delay.
-  const Drive d = makeWornDrive("rt-origin", 15);
+  const Drive d = makeWornDrive("rt-origin", 15, machinePace().realtimeFps());
   const double delay_ms = 1.5 * d.frameIntervalMs();
   for (const bool realtime : {true, false}) {
     CAPTURE(realtime);
@@ -280,7 +283,7 @@ TEST_CASE(
   // Rendering made 3x slower than the frame interval on purpose: up to max_in_flight analysed frames wait
   // for it, and the relocalizer finishes alignments on frames that have not been rendered yet. Those are in
   // the later frame's pixels: drawn on an earlier one they would be off by the motion in between.
-  const Drive d = makeWornDrive("rt-ahead", 30);
+  const Drive d = makeWornDrive("rt-ahead", 30, machinePace().realtimeFps());
   const double delay_ms = 3 * d.frameIntervalMs();
   const fs::path out = d.dir.parent_path() / "run";
   const RunResult r = runSafedrive(shellJoin(
@@ -322,7 +325,7 @@ TEST_CASE(
   // candidate search's parallel_for inside it used to spread over every thread of the graph's arena all
   // the same (2 on this machine). summary.json's relocalization_threads is the concurrency of the arena the
   // relocalizer's view look-ups ran in (the search makes them from inside its parallel_for).
-  const Drive d = makeWornDrive("rt-arena", 40);
+  const Drive d = makeWornDrive("rt-arena", 40, machinePace().realtimeFps());
   const fs::path out = d.dir.parent_path() / "run";
   const RunResult r = runSafedrive(shellJoin(d.replayArgs(
       out, {"--realtime", "--set", "search.angle_search=none", "--set", "pipeline.max_age_ms=5000"})));

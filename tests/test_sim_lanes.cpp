@@ -23,6 +23,7 @@
 #include "sim/truth.h"
 #include "sim/world.h"
 #include "stages/lane_detector.h"
+#include "test_support.h"
 
 using namespace sd;
 using namespace sd::sim;
@@ -194,9 +195,11 @@ void checkPaintMarkingsAndTime(const ClearScores& live, const ClearScores& db) {
   CHECK(db.found[static_cast<size_t>(MarkingClass::kStopLine)] >= 1);
   CHECK(db.found[static_cast<size_t>(MarkingClass::kCrosswalk)] >= 1);
   // Measured 6.1 ms (live) and 6.3 ms (database views) of CPU per 640x480 frame; a generous ceiling, the
-  // machine is shared.
-  CHECK(live.detect_ms < 40.0);
-  CHECK(db.detect_ms < 40.0);
+  // machine is shared. Not under a sanitizer (test::kSanitizerBuild: 43-48 ms under ASan).
+  if (!test::kSanitizerBuild) {
+    CHECK(live.detect_ms < 40.0);
+    CHECK(db.detect_ms < 40.0);
+  }
 }
 }  // namespace
 

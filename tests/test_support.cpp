@@ -13,6 +13,7 @@
 #include <array>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -70,19 +71,61 @@ RunResult runSafedrive(const std::string& args) {
   return r;
 }
 
-Drive makeWornDrive(const std::string& tag, int frames) {
+Drive makeWornDrive(const std::string& tag, int frames) { return makeWornDrive(tag, frames, 0); }
+
+Drive makeWornDrive(const std::string& tag, int frames, double fps) {
   const fs::path dir = tempDir(tag) / "synth";
-  const sim::SynthConfig cfg =
-      sim::loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
-                        {"live.frames=" + std::to_string(frames), "live.width=320", "live.height=240",
-                         "database.width=320", "database.height=240", "database.start_m=10",
-                         "database.end_m=" + std::to_string(35 + frames * 2 / 3), "panoramas.enabled=false"},
-                        1);
+  const std::string scenario = std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml";
+  const double own_fps = sim::loadScenario(scenario, {}, 1).live.fps;
+  if (fps <= 0) fps = own_fps;
+  // The live drive starts at station 20 m and moves at most 10 m/s; the database runs from 10 m to 15 m
+  // past its end.
+  const int end_m = 35 + static_cast<int>(std::ceil(frames / fps * 10.0));
+  std::vector<std::string> overrides = {"live.frames=" + std::to_string(frames),
+                                        "live.width=320",
+                                        "live.height=240",
+                                        "database.width=320",
+                                        "database.height=240",
+                                        "database.start_m=10",
+                                        "database.end_m=" + std::to_string(end_m),
+                                        "panoramas.enabled=false"};
+  if (fps != own_fps) overrides.push_back("live.fps=" + std::to_string(fps));
+  const sim::SynthConfig cfg = sim::loadScenario(scenario, overrides, 1);
 #if defined(__SANITIZE_THREAD__)
   cv::setNumThreads(0);  // as `safedrive replay` does under TSan (cmd_replay.cpp says why)
 #endif
   sim::synthesize(cfg, dir.string());
   return {dir, frames, cfg.live.fps, cfg.live.fov_deg};
+}
+
+double MachinePace::realtimeFps() const {
+  const double interval_ms = std::max(3.0 * frame_path_ms, relocalization_ms / 3.0);
+  return interval_ms <= 0 ? scenario_fps : std::min(scenario_fps, 1000.0 / interval_ms);
+}
+
+const MachinePace& machinePace() {
+  static const MachinePace pace = [] {
+    const Drive d = makeWornDrive("pace", 16);
+    const fs::path out = d.dir.parent_path() / "run";
+    const RunResult r = runSafedrive(shellJoin(d.replayArgs(out)));
+    REQUIRE_MESSAGE(r.exit_code == 0, "the lossless replay that measures the machine's pace failed:\n"
+                                          << r.output);
+    const json s = readJson(out / "summary.json");
+    const auto p50 = [&s](const char* stage) {
+      return s["stages"].contains(stage) ? s["stages"][stage]["p50_ms"].get<double>() : 0.0;
+    };
+    MachinePace p;
+    p.scenario_fps = d.fps;
+    p.frame_path_ms = p50("analyze") + p50("render");
+    p.relocalization_ms = p50("score") + p50("ecc");
+    REQUIRE_MESSAGE(p.relocalization_ms > 0, "the pace replay relocalized no frame: " << out.string());
+    MESSAGE("machine pace: frame path " << p.frame_path_ms << " ms, relocalization " << p.relocalization_ms
+                                        << " ms a frame: real-time tests at " << p.realtimeFps()
+                                        << " frames/s");
+    fs::remove_all(d.dir.parent_path());
+    return p;
+  }();
+  return pace;
 }
 
 std::string shellJoin(const std::vector<std::string>& args) {

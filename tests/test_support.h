@@ -17,6 +17,15 @@
 
 namespace sd::test {
 
+/// True in a sanitizer build (the asan and tsan presets), where code runs several times slower: the few
+/// CPU-time ceilings in the tests are checked in the Release build only (speed is the benchmarks' job,
+/// tools/bench_*); the behaviour beside them is checked in every build.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kSanitizerBuild = true;
+#else
+constexpr bool kSanitizerBuild = false;
+#endif
+
 /// The message of the exception f throws, empty when it throws none.
 std::string errorOf(const std::function<void()>& f);
 
@@ -84,6 +93,22 @@ struct Drive {
 /// With 1 Hz GPS, the frames after the last fix plus the interpolator's 0.5 s horizon have no pose.
 
 Drive makeWornDrive(const std::string& tag, int frames);
+/// The same at `fps` live frames/s (the vehicle as fast, the frames further apart), the database covering
+/// the longer stretch.
+Drive makeWornDrive(const std::string& tag, int frames, double fps);
+
+/// What this machine takes for the small worn drive's stages with this build (Release, or under a
+/// sanitizer) and at its present load: medians of a lossless replay of 16 frames, measured once per process.
+struct MachinePace {
+  double scenario_fps = 0;       ///< the worn scenario's own live frame rate
+  double frame_path_ms = 0;      ///< analysis + render of one frame
+  double relocalization_ms = 0;  ///< score + ECC of one frame (the default search)
+  /// The live frame rate at which the real-time tests' premises hold on this machine: the scenario's own
+  /// when a frame interval is at least 3 frame paths and a third of a relocalization, slower when not (a
+  /// sanitizer build, a loaded machine). The tests then check what they name, not how fast the machine is.
+  double realtimeFps() const;
+};
+const MachinePace& machinePace();
 
 std::string shellJoin(const std::vector<std::string>& args);
 

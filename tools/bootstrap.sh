@@ -10,7 +10,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$here"
 
 packages=(
-  build-essential cmake ninja-build pkg-config ccache git
+  build-essential cmake ninja-build pkg-config ccache git lld
   libopencv-dev libtbb-dev libeigen3-dev libconcurrentqueue-dev
   libgeographiclib-dev doctest-dev libsqlite3-dev libcurl4-openssl-dev libssl-dev
   libv4l-dev libgps-dev libcli11-dev nlohmann-json3-dev
