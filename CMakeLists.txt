@@ -16,7 +16,7 @@ if(CCACHE_PROGRAM)
   set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
 endif()
 
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d video videoio)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d video videoio highgui)
 find_package(TBB REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
@@ -27,6 +27,9 @@ find_package(SQLite3 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)  # the V4L2 camera source (src/io/v4l2_camera.cpp)
+# `--display` (src/app/display_sink.cpp): the X server is probed with xcb before highgui (Qt 5) is called,
+# which aborts the process when it cannot connect.
+pkg_check_modules(XCB REQUIRED IMPORTED_TARGET xcb)
 find_library(GEOGRAPHICLIB_LIBRARY NAMES Geographic GeographicLib REQUIRED)
 find_path(GEOGRAPHICLIB_INCLUDE_DIR GeographicLib/Geodesic.hpp REQUIRED)
 find_path(CONCURRENTQUEUE_INCLUDE_DIR NAMES concurrentqueue/moodycamel/concurrentqueue.h concurrentqueue.h
@@ -81,7 +84,7 @@ safedrive_link(sd_stages sd_core sd_io)
 safedrive_library(sd_sim sim)
 safedrive_link(sd_sim sd_core sd_io)
 safedrive_library(sd_app app)
-safedrive_link(sd_app sd_stages sd_sim sd_io sd_core CLI11::CLI11)
+safedrive_link(sd_app sd_stages sd_sim sd_io sd_core CLI11::CLI11 opencv_highgui PkgConfig::XCB)
 target_link_libraries(sd_io PUBLIC PkgConfig::LIBV4L2)  # the V4L2 camera source (src/io/v4l2_camera.cpp)
 # config/default.yaml is compiled in: it is what every command uses when no --config is given.
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/config/default.yaml" SAFEDRIVE_DEFAULT_YAML)

@@ -14,6 +14,8 @@ packages=(
   libopencv-dev libtbb-dev libeigen3-dev libconcurrentqueue-dev
   libgeographiclib-dev doctest-dev libsqlite3-dev libcurl4-openssl-dev libssl-dev
   libv4l-dev libgps-dev libcli11-dev nlohmann-json3-dev
+  # --display: the window (OpenCV highgui), xcb to probe the X server first, Xvfb for tests/test_display.cpp
+  libopencv-highgui-dev libxcb1-dev xvfb
   gpsd gpsd-clients
   python3 python3-matplotlib python3-numpy ffmpeg bc
 )

@@ -6,6 +6,7 @@
 #include <opencv2/core/utility.hpp>
 
 #include "app/cached_views.h"
+#include "app/display_sink.h"
 #include "app/json_out.h"
 #include "core/camera.h"
 #include "io/pose_log.h"
@@ -52,6 +53,7 @@ void printSummary(const RunSummary& s, const Pipeline& p, const std::string& out
   const auto& cache = s.json["cache"];
   std::printf("prefetch cache: %s\n", cache.dump().c_str());
   if (s.json.contains("provider")) std::printf("imagery provider: %s\n", s.json["provider"].dump().c_str());
+  if (s.json.contains("display")) std::printf("display: %s\n", s.json["display"].dump().c_str());
   std::printf("throughput %.1f frames/s; outputs in %s\n", s.json["throughput_fps"].get<double>(),
               out.c_str());
 }
@@ -66,6 +68,9 @@ RunSummary runReplay(const ReplayArgs& a) {
   cv::setNumThreads(0);
 #endif
   SafeDriveConfig cfg = loadConfig(a.config, a.sets);
+  // No display: said at once (the window itself opens just before the first frame is read).
+  if (a.display)
+    if (const std::string why = displayUnavailable(); !why.empty()) throw std::runtime_error(why);
   VideoFrameSource source(a.video, a.frames_csv);
   if (!a.pose_mode.empty()) cfg.pose.mode = a.pose_mode;
   if (std::string err = cfg.pose.check(); !err.empty()) throw std::runtime_error("--pose-mode: " + err);
@@ -95,6 +100,9 @@ RunSummary runReplay(const ReplayArgs& a) {
   opt.progress = a.progress;
   opt.stop = &g_stop;
   SigintScope sigint;
+  // q, Esc or closing the window stops the run as SIGINT does (it sets the same flag)
+  std::unique_ptr<DisplaySink> display = a.display ? std::make_unique<DisplaySink>(&g_stop) : nullptr;
+  opt.display = display.get();
   UndistortSource live(source,
                        cfg.camera.calibration);  // a calibration: frames undistorted before the method
   RunSummary s = runPipeline(pipeline, live, opt);
@@ -163,6 +171,8 @@ void addReplayCommand(CLI::App& app) {
   cmd->add_option("--set", a->sets, "override a config value: section.key=value (repeatable)");
   cmd->add_option("--fov", a->fov_deg, "horizontal field of view of the camera in degrees")
       ->check(CLI::Range(1.0, 179.0));
+  cmd->add_flag("--display", a->display,
+                "show each rendered frame in a window with its latency; q, Esc or closing it ends the run");
   cmd->add_flag("--sequential", a->sequential,
                 "run the stages in order on one thread (deterministic, lossless)");
   cmd->add_flag("--no-progress{false}", a->progress, "no progress bar");

@@ -16,6 +16,7 @@ struct ReplayArgs {
   double fov_deg = 0;
   bool realtime = false;
   bool sequential = false;  ///< the sequential runner instead of the flow graph (lossless only)
+  bool display = false;     ///< the rendered frames in a window too (app/display_sink.h)
   bool progress = true;
 };
 

@@ -12,6 +12,7 @@
 #include <mutex>
 #include <thread>
 
+#include "app/display_sink.h"
 #include "app/json_out.h"
 #include "core/camera.h"
 #include "io/gpsd_source.h"
@@ -216,6 +217,9 @@ class GpsFeed {
 
 LiveRunSummary runLive(const RunArgs& a) {
   SafeDriveConfig cfg = loadConfig(a.config, a.sets);
+  // No display: said at once (the window itself opens just before the first frame is read).
+  if (a.display)
+    if (const std::string why = displayUnavailable(); !why.empty()) throw std::runtime_error(why);
   const Nanos origin = steadyNowNs();
   // The camera.
   std::unique_ptr<FrameSource> camera;
@@ -300,6 +304,9 @@ LiveRunSummary runLive(const RunArgs& a) {
   opt.progress = a.progress;
   opt.stop = &g_run_stop;
   StopSignals signals;
+  // q, Esc or closing the window stops the run as SIGINT does (it sets the same flag)
+  std::unique_ptr<DisplaySink> display = a.display ? std::make_unique<DisplaySink>(&g_run_stop) : nullptr;
+  opt.display = display.get();
   LiveRunSummary out;
   out.run = runPipeline(pipeline, *live, opt);
   if (recording) {
@@ -372,11 +379,10 @@ void addRunCommand(CLI::App& app) {
   cmd->add_option("--trace", a->trace, "write a Chrome trace-event JSON");
   cmd->add_option("--config", a->config, "YAML config (default: built-in defaults = config/default.yaml)");
   cmd->add_option("--set", a->sets, "override a config value: section.key=value (repeatable)");
-  cmd->add_flag("--display", a->display, "show the overlay in a window (not built yet: says so)");
+  cmd->add_flag("--display", a->display,
+                "show each rendered frame in a window with its latency; q, Esc or closing it ends the run");
   cmd->add_flag("--no-progress{false}", a->progress, "no progress bar");
   cmd->callback([a]() {
-    if (a->display)
-      throw std::runtime_error("run: --display is not available in this build (the overlay is in --out)");
     const LiveRunSummary s = runLive(*a);
     std::printf("\nframes in %lld, out %lld (relocalized %lld, propagated %lld, no overlay %lld); %s\n",
                 static_cast<long long>(s.run.frames_in), static_cast<long long>(s.run.frames_out),
@@ -386,6 +392,7 @@ void addRunCommand(CLI::App& app) {
       std::printf("gps: %lld fixes, %lld without a fix, %lld connection(s)\n",
                   static_cast<long long>(s.fixes), static_cast<long long>(s.no_fix),
                   static_cast<long long>(s.gps_connects));
+    if (s.run.json.contains("display")) std::printf("display: %s\n", s.run.json["display"].dump().c_str());
     if (!a->record.empty())
       std::printf("recorded %lld frames and %lld fixes to %s\n", static_cast<long long>(s.frames_recorded),
                   static_cast<long long>(s.poses_recorded), a->record.c_str());

@@ -118,6 +118,8 @@ using JobPtr = std::shared_ptr<FrameJob>;
 
 /// Where a run's outputs go: frames.jsonl, overlay.mp4, masks/, summary.json.
 class RunSinks;
+/// `--display`: the rendered frames in a window (app/display_sink.h).
+class DisplaySink;
 
 class Pipeline {
  public:
@@ -220,6 +222,9 @@ struct RunOptions {
   std::string trace_file;  ///< Chrome trace JSON, when not empty
   bool progress = true;    ///< progress bar on stderr
   std::atomic<bool>* stop = nullptr;  ///< set to end the run early (SIGINT): outputs are still flushed
+  /// A window the rendered frames are also handed to (never waited for); closed at the end of the run, its
+  /// counts in summary.json "display". Null: none.
+  DisplaySink* display = nullptr;
 };
 
 struct RunSummary {

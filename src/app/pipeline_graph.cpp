@@ -35,6 +35,7 @@
 #include <mutex>
 #include <thread>
 
+#include "app/display_sink.h"
 #include "app/pipeline.h"
 #include "app/run_sinks.h"
 #include "core/latest_slot.h"
@@ -429,6 +430,7 @@ nlohmann::json prefetchJson(const ViewPrefetcher& pf) {
 RunSummary runPipeline(Pipeline& p, FrameSource& source, const RunOptions& opt) {
   if (!opt.trace_file.empty()) Trace::global().enable();
   RunSinks sinks(opt.out_dir, 0.0, p.options().write_masks);
+  sinks.setDisplay(opt.display);
   Counters c;
   std::string error;
   const Nanos t0 = steadyNowNs();
@@ -464,6 +466,10 @@ RunSummary runPipeline(Pipeline& p, FrameSource& source, const RunOptions& opt) 
   s.json["throughput_fps"] = wall_s > 0 ? c.out / wall_s : 0.0;
   s.json["cache"] = prefetchJson(p.prefetcher());
   if (!sinks.error().empty()) s.json["output_error"] = sinks.error();
+  if (opt.display) {
+    opt.display->close();
+    s.json["display"] = opt.display->json();
+  }
   if (!opt.trace_file.empty()) {
     Trace::global().disable();
     Trace::global().write(opt.trace_file);

@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 
+#include "app/display_sink.h"
 #include "app/json_out.h"
 
 namespace sd {
@@ -110,6 +111,7 @@ void RunSinks::writeFrame(const FrameJob& job) {
     }
     if (video_ && !video_->write(job.overlay) && error_.empty()) error_ = video_->error();
   }
+  if (display_) display_->offer(job);
 }
 
 void RunSinks::writeDropped(const Frame& frame, DropReason reason) {

@@ -1,6 +1,6 @@
 #pragma once
 // A run's outputs: frames.jsonl (a line per frame, flushed as written), overlay.mp4, masks/NNNNNN.png (the
-// lane pixels drawn, for `safedrive eval`), summary.json.
+// lane pixels drawn, for `safedrive eval`), summary.json; and with `--display`, the window (DisplaySink).
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -22,6 +22,8 @@ class RunSinks {
   /// A frame on which a stage threw (job.failed_stage, job.failure): the run ends with that error.
   void writeFailed(const FrameJob& job);
   void close();
+  /// Every rendered frame is also offered to the window (which never blocks the caller); null: none.
+  void setDisplay(DisplaySink* display) { display_ = display; }
   const std::string& error() const { return error_; }
   std::int64_t linesWritten() const { return jsonl_.lines(); }
 
@@ -34,6 +36,7 @@ class RunSinks {
   bool write_masks_;
   JsonlWriter jsonl_;
   std::unique_ptr<VideoWriter> video_;
+  DisplaySink* display_ = nullptr;
   std::string error_;
 };
 
