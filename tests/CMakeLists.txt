@@ -52,3 +52,6 @@ add_dependencies(safedrive_tsan_tests safedrive ${SAFEDRIVE_TSAN_TESTS})
 # The fuzz readers (fuzz/readers/*.cpp) run on their seeds and former crashes in the normal suite.
 file(GLOB _fuzz_readers CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/fuzz/readers/*.cpp")
 target_sources(test_fuzz_regressions PRIVATE "${PROJECT_SOURCE_DIR}/fuzz/support.cpp" ${_fuzz_readers})
+
+# test_display finds its window on the X server (Xvfb) and closes it as a window manager would, through xcb.
+target_link_libraries(test_display PRIVATE PkgConfig::XCB)
