@@ -23,6 +23,18 @@ std::string HttpOptions::check() const {
   return {};
 }
 
+std::string HttpRetryOptions::checkHttp(const std::string& base_url) const {
+  if (base_url.rfind("http://", 0) != 0 && base_url.rfind("https://", 0) != 0)
+    return "base_url must start with http:// or https://";
+  return http().check();
+}
+
+HttpOptions HttpRetryOptions::http() const {
+  HttpOptions h;
+  static_cast<HttpRetryOptions&>(h) = *this;
+  return h;
+}
+
 namespace {
 
 void globalInit() {

@@ -14,12 +14,33 @@
 
 namespace sd {
 
-struct HttpOptions {
-  double connect_timeout_s = 5.0;     ///< TCP (and TLS) connection set-up
-  double total_timeout_s = 20.0;      ///< one attempt, from connecting to the last byte
-  int retries = 3;                    ///< further attempts after a 5xx, a 429 or a transport error
-  double backoff_s = 0.5;             ///< wait before the first retry; doubled each retry
-  double backoff_max_s = 8.0;         ///< no wait longer than this (also caps a 429's Retry-After)
+struct HttpOptions;
+
+/// The timeouts and the retry schedule of a client. The imagery providers' options derive from it: their
+/// config sections carry these keys under the same names (streetview.retries, mapillary.retries, ...), listed
+/// in their visit() by visitHttp(), and http() makes their client's options.
+struct HttpRetryOptions {
+  double connect_timeout_s = 5.0;  ///< TCP (and TLS) connection set-up
+  double total_timeout_s = 20.0;   ///< one attempt, from connecting to the last byte
+  int retries = 3;                 ///< further attempts after a 5xx, a 429 or a transport error
+  double backoff_s = 0.5;          ///< wait before the first retry; doubled each retry
+  double backoff_max_s = 8.0;      ///< no wait longer than this (also caps a 429's Retry-After)
+
+  template <class V>
+  void visitHttp(V& v) {
+    v("connect_timeout_s", connect_timeout_s);
+    v("total_timeout_s", total_timeout_s);
+    v("retries", retries);
+    v("backoff_s", backoff_s);
+    v("backoff_max_s", backoff_max_s);
+  }
+  /// What is wrong with a provider's base URL (http:// or https://) or these settings; empty when fine.
+  std::string checkHttp(const std::string& base_url) const;
+  /// A client's options with these settings (HttpOptions' defaults for the rest).
+  HttpOptions http() const;
+};
+
+struct HttpOptions : HttpRetryOptions {
   std::int64_t max_bytes = 32 << 20;  ///< a larger response is abandoned (an error, not retried)
   std::string user_agent = "safedrive/0.1";
 

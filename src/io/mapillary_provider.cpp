@@ -13,8 +13,7 @@
 namespace sd {
 
 std::string MapillaryOptions::check() const {
-  if (base_url.rfind("http://", 0) != 0 && base_url.rfind("https://", 0) != 0)
-    return "base_url must start with http:// or https://";
+  if (std::string why = checkHttp(base_url); !why.empty()) return why;
   if (token_env.empty()) return "token_env must name an environment variable";
   if (!(search_radius_m > 0 && search_radius_m <= 1000)) return "search_radius_m must be in (0, 1000]";
   if (!(max_heading_diff_deg > 0 && max_heading_diff_deg <= 180))
@@ -25,17 +24,7 @@ std::string MapillaryOptions::check() const {
   if (!(default_fov_deg == 0 || (default_fov_deg > 1 && default_fov_deg < 179)))
     return "default_fov_deg must be 0 or in (1, 179)";
   if (!(max_pixels >= 4096)) return "max_pixels must be >= 4096";
-  return http().check();
-}
-
-HttpOptions MapillaryOptions::http() const {
-  HttpOptions h;
-  h.connect_timeout_s = connect_timeout_s;
-  h.total_timeout_s = total_timeout_s;
-  h.retries = retries;
-  h.backoff_s = backoff_s;
-  h.backoff_max_s = backoff_max_s;
-  return h;
+  return {};
 }
 
 MapillaryProvider::MapillaryProvider(MapillaryOptions options)

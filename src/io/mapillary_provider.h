@@ -26,7 +26,9 @@
 
 namespace sd {
 
-struct MapillaryOptions {
+/// With the HTTP settings of HttpRetryOptions (connect_timeout_s, total_timeout_s, retries, backoff_s,
+/// backoff_max_s).
+struct MapillaryOptions : HttpRetryOptions {
   std::string base_url = "https://graph.mapillary.com";  ///< Graph API root (images search is BASE/images)
   std::string token_env = "SAFEDRIVE_MAPILLARY_TOKEN";   ///< environment variable holding the access token
   double search_radius_m = 25;       ///< images farther than this from the route point are not fetched
@@ -37,11 +39,6 @@ struct MapillaryOptions {
   bool panoramas = true;             ///< fetch 360 degree images too
   double default_fov_deg = 0;        ///< fov of images without camera_parameters (0: skip them)
   double max_pixels = 4'194'304;     ///< a JPEG whose header claims more pixels is refused undecoded
-  double connect_timeout_s = 5;      ///< HTTP connect timeout
-  double total_timeout_s = 20;       ///< HTTP timeout of one attempt
-  int retries = 3;                   ///< retries after 5xx, 429 or a transport error
-  double backoff_s = 0.5;            ///< first retry's wait, doubled each retry
-  double backoff_max_s = 8;          ///< longest wait
   std::string licence = "CC BY-SA 4.0, Mapillary";  ///< licence of the stored images
 
   template <class V>
@@ -56,15 +53,10 @@ struct MapillaryOptions {
     v("panoramas", panoramas);
     v("default_fov_deg", default_fov_deg);
     v("max_pixels", max_pixels);
-    v("connect_timeout_s", connect_timeout_s);
-    v("total_timeout_s", total_timeout_s);
-    v("retries", retries);
-    v("backoff_s", backoff_s);
-    v("backoff_max_s", backoff_max_s);
+    visitHttp(v);
     v("licence", licence);
   }
   std::string check() const;
-  HttpOptions http() const;
 };
 
 class MapillaryProvider : public ImageryProvider {

@@ -19,24 +19,13 @@
 namespace sd {
 
 std::string StreetViewOptions::check() const {
-  if (base_url.rfind("http://", 0) != 0 && base_url.rfind("https://", 0) != 0)
-    return "base_url must start with http:// or https://";
+  if (std::string why = checkHttp(base_url); !why.empty()) return why;
   if (key_env.empty()) return "key_env must name an environment variable";
   if (!(radius_m > 0)) return "radius_m must be > 0";
   if (max_side_px < 16 || max_side_px > 640) return "max_side_px must be in [16, 640] (the API's limit)";
   if (!(heading_step_deg >= 0 && heading_step_deg <= 90)) return "heading_step_deg must be in [0, 90]";
   if (!(max_pixels >= 4096)) return "max_pixels must be >= 4096";
-  return http().check();
-}
-
-HttpOptions StreetViewOptions::http() const {
-  HttpOptions h;
-  h.connect_timeout_s = connect_timeout_s;
-  h.total_timeout_s = total_timeout_s;
-  h.retries = retries;
-  h.backoff_s = backoff_s;
-  h.backoff_max_s = backoff_max_s;
-  return h;
+  return {};
 }
 
 std::string base64UrlEncode(const std::string& bytes) {

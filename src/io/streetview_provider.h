@@ -25,7 +25,9 @@
 
 namespace sd {
 
-struct StreetViewOptions {
+/// With the HTTP settings of HttpRetryOptions (connect_timeout_s, total_timeout_s, retries, backoff_s,
+/// backoff_max_s).
+struct StreetViewOptions : HttpRetryOptions {
   std::string base_url = "https://maps.googleapis.com/maps/api/streetview";  ///< image endpoint; metadata
                                                                              ///< is BASE/metadata
   std::string key_env = "SAFEDRIVE_GSV_KEY";        ///< environment variable holding the API key
@@ -35,11 +37,6 @@ struct StreetViewOptions {
   int max_side_px = 640;                            ///< the API's limit per side
   double heading_step_deg = 5;     ///< requested headings snap to multiples of this (0: exact)
   double max_pixels = 4'194'304;   ///< a JPEG whose header claims more pixels is refused undecoded
-  double connect_timeout_s = 5;    ///< HTTP connect timeout
-  double total_timeout_s = 20;     ///< HTTP timeout of one attempt
-  int retries = 3;                 ///< retries after 5xx, 429, OVER_QUERY_LIMIT or a transport error
-  double backoff_s = 0.5;          ///< first retry's wait, doubled each retry
-  double backoff_max_s = 8;        ///< longest wait
   std::string licence = "Google";  ///< licence when the metadata gives no copyright
 
   template <class V>
@@ -52,15 +49,10 @@ struct StreetViewOptions {
     v("max_side_px", max_side_px);
     v("heading_step_deg", heading_step_deg);
     v("max_pixels", max_pixels);
-    v("connect_timeout_s", connect_timeout_s);
-    v("total_timeout_s", total_timeout_s);
-    v("retries", retries);
-    v("backoff_s", backoff_s);
-    v("backoff_max_s", backoff_max_s);
+    visitHttp(v);
     v("licence", licence);
   }
   std::string check() const;
-  HttpOptions http() const;
 };
 
 /// Google's URL signature of "PATH?QUERY" (the URL without scheme and host) with a URL-safe base64 secret:
