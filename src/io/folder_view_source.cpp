@@ -27,6 +27,14 @@ std::string FolderSourceOptions::check() const {
   return {};
 }
 
+std::size_t FolderSourceOptions::cacheBytes() const {
+  const double bytes = cache_mb * 1024 * 1024;
+  if (!(bytes > 0)) return 0;
+  return bytes < static_cast<double>(std::numeric_limits<std::size_t>::max())
+             ? static_cast<std::size_t>(bytes)
+             : std::numeric_limits<std::size_t>::max();
+}
+
 namespace {
 
 std::vector<std::string> splitCsvLine(const std::string& line) {
@@ -53,7 +61,7 @@ double parseNumber(const std::string& text, const std::string& where, const std:
 }  // namespace
 
 FolderViewSource::FolderViewSource(const std::string& dir, FolderSourceOptions options)
-    : dir_(dir), opt_(options), frame_(0, 0) {
+    : dir_(dir), opt_(options), frame_(0, 0), decoded_(options.cacheBytes()) {
   if (auto err = opt_.check(); !err.empty()) throw std::invalid_argument("folder source: " + err);
   if (!fs::is_directory(dir)) throw std::runtime_error(dir + ": database folder does not exist");
   const std::string csv = (fs::path(dir) / "poses.csv").string();
@@ -170,31 +178,10 @@ std::string FolderViewSource::viewKey(const ViewRequest& req) const {
 }
 
 cv::Mat FolderViewSource::decoded(int index, std::string* why) const {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    auto it = cache_.find(index);
-    if (it != cache_.end()) {
-      lru_.splice(lru_.begin(), lru_, it->second.second);
-      return it->second.first;
-    }
-  }
-  cv::Mat img = loadImage(images_[index].file, why);  // decode outside the lock
-  if (img.empty()) return img;
-  std::lock_guard<std::mutex> lock(mu_);
-  if (cache_.count(index)) return cache_[index].first;
-  const size_t bytes = img.total() * img.elemSize();
-  const size_t budget = static_cast<size_t>(opt_.cache_mb * 1024 * 1024);
-  while (!lru_.empty() && cache_bytes_ + bytes > budget) {
-    auto victim = cache_.find(lru_.back());
-    cache_bytes_ -= victim->second.first.total() * victim->second.first.elemSize();
-    cache_.erase(victim);
-    lru_.pop_back();
-  }
-  if (bytes <= budget) {
-    lru_.push_front(index);
-    cache_[index] = {img, lru_.begin()};
-    cache_bytes_ += bytes;
-  }
+  const std::string key = std::to_string(index);
+  if (const auto hit = decoded_.get(key)) return *hit;
+  cv::Mat img = loadImage(images_[index].file, why);  // decoded outside the cache's lock
+  if (!img.empty()) decoded_.put(key, std::make_shared<const cv::Mat>(img), matBytes(img));
   return img;
 }
 

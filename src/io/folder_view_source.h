@@ -2,14 +2,12 @@
 // A database recorded on an earlier drive: a folder of images plus poses.csv (file, lat, lon, heading, pitch,
 // fov). A request is answered with the nearest stored image (within max_distance_m and a heading tolerance),
 // turned to the requested heading/pitch/fov/size by the rotation homography K_req * R * K_stored^-1.
-#include <list>
-#include <mutex>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include "core/geo_pose.h"
 #include "core/geodesy.h"
+#include "io/view_cache.h"
 #include "io/view_source.h"
 
 namespace sd {
@@ -31,6 +29,8 @@ struct FolderSourceOptions {
     v("snap_angle_deg", snap_angle_deg);
   }
   std::string check() const;
+  /// cache_mb in bytes, the budget of the decoded-image cache.
+  std::size_t cacheBytes() const;
 };
 
 struct StoredImage {
@@ -65,11 +65,8 @@ class FolderViewSource : public ViewSource {
   std::vector<Eigen::Vector3d> enu_;  // image positions in a local frame around the first image
   LocalEnu frame_;
 
-  // LRU cache of decoded images, guarded by mu_.
-  mutable std::mutex mu_;
-  mutable std::list<int> lru_;
-  mutable std::unordered_map<int, std::pair<cv::Mat, std::list<int>::iterator>> cache_;
-  mutable size_t cache_bytes_ = 0;
+  // Decoded images by index, the least recently used dropped beyond cache_mb (thread-safe).
+  mutable ViewCache<cv::Mat> decoded_;
 };
 
 }  // namespace sd

@@ -34,7 +34,8 @@ StoreViewSource::StoreViewSource(const std::string& path, FolderSourceOptions op
     : path_(path),
       opt_(options),
       store_(std::make_unique<ImageryStore>(path, ImageryStore::Mode::kReadOnly)),
-      frame_(anchorOf(*store_, allow_empty)) {
+      frame_(anchorOf(*store_, allow_empty)),
+      decoded_(options.cacheBytes()) {
   if (auto err = opt_.check(); !err.empty()) throw std::invalid_argument("store source: " + err);
   const StoreInfo info = store_->info();
   count_ = info.images;
@@ -205,40 +206,20 @@ std::string StoreViewSource::viewKey(const ViewRequest& req) const {
 }
 
 cv::Mat StoreViewSource::decoded(const StoredView& s, std::string* why) const {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    auto it = cache_.find(s.id);
-    if (it != cache_.end()) {
-      lru_.splice(lru_.begin(), lru_, it->second.second);
-      return it->second.first;
-    }
-  }
+  const std::string key = std::to_string(s.id);
+  if (const auto hit = decoded_.get(key)) return *hit;
   const auto full = store_->get(s.id, true);
   if (!full) {
     if (why) *why = path_ + ": view " + std::to_string(s.id) + " vanished from the store";
     return {};
   }
   std::string w;
-  cv::Mat img = decodeViewBlob(full->jpeg, kMaxPixels, &w);  // decode outside the lock
+  cv::Mat img = decodeViewBlob(full->jpeg, kMaxPixels, &w);  // decoded outside the cache's lock
   if (img.empty()) {
     if (why) *why = path_ + ": view " + std::to_string(s.id) + ": " + w;
     return img;
   }
-  std::lock_guard<std::mutex> lock(mu_);
-  if (cache_.count(s.id)) return cache_[s.id].first;
-  const size_t bytes = img.total() * img.elemSize();
-  const size_t budget = static_cast<size_t>(opt_.cache_mb * 1024 * 1024);
-  while (!lru_.empty() && cache_bytes_ + bytes > budget) {
-    auto victim = cache_.find(lru_.back());
-    cache_bytes_ -= victim->second.first.total() * victim->second.first.elemSize();
-    cache_.erase(victim);
-    lru_.pop_back();
-  }
-  if (bytes <= budget) {
-    lru_.push_front(s.id);
-    cache_[s.id] = {img, lru_.begin()};
-    cache_bytes_ += bytes;
-  }
+  decoded_.put(key, std::make_shared<const cv::Mat>(img), matBytes(img));
   return img;
 }
 

@@ -8,7 +8,6 @@
 // The options are the folder source's (same distances, heading tolerance, cache and snapping), so a store
 // imported from a folder answers every request with the same view and the same pixels as that folder.
 #include <atomic>
-#include <list>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -19,6 +18,7 @@
 #include "core/geodesy.h"
 #include "io/folder_view_source.h"
 #include "io/imagery_store.h"
+#include "io/view_cache.h"
 #include "io/view_source.h"
 
 namespace sd {
@@ -96,10 +96,8 @@ class StoreViewSource : public ViewSource, public DerivedDataStore {
   mutable std::unique_ptr<ImageryStore> derived_writer_;
   mutable bool derived_readonly_ = false;
 
-  mutable std::mutex mu_;
-  mutable std::list<std::int64_t> lru_;
-  mutable std::unordered_map<std::int64_t, std::pair<cv::Mat, std::list<std::int64_t>::iterator>> cache_;
-  mutable size_t cache_bytes_ = 0;
+  // Decoded images by view id, the least recently used dropped beyond cache_mb (thread-safe).
+  mutable ViewCache<cv::Mat> decoded_;
 };
 
 /// The view source a `--db` argument names: a store file (`*.sqlite`, or any file that is an SQLite

@@ -1,6 +1,7 @@
 #pragma once
-// A thread-safe least-recently-used cache of prepared database views, keyed by the view's key
-// (ViewSource::viewKey) and bounded by a byte budget; each entry's cost is given by the caller.
+// A thread-safe least-recently-used cache keyed by a string and bounded by a byte budget; each entry's cost
+// is given by the caller. It holds the prepared database views (keyed by ViewSource::viewKey) and the view
+// sources' decoded images (keyed by the stored image).
 // Entries are shared_ptr<const T>: a reader keeps its entry alive after an eviction.
 //
 // ViewCacheBase holds the logic on type-erased pointers (one implementation, in view_cache.cpp);
