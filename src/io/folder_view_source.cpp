@@ -13,6 +13,7 @@
 #include "core/homography.h"
 #include "core/rotation.h"
 #include "io/image_io.h"
+#include "io/stored_view_choice.h"
 
 namespace sd {
 
@@ -129,31 +130,25 @@ int FolderViewSource::nearest(const ViewRequest& req, std::string* why) const {
     return -1;
   }
   const Eigen::Vector3d p = frame_.toEnu(req.lat_deg, req.lon_deg);
-  int best = -1;
-  double best_d = std::numeric_limits<double>::infinity(), nearest_any = best_d;
-  for (size_t i = 0; i < images_.size(); ++i) {
-    const double d = (enu_[i] - p).head<2>().norm();
-    nearest_any = std::min(nearest_any, d);
-    if (std::abs(angleDiffDeg(images_[i].pose.heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg)
-      continue;
-    if (d < best_d) {
-      best_d = d;
-      best = static_cast<int>(i);
-    }
-  }
-  if (best < 0 || best_d > opt_.max_distance_m) {
+  const NearestStored n = nearestStored(
+      images_.size(), [&](std::size_t i) { return (enu_[i] - p).head<2>().norm(); },
+      [&](std::size_t i) {
+        return !(std::abs(angleDiffDeg(images_[i].pose.heading_deg, req.heading_deg)) >
+                 opt_.max_heading_diff_deg);
+      });
+  if (n.index < 0 || n.distance_m > opt_.max_distance_m) {
     if (why) {
       char buf[256];
       std::snprintf(buf, sizeof buf,
                     "no database image within %.1f m of (%.7f, %.7f) looking within %.0f deg of heading %.2f "
                     "(nearest image of any heading: %.1f m)",
                     opt_.max_distance_m, req.lat_deg, req.lon_deg, opt_.max_heading_diff_deg, req.heading_deg,
-                    nearest_any);
+                    n.nearest_any_m);
       *why = buf;
     }
     return -1;
   }
-  return best;
+  return n.index;
 }
 
 bool FolderViewSource::snaps(int i, const ViewRequest& req) const {
@@ -166,15 +161,7 @@ bool FolderViewSource::snaps(int i, const ViewRequest& req) const {
 std::string FolderViewSource::viewKey(const ViewRequest& req) const {
   const int i = nearest(req, nullptr);
   if (i < 0) return {};
-  if (snaps(i, req)) {
-    char buf[64];
-    std::snprintf(buf, sizeof buf, "|stored|f%.2f|%dx%d", req.fov_deg, req.width, req.height);
-    return images_[i].file + buf;
-  }
-  char buf[96];
-  std::snprintf(buf, sizeof buf, "|h%.2f|p%.2f|f%.2f|%dx%d", wrap360(req.heading_deg), req.pitch_deg,
-                req.fov_deg, req.width, req.height);
-  return images_[i].file + buf;
+  return images_[i].file + viewKeySuffix(req, snaps(i, req));
 }
 
 cv::Mat FolderViewSource::decoded(int index, std::string* why) const {

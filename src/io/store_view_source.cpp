@@ -13,6 +13,7 @@
 #include "core/equirect.h"
 #include "core/homography.h"
 #include "core/rotation.h"
+#include "io/stored_view_choice.h"
 
 namespace sd {
 
@@ -148,28 +149,22 @@ std::shared_ptr<const StoredView> StoreViewSource::nearestUncached(const ViewReq
   }
   std::vector<StoredView> cands = store_->aroundBox(req.lat_deg, req.lon_deg, radius);
   const Eigen::Vector3d p = frame->toEnu(req.lat_deg, req.lon_deg);
-  int best = -1;
-  double best_d = std::numeric_limits<double>::infinity(), nearest_any = best_d;
-  for (std::size_t i = 0; i < cands.size(); ++i) {
-    const StoredView& s = cands[i];
-    const double d = (frame->toEnu(s.lat_deg, s.lon_deg) - p).head<2>().norm();
-    nearest_any = std::min(nearest_any, d);
-    if (!s.panorama && std::abs(angleDiffDeg(s.heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg)
-      continue;
-    if (d < best_d) {
-      best_d = d;
-      best = static_cast<int>(i);
-    }
-  }
-  if (best < 0 || best_d > opt_.max_distance_m) {
+  const NearestStored n = nearestStored(
+      cands.size(),
+      [&](std::size_t i) { return (frame->toEnu(cands[i].lat_deg, cands[i].lon_deg) - p).head<2>().norm(); },
+      [&](std::size_t i) {
+        return cands[i].panorama ||
+               !(std::abs(angleDiffDeg(cands[i].heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg);
+      });
+  if (n.index < 0 || n.distance_m > opt_.max_distance_m) {
     if (why) {
       char buf[320];
-      if (std::isfinite(nearest_any))
+      if (std::isfinite(n.nearest_any_m))
         std::snprintf(buf, sizeof buf,
                       "no stored view within %.1f m of (%.7f, %.7f) looking within %.0f deg of heading %.2f "
                       "(nearest view of any heading: %.1f m)",
                       opt_.max_distance_m, req.lat_deg, req.lon_deg, opt_.max_heading_diff_deg,
-                      req.heading_deg, nearest_any);
+                      req.heading_deg, n.nearest_any_m);
       else
         std::snprintf(buf, sizeof buf, "no stored view within %.1f m of (%.7f, %.7f) at any heading",
                       opt_.max_distance_m, req.lat_deg, req.lon_deg);
@@ -177,7 +172,7 @@ std::shared_ptr<const StoredView> StoreViewSource::nearestUncached(const ViewReq
     }
     return nullptr;
   }
-  return std::make_shared<const StoredView>(std::move(cands[static_cast<std::size_t>(best)]));
+  return std::make_shared<const StoredView>(std::move(cands[static_cast<std::size_t>(n.index)]));
 }
 
 bool StoreViewSource::snaps(const StoredView& s, const ViewRequest& req) const {
@@ -194,15 +189,7 @@ std::string StoreViewSource::viewKey(const ViewRequest& req) const {
     return {};
   }
   if (!s) return {};
-  const std::string base = path_ + "#" + std::to_string(s->id);
-  char buf[96];
-  if (snaps(*s, req)) {
-    std::snprintf(buf, sizeof buf, "|stored|f%.2f|%dx%d", req.fov_deg, req.width, req.height);
-    return base + buf;
-  }
-  std::snprintf(buf, sizeof buf, "|h%.2f|p%.2f|f%.2f|%dx%d", wrap360(req.heading_deg), req.pitch_deg,
-                req.fov_deg, req.width, req.height);
-  return base + buf;
+  return path_ + "#" + std::to_string(s->id) + viewKeySuffix(req, snaps(*s, req));
 }
 
 cv::Mat StoreViewSource::decoded(const StoredView& s, std::string* why) const {
