@@ -32,25 +32,18 @@ PoseReadResult readComma2k19GnssText(const std::string& text, const std::string&
     const int c_t = csv.column("t_boot_s"), c_lat = csv.column("lat_deg"), c_lon = csv.column("lon_deg");
     const int c_speed = csv.column("speed_mps"), c_alt = csv.column("alt_m"),
               c_bearing = csv.column("bearing_deg");
-    for (;;) {
-      try {
-        if (!csv.next()) break;
-        PoseSample s;
-        s.t_s = csv.number(c_t);
-        s.lat_deg = csv.number(c_lat);
-        s.lon_deg = csv.number(c_lon);
-        s.speed_mps = csv.optionalNumber(c_speed);
-        if (s.speed_mps && *s.speed_mps < 0)
-          throw CsvError(csv.where(c_speed) + ": " + csv.text(c_speed) + " must not be negative");
-        s.alt_m = csv.optionalNumber(c_alt);
-        s.heading_deg = csv.optionalNumber(c_bearing);
-        out.add(s, csv.where(c_t), csv.where(c_lat), csv.where(c_lon));
-      } catch (const PoseFormatError&) {
-        throw;
-      } catch (const CsvError& e) {
-        out.bad(e.what());
-      }
-    }
+    forEachCsvRow(csv, out, [&] {
+      PoseSample s;
+      s.t_s = csv.number(c_t);
+      s.lat_deg = csv.number(c_lat);
+      s.lon_deg = csv.number(c_lon);
+      s.speed_mps = csv.optionalNumber(c_speed);
+      if (s.speed_mps && *s.speed_mps < 0)
+        throw CsvError(csv.where(c_speed) + ": " + csv.text(c_speed) + " must not be negative");
+      s.alt_m = csv.optionalNumber(c_alt);
+      s.heading_deg = csv.optionalNumber(c_bearing);
+      out.add(s, csv.where(c_t), csv.where(c_lat), csv.where(c_lon));
+    });
     if (out.result().poses.samples.empty() && out.result().bad_lines == 0)
       throw PoseFormatError(source + ": no GNSS rows after the header");
     return out.finish();

@@ -18,28 +18,21 @@ PoseReadResult readGeneric(CsvReader csv, const PoseReadOptions& options) {
     if (v && *v < 0) throw CsvError(csv.where(*c) + ": " + csv.text(*c) + " must not be negative");
     return v;
   };
-  for (;;) {
-    try {
-      if (!csv.next()) break;
-      PoseSample s;
-      s.t_s = csv.number(c_t);
-      s.lat_deg = csv.number(c_lat);
-      s.lon_deg = csv.number(c_lon);
-      s.alt_m = opt(c_alt);
-      s.heading_deg = opt(c_head);
-      s.pitch_deg = opt(c_pitch);
-      if (s.pitch_deg && std::abs(*s.pitch_deg) > 90.0)
-        throw CsvError(csv.where(*c_pitch) + ": pitch " + csv.text(*c_pitch) + " outside [-90, 90]");
-      s.roll_deg = opt(c_roll);
-      s.speed_mps = nonNegative(c_speed);
-      s.accuracy_m = nonNegative(c_acc);
-      out.add(s, csv.where(c_t), csv.where(c_lat), csv.where(c_lon));
-    } catch (const PoseFormatError&) {
-      throw;
-    } catch (const CsvError& e) {
-      out.bad(e.what());
-    }
-  }
+  poses_detail::forEachCsvRow(csv, out, [&] {
+    PoseSample s;
+    s.t_s = csv.number(c_t);
+    s.lat_deg = csv.number(c_lat);
+    s.lon_deg = csv.number(c_lon);
+    s.alt_m = opt(c_alt);
+    s.heading_deg = opt(c_head);
+    s.pitch_deg = opt(c_pitch);
+    if (s.pitch_deg && std::abs(*s.pitch_deg) > 90.0)
+      throw CsvError(csv.where(*c_pitch) + ": pitch " + csv.text(*c_pitch) + " outside [-90, 90]");
+    s.roll_deg = opt(c_roll);
+    s.speed_mps = nonNegative(c_speed);
+    s.accuracy_m = nonNegative(c_acc);
+    out.add(s, csv.where(c_t), csv.where(c_lat), csv.where(c_lon));
+  });
   if (out.result().poses.samples.empty() && out.result().bad_lines == 0)
     throw PoseFormatError(csv.file() + ": no pose rows after the header");
   return out.finish();

@@ -75,6 +75,26 @@ class Collector {
   PoseReadResult r_;
 };
 
+/// The row loop of a CSV format under the bad-line policy: row() for each data row, in order. A CsvError
+/// (a malformed row, or one that row() throws) is a bad line for `out`; a PoseFormatError ends the read.
+/// Returns the number of data rows read (malformed ones not counted).
+template <class Row>
+std::int64_t forEachCsvRow(CsvReader& csv, Collector& out, Row&& row) {
+  std::int64_t rows = 0;
+  for (;;) {
+    try {
+      if (!csv.next()) break;
+      ++rows;
+      row();
+    } catch (const PoseFormatError&) {
+      throw;
+    } catch (const CsvError& e) {
+      out.bad(e.what());
+    }
+  }
+  return rows;
+}
+
 /// Reads a whole file; throws PoseFormatError naming it when it cannot be read.
 std::string readFile(const std::string& path);
 /// Splits text into lines (LF or CRLF); the last line may lack its newline.
