@@ -206,6 +206,44 @@ void PoseInterpolator::attitude(double t, const PoseSample& a, const PoseSample*
   }
 }
 
+bool PoseInterpolator::canExtrapolate(double t, std::size_t last, bool causal, PoseLookup& r,
+                                      std::optional<double>& h, std::optional<double>& v) const {
+  const PoseSample& L = poses_.samples[last];
+  const double dt = t - L.t_s;
+  if (dt > opt_.extrapolation_horizon_s) {
+    r = noPose("beyond_horizon",
+               fmt(causal ? "t = %.6f s is %.3f s after the newest fix before it (horizon %.3f s)"
+                          : "t = %.6f s is %.3f s after the newest pose sample (horizon %.3f s)",
+                   t, dt, opt_.extrapolation_horizon_s));
+    return false;
+  }
+  h = headingAt(last, causal, &r.heading_from_motion);
+  if (!h) {
+    r = noPose("heading_unknown", fmt("no heading at the newest pose sample (t = %.6f s)", L.t_s));
+    return false;
+  }
+  v = sampleSpeed(last, causal);
+  if (!v && dt > 0) {
+    r = noPose("speed_unknown", fmt(causal ? "cannot predict %.3f s ahead: no speed at the newest pose sample"
+                                           : "cannot extrapolate %.3f s: no speed at the newest pose sample",
+                                    dt));
+    return false;
+  }
+  return true;
+}
+
+PoseLookup PoseInterpolator::extrapolated(double t, const PoseSample& from, GeoPose p,
+                                          std::optional<double> v, PoseLookup r) const {
+  const double dt = t - from.t_s;
+  p.alt_m = from.alt_m.value_or(0.0);
+  attitude(t, from, nullptr, 0.0, p, r);
+  r.pose = p;
+  r.speed_mps = v.value_or(0.0);
+  r.extrapolated = dt > 0;
+  r.age_s = dt;
+  return r;
+}
+
 PoseLookup PoseInterpolator::atCausal(double t) const {
   const auto& s = poses_.samples;
   // The newest fix at or before t; nothing after it is looked at.
@@ -218,19 +256,9 @@ PoseLookup PoseInterpolator::atCausal(double t) const {
   const auto last = static_cast<std::size_t>(it - s.begin()) - 1;
   const PoseSample& L = s[last];
   const double dt = t - L.t_s;
-  if (dt > opt_.extrapolation_horizon_s) {
-    return noPose("beyond_horizon",
-                  fmt("t = %.6f s is %.3f s after the newest fix before it (horizon %.3f s)", t, dt,
-                      opt_.extrapolation_horizon_s));
-  }
   PoseLookup r;
-  const std::optional<double> h = headingAt(last, true, &r.heading_from_motion);
-  if (!h) return noPose("heading_unknown", fmt("no heading at the newest pose sample (t = %.6f s)", L.t_s));
-  const std::optional<double> v = sampleSpeed(last, true);
-  if (!v && dt > 0) {
-    return noPose("speed_unknown",
-                  fmt("cannot predict %.3f s ahead: no speed at the newest pose sample", dt));
-  }
+  std::optional<double> h, v;
+  if (!canExtrapolate(t, last, true, r, h, v)) return r;
   // Heading rate of the newest two fixes (both causal headings), for a constant-turn prediction.
   double rate_deg_s = 0;
   if (opt_.predict_turn && last > 0 && v && *v >= opt_.min_speed_for_heading_mps) {
@@ -260,14 +288,8 @@ PoseLookup PoseInterpolator::atCausal(double t) const {
   }
   p.lat_deg = ll.lat_deg;
   p.lon_deg = ll.lon_deg;
-  p.alt_m = L.alt_m.value_or(0.0);
   p.heading_deg = wrap360(*h + rate_deg_s * dt);
-  attitude(t, L, nullptr, 0.0, p, r);
-  r.pose = p;
-  r.speed_mps = v.value_or(0.0);
-  r.extrapolated = dt > 0;
-  r.age_s = dt;
-  return r;
+  return extrapolated(t, L, p, v, r);
 }
 
 PoseLookup PoseInterpolator::at(double t) const {
@@ -287,31 +309,15 @@ PoseLookup PoseInterpolator::at(double t) const {
     const std::size_t last = s.size() - 1;
     const PoseSample& L = s[last];
     const double dt = t - L.t_s;
-    if (dt > opt_.extrapolation_horizon_s) {
-      return noPose("beyond_horizon",
-                    fmt("t = %.6f s is %.3f s after the newest pose sample (horizon %.3f s)", t, dt,
-                        opt_.extrapolation_horizon_s));
-    }
     PoseLookup r;
-    const std::optional<double> h = sampleHeading(last, &r.heading_from_motion);
-    if (!h) return noPose("heading_unknown", fmt("no heading at the newest pose sample (t = %.6f s)", L.t_s));
-    const std::optional<double> v = sampleSpeed(last, false);
-    if (!v && dt > 0) {
-      return noPose("speed_unknown",
-                    fmt("cannot extrapolate %.3f s: no speed at the newest pose sample", dt));
-    }
+    std::optional<double> h, v;
+    if (!canExtrapolate(t, last, false, r, h, v)) return r;
     GeoPose p;
     const LatLon ll = dt > 0 ? destination(L.lat_deg, L.lon_deg, *h, *v * dt) : LatLon{L.lat_deg, L.lon_deg};
     p.lat_deg = ll.lat_deg;
     p.lon_deg = ll.lon_deg;
-    p.alt_m = L.alt_m.value_or(0.0);
     p.heading_deg = *h;
-    attitude(t, L, nullptr, 0.0, p, r);
-    r.pose = p;
-    r.speed_mps = v.value_or(0.0);
-    r.extrapolated = dt > 0;
-    r.age_s = dt;
-    return r;
+    return extrapolated(t, L, p, v, r);
   }
 
   const std::size_t a = b - 1;

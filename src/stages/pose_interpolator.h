@@ -124,6 +124,16 @@ class PoseInterpolator {
   bool imuAttitudeCausal(double t_s, double& pitch_deg, double& roll_deg) const;
   void attitude(double t_s, const PoseSample& a, const PoseSample* b, double f, GeoPose& out,
                 PoseLookup& r) const;
+  /// Whether t_s (at or after sample `last`, the newest one used) can be extrapolated to, in the causal or
+  /// the smooth way: not beyond extrapolation_horizon_s, with a heading at the sample (h) and, past it, a
+  /// speed (v). False with `r` a no-pose lookup (code and reason) otherwise; true with r.heading_from_motion
+  /// set.
+  bool canExtrapolate(double t_s, std::size_t last, bool causal, PoseLookup& r, std::optional<double>& h,
+                      std::optional<double>& v) const;
+  /// The lookup `r` completed with the pose p (position and heading set) extrapolated from sample `from`:
+  /// altitude and attitude from there, the speed v, the age.
+  PoseLookup extrapolated(double t_s, const PoseSample& from, GeoPose p, std::optional<double> v,
+                          PoseLookup r) const;
 
   PoseInterpolatorOptions opt_;
   PoseLog poses_;
