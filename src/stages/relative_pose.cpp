@@ -50,6 +50,29 @@ std::vector<std::pair<int, int>> mutualMatches(const cv::Mat& a, const cv::Mat& 
   return out;
 }
 
+/// Descriptor distance of rows a (of A) and b (of B): Hamming for binary descriptors, L2 otherwise.
+double descriptorDistance(const cv::Mat& A, int a, const cv::Mat& B, int b) {
+  return cv::norm(A.row(a), B.row(b), A.type() == CV_8U ? cv::NORM_HAMMING : cv::NORM_L2);
+}
+
+/// The nearest and the second nearest candidate of one point by descriptor distance, for the ratio test.
+struct NearestTwo {
+  double best = 1e18, second = 1e18;
+  int best_j = -1;  ///< the nearest candidate (-1: none offered)
+
+  void offer(double d, int j) {
+    if (d < best) {
+      second = best;
+      best = d;
+      best_j = j;
+    } else if (d < second) {
+      second = d;
+    }
+  }
+  /// A nearest candidate that beats the second nearest by the ratio (a lone candidate passes).
+  bool passes(double ratio) const { return best_j >= 0 && best < ratio * second; }
+};
+
 /// Matches of descriptor rows a (at predicted live positions pred) among the live rows b (at pts_b) within
 /// radius_px of the prediction only: the nearest must beat the second nearest there by the ratio, and each
 /// live point keeps its best match. Pairs (index in a, index in b).
@@ -58,41 +81,27 @@ std::vector<std::pair<int, int>> guidedMatches(const cv::Mat& a, const std::vect
                                                double radius_px, double ratio) {
   std::vector<std::pair<int, int>> out;
   if (a.empty() || b.empty() || a.type() != b.type() || a.cols != b.cols) return out;
-  const int norm = a.type() == CV_8U ? cv::NORM_HAMMING : cv::NORM_L2;
   const double r2 = radius_px * radius_px;
   std::vector<double> taken(pts_b.size(), 1e18);
   std::vector<int> owner(pts_b.size(), -1);
   for (int i = 0; i < a.rows; ++i) {
     const cv::Point2f& p = pred[static_cast<std::size_t>(i)];
-    double best = 1e18, second = 1e18;
-    int best_j = -1;
+    NearestTwo n;
     for (int j = 0; j < static_cast<int>(pts_b.size()); ++j) {
       const double dx = pts_b[static_cast<std::size_t>(j)].x - p.x,
                    dy = pts_b[static_cast<std::size_t>(j)].y - p.y;
       if (dx * dx + dy * dy > r2) continue;
-      const double d = cv::norm(a.row(i), b.row(j), norm);
-      if (d < best) {
-        second = best;
-        best = d;
-        best_j = j;
-      } else if (d < second) {
-        second = d;
-      }
+      n.offer(descriptorDistance(a, i, b, j), j);
     }
-    if (best_j < 0 || !(best < ratio * second)) continue;
-    if (best < taken[static_cast<std::size_t>(best_j)]) {
-      taken[static_cast<std::size_t>(best_j)] = best;
-      owner[static_cast<std::size_t>(best_j)] = i;
+    if (!n.passes(ratio)) continue;
+    if (n.best < taken[static_cast<std::size_t>(n.best_j)]) {
+      taken[static_cast<std::size_t>(n.best_j)] = n.best;
+      owner[static_cast<std::size_t>(n.best_j)] = i;
     }
   }
   for (int j = 0; j < static_cast<int>(owner.size()); ++j)
     if (owner[static_cast<std::size_t>(j)] >= 0) out.emplace_back(owner[static_cast<std::size_t>(j)], j);
   return out;
-}
-
-/// Descriptor distance of rows a (of A) and b (of B): Hamming for binary descriptors, L2 otherwise.
-double descriptorDistance(const cv::Mat& A, int a, const cv::Mat& B, int b) {
-  return cv::norm(A.row(a), B.row(b), A.type() == CV_8U ? cv::NORM_HAMMING : cv::NORM_L2);
 }
 
 /// Matches guided by the known epipolar geometry of two database views: for each point of view 0, the
@@ -109,21 +118,13 @@ std::vector<std::pair<int, int>> epipolarMatches(const Features& f0, const Featu
     const cv::Vec3d l = F * cv::Vec3d(x0.x, x0.y, 1.0);
     const double nl = std::hypot(l[0], l[1]);
     if (nl < 1e-12) continue;
-    double best = 1e18, second = 1e18;
-    int best_j = -1;
+    NearestTwo n;
     for (int j = 0; j < static_cast<int>(f1.points.size()); ++j) {
       const cv::Point2f& x1 = f1.points[static_cast<std::size_t>(j)];
       if (std::abs(l[0] * x1.x + l[1] * x1.y + l[2]) / nl > max_px) continue;
-      const double d = descriptorDistance(f0.descriptors, i, f1.descriptors, j);
-      if (d < best) {
-        second = best;
-        best = d;
-        best_j = j;
-      } else if (d < second) {
-        second = d;
-      }
+      n.offer(descriptorDistance(f0.descriptors, i, f1.descriptors, j), j);
     }
-    if (best_j >= 0 && best < ratio * second) out.emplace_back(i, best_j);
+    if (n.passes(ratio)) out.emplace_back(i, n.best_j);
   }
   return out;
 }
