@@ -13,6 +13,7 @@
 #include "core/homography.h"
 #include "core/rotation.h"
 #include "io/image_io.h"
+#include "io/stored_view_choice.h"
 
 namespace sd {
 
@@ -25,6 +26,14 @@ std::string FolderSourceOptions::check() const {
   if (!(cache_mb >= 0)) return "cache_mb must be >= 0";
   if (!(snap_angle_deg >= 0 && snap_angle_deg <= 45)) return "snap_angle_deg must be in [0, 45]";
   return {};
+}
+
+std::size_t FolderSourceOptions::cacheBytes() const {
+  const double bytes = cache_mb * 1024 * 1024;
+  if (!(bytes > 0)) return 0;
+  return bytes < static_cast<double>(std::numeric_limits<std::size_t>::max())
+             ? static_cast<std::size_t>(bytes)
+             : std::numeric_limits<std::size_t>::max();
 }
 
 namespace {
@@ -53,7 +62,7 @@ double parseNumber(const std::string& text, const std::string& where, const std:
 }  // namespace
 
 FolderViewSource::FolderViewSource(const std::string& dir, FolderSourceOptions options)
-    : dir_(dir), opt_(options), frame_(0, 0) {
+    : dir_(dir), opt_(options), frame_(0, 0), decoded_(options.cacheBytes()) {
   if (auto err = opt_.check(); !err.empty()) throw std::invalid_argument("folder source: " + err);
   if (!fs::is_directory(dir)) throw std::runtime_error(dir + ": database folder does not exist");
   const std::string csv = (fs::path(dir) / "poses.csv").string();
@@ -121,31 +130,25 @@ int FolderViewSource::nearest(const ViewRequest& req, std::string* why) const {
     return -1;
   }
   const Eigen::Vector3d p = frame_.toEnu(req.lat_deg, req.lon_deg);
-  int best = -1;
-  double best_d = std::numeric_limits<double>::infinity(), nearest_any = best_d;
-  for (size_t i = 0; i < images_.size(); ++i) {
-    const double d = (enu_[i] - p).head<2>().norm();
-    nearest_any = std::min(nearest_any, d);
-    if (std::abs(angleDiffDeg(images_[i].pose.heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg)
-      continue;
-    if (d < best_d) {
-      best_d = d;
-      best = static_cast<int>(i);
-    }
-  }
-  if (best < 0 || best_d > opt_.max_distance_m) {
+  const NearestStored n = nearestStored(
+      images_.size(), [&](std::size_t i) { return (enu_[i] - p).head<2>().norm(); },
+      [&](std::size_t i) {
+        return !(std::abs(angleDiffDeg(images_[i].pose.heading_deg, req.heading_deg)) >
+                 opt_.max_heading_diff_deg);
+      });
+  if (n.index < 0 || n.distance_m > opt_.max_distance_m) {
     if (why) {
       char buf[256];
       std::snprintf(buf, sizeof buf,
                     "no database image within %.1f m of (%.7f, %.7f) looking within %.0f deg of heading %.2f "
                     "(nearest image of any heading: %.1f m)",
                     opt_.max_distance_m, req.lat_deg, req.lon_deg, opt_.max_heading_diff_deg, req.heading_deg,
-                    nearest_any);
+                    n.nearest_any_m);
       *why = buf;
     }
     return -1;
   }
-  return best;
+  return n.index;
 }
 
 bool FolderViewSource::snaps(int i, const ViewRequest& req) const {
@@ -158,43 +161,14 @@ bool FolderViewSource::snaps(int i, const ViewRequest& req) const {
 std::string FolderViewSource::viewKey(const ViewRequest& req) const {
   const int i = nearest(req, nullptr);
   if (i < 0) return {};
-  if (snaps(i, req)) {
-    char buf[64];
-    std::snprintf(buf, sizeof buf, "|stored|f%.2f|%dx%d", req.fov_deg, req.width, req.height);
-    return images_[i].file + buf;
-  }
-  char buf[96];
-  std::snprintf(buf, sizeof buf, "|h%.2f|p%.2f|f%.2f|%dx%d", wrap360(req.heading_deg), req.pitch_deg,
-                req.fov_deg, req.width, req.height);
-  return images_[i].file + buf;
+  return images_[i].file + viewKeySuffix(req, snaps(i, req));
 }
 
 cv::Mat FolderViewSource::decoded(int index, std::string* why) const {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    auto it = cache_.find(index);
-    if (it != cache_.end()) {
-      lru_.splice(lru_.begin(), lru_, it->second.second);
-      return it->second.first;
-    }
-  }
-  cv::Mat img = loadImage(images_[index].file, why);  // decode outside the lock
-  if (img.empty()) return img;
-  std::lock_guard<std::mutex> lock(mu_);
-  if (cache_.count(index)) return cache_[index].first;
-  const size_t bytes = img.total() * img.elemSize();
-  const size_t budget = static_cast<size_t>(opt_.cache_mb * 1024 * 1024);
-  while (!lru_.empty() && cache_bytes_ + bytes > budget) {
-    auto victim = cache_.find(lru_.back());
-    cache_bytes_ -= victim->second.first.total() * victim->second.first.elemSize();
-    cache_.erase(victim);
-    lru_.pop_back();
-  }
-  if (bytes <= budget) {
-    lru_.push_front(index);
-    cache_[index] = {img, lru_.begin()};
-    cache_bytes_ += bytes;
-  }
+  const std::string key = std::to_string(index);
+  if (const auto hit = decoded_.get(key)) return *hit;
+  cv::Mat img = loadImage(images_[index].file, why);  // decoded outside the cache's lock
+  if (!img.empty()) decoded_.put(key, std::make_shared<const cv::Mat>(img), matBytes(img));
   return img;
 }
 

@@ -13,6 +13,7 @@
 #include "core/equirect.h"
 #include "core/homography.h"
 #include "core/rotation.h"
+#include "io/stored_view_choice.h"
 
 namespace sd {
 
@@ -34,7 +35,8 @@ StoreViewSource::StoreViewSource(const std::string& path, FolderSourceOptions op
     : path_(path),
       opt_(options),
       store_(std::make_unique<ImageryStore>(path, ImageryStore::Mode::kReadOnly)),
-      frame_(anchorOf(*store_, allow_empty)) {
+      frame_(anchorOf(*store_, allow_empty)),
+      decoded_(options.cacheBytes()) {
   if (auto err = opt_.check(); !err.empty()) throw std::invalid_argument("store source: " + err);
   const StoreInfo info = store_->info();
   count_ = info.images;
@@ -147,28 +149,22 @@ std::shared_ptr<const StoredView> StoreViewSource::nearestUncached(const ViewReq
   }
   std::vector<StoredView> cands = store_->aroundBox(req.lat_deg, req.lon_deg, radius);
   const Eigen::Vector3d p = frame->toEnu(req.lat_deg, req.lon_deg);
-  int best = -1;
-  double best_d = std::numeric_limits<double>::infinity(), nearest_any = best_d;
-  for (std::size_t i = 0; i < cands.size(); ++i) {
-    const StoredView& s = cands[i];
-    const double d = (frame->toEnu(s.lat_deg, s.lon_deg) - p).head<2>().norm();
-    nearest_any = std::min(nearest_any, d);
-    if (!s.panorama && std::abs(angleDiffDeg(s.heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg)
-      continue;
-    if (d < best_d) {
-      best_d = d;
-      best = static_cast<int>(i);
-    }
-  }
-  if (best < 0 || best_d > opt_.max_distance_m) {
+  const NearestStored n = nearestStored(
+      cands.size(),
+      [&](std::size_t i) { return (frame->toEnu(cands[i].lat_deg, cands[i].lon_deg) - p).head<2>().norm(); },
+      [&](std::size_t i) {
+        return cands[i].panorama ||
+               !(std::abs(angleDiffDeg(cands[i].heading_deg, req.heading_deg)) > opt_.max_heading_diff_deg);
+      });
+  if (n.index < 0 || n.distance_m > opt_.max_distance_m) {
     if (why) {
       char buf[320];
-      if (std::isfinite(nearest_any))
+      if (std::isfinite(n.nearest_any_m))
         std::snprintf(buf, sizeof buf,
                       "no stored view within %.1f m of (%.7f, %.7f) looking within %.0f deg of heading %.2f "
                       "(nearest view of any heading: %.1f m)",
                       opt_.max_distance_m, req.lat_deg, req.lon_deg, opt_.max_heading_diff_deg,
-                      req.heading_deg, nearest_any);
+                      req.heading_deg, n.nearest_any_m);
       else
         std::snprintf(buf, sizeof buf, "no stored view within %.1f m of (%.7f, %.7f) at any heading",
                       opt_.max_distance_m, req.lat_deg, req.lon_deg);
@@ -176,7 +172,7 @@ std::shared_ptr<const StoredView> StoreViewSource::nearestUncached(const ViewReq
     }
     return nullptr;
   }
-  return std::make_shared<const StoredView>(std::move(cands[static_cast<std::size_t>(best)]));
+  return std::make_shared<const StoredView>(std::move(cands[static_cast<std::size_t>(n.index)]));
 }
 
 bool StoreViewSource::snaps(const StoredView& s, const ViewRequest& req) const {
@@ -193,52 +189,24 @@ std::string StoreViewSource::viewKey(const ViewRequest& req) const {
     return {};
   }
   if (!s) return {};
-  const std::string base = path_ + "#" + std::to_string(s->id);
-  char buf[96];
-  if (snaps(*s, req)) {
-    std::snprintf(buf, sizeof buf, "|stored|f%.2f|%dx%d", req.fov_deg, req.width, req.height);
-    return base + buf;
-  }
-  std::snprintf(buf, sizeof buf, "|h%.2f|p%.2f|f%.2f|%dx%d", wrap360(req.heading_deg), req.pitch_deg,
-                req.fov_deg, req.width, req.height);
-  return base + buf;
+  return path_ + "#" + std::to_string(s->id) + viewKeySuffix(req, snaps(*s, req));
 }
 
 cv::Mat StoreViewSource::decoded(const StoredView& s, std::string* why) const {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    auto it = cache_.find(s.id);
-    if (it != cache_.end()) {
-      lru_.splice(lru_.begin(), lru_, it->second.second);
-      return it->second.first;
-    }
-  }
+  const std::string key = std::to_string(s.id);
+  if (const auto hit = decoded_.get(key)) return *hit;
   const auto full = store_->get(s.id, true);
   if (!full) {
     if (why) *why = path_ + ": view " + std::to_string(s.id) + " vanished from the store";
     return {};
   }
   std::string w;
-  cv::Mat img = decodeViewBlob(full->jpeg, kMaxPixels, &w);  // decode outside the lock
+  cv::Mat img = decodeViewBlob(full->jpeg, kMaxPixels, &w);  // decoded outside the cache's lock
   if (img.empty()) {
     if (why) *why = path_ + ": view " + std::to_string(s.id) + ": " + w;
     return img;
   }
-  std::lock_guard<std::mutex> lock(mu_);
-  if (cache_.count(s.id)) return cache_[s.id].first;
-  const size_t bytes = img.total() * img.elemSize();
-  const size_t budget = static_cast<size_t>(opt_.cache_mb * 1024 * 1024);
-  while (!lru_.empty() && cache_bytes_ + bytes > budget) {
-    auto victim = cache_.find(lru_.back());
-    cache_bytes_ -= victim->second.first.total() * victim->second.first.elemSize();
-    cache_.erase(victim);
-    lru_.pop_back();
-  }
-  if (bytes <= budget) {
-    lru_.push_front(s.id);
-    cache_[s.id] = {img, lru_.begin()};
-    cache_bytes_ += bytes;
-  }
+  decoded_.put(key, std::make_shared<const cv::Mat>(img), matBytes(img));
   return img;
 }
 
