@@ -37,9 +37,7 @@ PoseReadResult readComma2k19GnssText(const std::string& text, const std::string&
       s.t_s = csv.number(c_t);
       s.lat_deg = csv.number(c_lat);
       s.lon_deg = csv.number(c_lon);
-      s.speed_mps = csv.optionalNumber(c_speed);
-      if (s.speed_mps && *s.speed_mps < 0)
-        throw CsvError(csv.where(c_speed) + ": " + csv.text(c_speed) + " must not be negative");
+      s.speed_mps = optionalNonNegative(csv, c_speed);
       s.alt_m = csv.optionalNumber(c_alt);
       s.heading_deg = csv.optionalNumber(c_bearing);
       out.add(s, csv.where(c_t), csv.where(c_lat), csv.where(c_lon));

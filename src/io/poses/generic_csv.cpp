@@ -14,9 +14,7 @@ PoseReadResult readGeneric(CsvReader csv, const PoseReadOptions& options) {
   const auto c_speed = csv.findColumn("speed_mps"), c_acc = csv.findColumn("accuracy_m");
   auto opt = [&](std::optional<int> c) { return c ? csv.optionalNumber(*c) : std::nullopt; };
   auto nonNegative = [&](std::optional<int> c) {
-    auto v = opt(c);
-    if (v && *v < 0) throw CsvError(csv.where(*c) + ": " + csv.text(*c) + " must not be negative");
-    return v;
+    return c ? poses_detail::optionalNonNegative(csv, *c) : std::nullopt;
   };
   poses_detail::forEachCsvRow(csv, out, [&] {
     PoseSample s;

@@ -46,7 +46,7 @@ PoseReadResult readGoProGps5Text(const std::string& text, const std::string& sou
     const int c_t = csv.column("t_video_s"), c_lat = csv.column("lat_deg"), c_lon = csv.column("lon_deg");
     const int c_alt = csv.column("alt_m"), c_speed = csv.column("speed2d_mps");
     const auto c_fix = csv.findColumn("gps_fix");
-    const std::int64_t rows = forEachCsvRow(csv, out, [&] {
+    forEachCsvRow(csv, out, [&] {
       if (c_fix && !csv.empty(*c_fix) && csv.integer(*c_fix) < 2) {
         out.noFix();
         return;
@@ -56,12 +56,10 @@ PoseReadResult readGoProGps5Text(const std::string& text, const std::string& sou
       s.lat_deg = csv.number(c_lat);
       s.lon_deg = csv.number(c_lon);
       s.alt_m = csv.optionalNumber(c_alt);
-      s.speed_mps = csv.optionalNumber(c_speed);
-      if (s.speed_mps && *s.speed_mps < 0)
-        throw CsvError(csv.where(c_speed) + ": " + csv.text(c_speed) + " must not be negative");
+      s.speed_mps = optionalNonNegative(csv, c_speed);
       out.add(s, csv.where(c_t), csv.where(c_lat), csv.where(c_lon));
     });
-    if (rows == 0 && out.result().bad_lines == 0)
+    if (csv.rows() == 0 && out.result().bad_lines == 0)
       throw PoseFormatError(source + ": no GPS5 rows after the header");
     return out.finish();
   } catch (const PoseFormatError&) {

@@ -77,14 +77,12 @@ class Collector {
 
 /// The row loop of a CSV format under the bad-line policy: row() for each data row, in order. A CsvError
 /// (a malformed row, or one that row() throws) is a bad line for `out`; a PoseFormatError ends the read.
-/// Returns the number of data rows read (malformed ones not counted).
+/// `csv.rows()` counts the rows read, malformed ones too.
 template <class Row>
-std::int64_t forEachCsvRow(CsvReader& csv, Collector& out, Row&& row) {
-  std::int64_t rows = 0;
+void forEachCsvRow(CsvReader& csv, Collector& out, Row&& row) {
   for (;;) {
     try {
       if (!csv.next()) break;
-      ++rows;
       row();
     } catch (const PoseFormatError&) {
       throw;
@@ -92,7 +90,14 @@ std::int64_t forEachCsvRow(CsvReader& csv, Collector& out, Row&& row) {
       out.bad(e.what());
     }
   }
-  return rows;
+}
+
+/// A cell of the current row as CsvReader::optionalNumber(); a negative value (a speed, an accuracy) throws
+/// CsvError "file:line:column (name): TEXT must not be negative", a bad line.
+inline std::optional<double> optionalNonNegative(const CsvReader& csv, int col) {
+  const auto v = csv.optionalNumber(col);
+  if (v && *v < 0) throw CsvError(csv.where(col) + ": " + csv.text(col) + " must not be negative");
+  return v;
 }
 
 /// Reads a whole file; throws PoseFormatError naming it when it cannot be read.
