@@ -8,6 +8,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(SAFEDRIVE_WERROR "Treat compiler warnings as errors" OFF)
 option(SAFEDRIVE_BUILD_TESTS "Build the doctest suite" ON)
+option(SAFEDRIVE_UNITY "Compile each library as a few unity files (a cold build in about half the time)" ON)
 option(SAFEDRIVE_FUZZ "Build the libFuzzer targets in fuzz/ (clang only: the fuzz preset, tools/fuzz.sh)" OFF)
 set(SAFEDRIVE_SANITIZE "" CACHE STRING "Sanitizers to enable: address,undefined | thread | empty")
 
@@ -61,6 +62,12 @@ function(safedrive_library name dir)
     add_library(${name} STATIC ${_srcs})
     target_include_directories(${name} PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/src")
     target_link_libraries(${name} PRIVATE safedrive_warnings)
+    # Unity files of 8 sources: the headers every file includes (OpenCV, Eigen, CLI11, nlohmann/json) are
+    # compiled, and their inline code generated, once per batch instead of once per file. Measured on the
+    # 2-core machine, cold, -O2 -g, idle: the five libraries in 2 min 16 s instead of 5 min 21 s. A source
+    # changed rebuilds its batch; -DSAFEDRIVE_UNITY=OFF builds file by file. (A precompiled header was
+    # tried and gave nothing: parsing is not where the time goes, code generation and debug info are.)
+    set_target_properties(${name} PROPERTIES UNITY_BUILD ${SAFEDRIVE_UNITY} UNITY_BUILD_BATCH_SIZE 8)
   else()  # a folder with headers only (so far)
     add_library(${name} INTERFACE)
     target_include_directories(${name} INTERFACE "${CMAKE_CURRENT_SOURCE_DIR}/src")

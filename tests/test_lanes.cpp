@@ -34,9 +34,7 @@ const std::vector<std::string> kAdvanced = {
     "test3.jpg",           "test4.jpg",           "test5.jpg", "test6.jpg"};
 
 // The default detector: config/default.yaml's lanes section (the classifying detector of issue 7).
-LaneDetectorOptions defaultLanes() {
-  return loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml").lanes;
-}
+LaneDetectorOptions defaultLanes() { return test::projectConfig("default").lanes; }
 
 cv::Mat load(const std::string& relative) {
   const std::string path = test::dataPath(relative);

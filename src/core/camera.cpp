@@ -4,17 +4,17 @@
 #include <numbers>
 #include <stdexcept>
 
+#include "core/units.h"
+
 namespace sd {
 
-namespace {
-constexpr double kDeg = std::numbers::pi / 180.0;
-}
+namespace {}
 
 CameraIntrinsics CameraIntrinsics::fromFov(double hfov_deg, int width, int height) {
   CameraIntrinsics c;
   c.width = width;
   c.height = height;
-  c.fx = c.fy = 0.5 * width / std::tan(0.5 * hfov_deg * kDeg);
+  c.fx = c.fy = 0.5 * width / std::tan(0.5 * hfov_deg * kDegToRad);
   c.cx = 0.5 * width - 0.5;
   c.cy = 0.5 * height - 0.5;
   return c;
@@ -58,8 +58,8 @@ CameraIntrinsics CameraIntrinsics::loadCalibration(const std::string& path) {
 
 cv::Matx33d CameraIntrinsics::K() const { return {fx, 0, cx, 0, fy, cy, 0, 0, 1}; }
 
-double CameraIntrinsics::hfovDeg() const { return 2.0 * std::atan(0.5 * width / fx) / kDeg; }
-double CameraIntrinsics::vfovDeg() const { return 2.0 * std::atan(0.5 * height / fy) / kDeg; }
+double CameraIntrinsics::hfovDeg() const { return 2.0 * std::atan(0.5 * width / fx) / kDegToRad; }
+double CameraIntrinsics::vfovDeg() const { return 2.0 * std::atan(0.5 * height / fy) / kDegToRad; }
 
 CameraIntrinsics CameraIntrinsics::scaled(int new_width, int new_height) const {
   CameraIntrinsics c = *this;

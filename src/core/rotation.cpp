@@ -5,15 +5,14 @@
 #include <numbers>
 
 #include "core/geodesy.h"
+#include "core/units.h"
 
 namespace sd {
 
-namespace {
-constexpr double kDeg = std::numbers::pi / 180.0;
-}
+namespace {}
 
 Eigen::Matrix3d cameraToEnu(double heading_deg, double pitch_deg, double roll_deg) {
-  const double h = heading_deg * kDeg, p = pitch_deg * kDeg, r = roll_deg * kDeg;
+  const double h = heading_deg * kDegToRad, p = pitch_deg * kDegToRad, r = roll_deg * kDegToRad;
   // Forward and right before roll; down completes the right-handed triad x=right, y=down, z=forward.
   Eigen::Vector3d f(std::sin(h) * std::cos(p), std::cos(h) * std::cos(p), std::sin(p));
   Eigen::Vector3d right(std::cos(h), -std::sin(h), 0.0);
@@ -56,12 +55,12 @@ Eigen::Matrix3d quaternionToMatrix(double w, double x, double y, double z) {
 void enuToHeadingPitchRoll(const Eigen::Matrix3d& R, double& heading_deg, double& pitch_deg,
                            double& roll_deg) {
   const Eigen::Vector3d f = R.col(2);
-  pitch_deg = std::asin(std::clamp(f.z(), -1.0, 1.0)) / kDeg;
-  heading_deg = wrap360(std::atan2(f.x(), f.y()) / kDeg);
+  pitch_deg = std::asin(std::clamp(f.z(), -1.0, 1.0)) / kDegToRad;
+  heading_deg = wrap360(std::atan2(f.x(), f.y()) / kDegToRad);
   Eigen::Matrix3d R0 = cameraToEnu(heading_deg, pitch_deg, 0.0);
   // Roll is the angle from the unrolled right axis to the actual one, about forward.
   const Eigen::Vector3d right0 = R0.col(0), down0 = R0.col(1), right = R.col(0);
-  roll_deg = std::atan2(right.dot(down0), right.dot(right0)) / kDeg;
+  roll_deg = std::atan2(right.dot(down0), right.dot(right0)) / kDegToRad;
 }
 
 Eigen::Vector3d roadNormalDownInCamera(double pitch_deg, double roll_deg) {

@@ -5,6 +5,7 @@
 // `fetch-mapillary` walk a route through one ImageryProvider (app/cmd_db.cpp).
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "io/imagery_store.h"
@@ -36,6 +37,14 @@ struct FetchOutcome {
   int already = 0;      ///< views found stored already
   std::string message;  ///< what happened, for the user (never holds a key or token)
 };
+
+/// A FetchOutcome with no views counted: a status and its message.
+inline FetchOutcome fetchOutcome(FetchStatus status, std::string message) {
+  FetchOutcome o;
+  o.status = status;
+  o.message = std::move(message);
+  return o;
+}
 
 class ImageryProvider {
  public:

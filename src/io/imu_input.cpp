@@ -5,12 +5,12 @@
 #include <deque>
 #include <numbers>
 
+#include "core/units.h"
 #include "io/csv.h"
 
 namespace sd {
 
 namespace {
-constexpr double kDeg = std::numbers::pi / 180.0;
 
 bool has(const std::vector<std::string>& h, const char* name) {
   return std::find(h.begin(), h.end(), name) != h.end();
@@ -37,13 +37,13 @@ void quaternionPitchRoll(double qw, double qx, double qy, double qz, double& pit
   const double r20 = 2 * (qx * qz - qw * qy);
   const double r21 = 2 * (qy * qz + qw * qx);
   const double r22 = 1 - 2 * (qx * qx + qy * qy);
-  pitch_deg = std::asin(std::clamp(-r20, -1.0, 1.0)) / kDeg;
-  roll_deg = std::atan2(r21, r22) / kDeg;
+  pitch_deg = std::asin(std::clamp(-r20, -1.0, 1.0)) / kDegToRad;
+  roll_deg = std::atan2(r21, r22) / kDegToRad;
 }
 
 void gravityPitchRoll(double ax, double ay, double az, double& pitch_deg, double& roll_deg) {
-  pitch_deg = std::atan2(ax, std::hypot(ay, az)) / kDeg;
-  roll_deg = std::atan2(-ay, -az) / kDeg;
+  pitch_deg = std::atan2(ax, std::hypot(ay, az)) / kDegToRad;
+  roll_deg = std::atan2(-ay, -az) / kDegToRad;
 }
 
 ImuLog readImuInput(const std::string& path, const ImuInputOptions& options) {

@@ -46,13 +46,6 @@ struct Candidate {
   bool pano = false;
 };
 
-FetchOutcome outcome(FetchStatus s, std::string msg) {
-  FetchOutcome o;
-  o.status = s;
-  o.message = std::move(msg);
-  return o;
-}
-
 double num(const nlohmann::json& j, const char* k, double otherwise) {
   return j.contains(k) && j[k].is_number() ? j[k].get<double>() : otherwise;
 }
@@ -102,12 +95,12 @@ FetchOutcome MapillaryProvider::fetchInto(const ProviderRequest& req, ImagerySto
     try {
       j = nlohmann::json::parse(resp.body);
     } catch (const std::exception&) {
-      if (page == 1) return outcome(FetchStatus::kFailed, what + ": the answer is not JSON");
+      if (page == 1) return fetchOutcome(FetchStatus::kFailed, what + ": the answer is not JSON");
       paging_note = "; " + pwhat + ": the answer is not JSON: the earlier pages' images used";
       break;
     }
     if (!j.is_object() || !j.contains("data") || !j["data"].is_array()) {
-      if (page == 1) return outcome(FetchStatus::kFailed, what + ": the answer has no \"data\" array");
+      if (page == 1) return fetchOutcome(FetchStatus::kFailed, what + ": the answer has no \"data\" array");
       paging_note = "; " + pwhat + ": the answer has no \"data\" array: the earlier pages' images used";
       break;
     }

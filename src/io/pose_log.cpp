@@ -8,6 +8,7 @@
 
 #include "core/geodesy.h"
 #include "core/rotation.h"
+#include "core/units.h"
 #include "io/csv.h"
 #include "io/poses/comma2k19.h"
 #include "io/poses/generic_csv.h"
@@ -16,8 +17,6 @@
 namespace sd {
 
 namespace {
-
-constexpr double kDeg = M_PI / 180.0;
 
 void checkIncreasing(const CsvReader& csv, int col, double t, const std::vector<double>& times) {
   if (!times.empty() && !(t > times.back())) {
@@ -155,7 +154,7 @@ std::vector<FusedFramePose> readComma2k19FramesPose(const std::string& frames_po
       throw CsvError(csv.where(c_qw) + ": orientation quaternion is not of unit length");
     const Eigen::Matrix3d R_ecef_dev = quaternionToMatrix(qw, qx, qy, qz);
     // Rows of the ECEF -> ENU rotation at this point: east, north, up.
-    const double la = ll.lat_deg * kDeg, lo = ll.lon_deg * kDeg;
+    const double la = ll.lat_deg * kDegToRad, lo = ll.lon_deg * kDegToRad;
     Eigen::Matrix3d R_enu_ecef;
     R_enu_ecef << -std::sin(lo), std::cos(lo), 0.0, -std::sin(la) * std::cos(lo),
         -std::sin(la) * std::sin(lo), std::cos(la), std::cos(la) * std::cos(lo), std::cos(la) * std::sin(lo),
@@ -211,8 +210,8 @@ ImuLog imuLogFromComma2k19Accel(const std::string& accel_csv, const PoseLog& spe
     const double ax = fx[i] - interp(ts, dv, t[i]);
     ImuSample s;
     s.t_s = t[i];
-    s.pitch_deg = std::atan2(ax, std::hypot(fy[i], fz[i])) / kDeg;
-    s.roll_deg = std::atan2(-fy[i], -fz[i]) / kDeg;
+    s.pitch_deg = std::atan2(ax, std::hypot(fy[i], fz[i])) / kDegToRad;
+    s.roll_deg = std::atan2(-fy[i], -fz[i]) / kDegToRad;
     log.samples.push_back(s);
   }
   return log;

@@ -124,13 +124,6 @@ void waitBackoff(const StreetViewOptions& o, int attempt) {
   std::this_thread::sleep_for(std::chrono::duration<double>(w));
 }
 
-FetchOutcome outcome(FetchStatus s, std::string msg) {
-  FetchOutcome o;
-  o.status = s;
-  o.message = std::move(msg);
-  return o;
-}
-
 }  // namespace
 
 FetchOutcome StreetViewProvider::metadata(const ProviderRequest& req, Metadata* m) {
@@ -147,10 +140,10 @@ FetchOutcome StreetViewProvider::metadata(const ProviderRequest& req, Metadata* 
     try {
       j = nlohmann::json::parse(r.body);
     } catch (const std::exception&) {
-      return outcome(FetchStatus::kFailed, what + ": the answer is not JSON");
+      return fetchOutcome(FetchStatus::kFailed, what + ": the answer is not JSON");
     }
     if (!j.is_object() || !j.contains("status") || !j["status"].is_string())
-      return outcome(FetchStatus::kFailed, what + ": the answer has no status");
+      return fetchOutcome(FetchStatus::kFailed, what + ": the answer has no status");
     const std::string status = j["status"];
     const std::string detail =
         j.contains("error_message") && j["error_message"].is_string()
@@ -158,7 +151,7 @@ FetchOutcome StreetViewProvider::metadata(const ProviderRequest& req, Metadata* 
             : "";
     if (status == "OK") {
       if (!j.contains("pano_id") || !j["pano_id"].is_string() || j["pano_id"].get<std::string>().empty())
-        return outcome(FetchStatus::kFailed, what + ": status OK without a pano_id");
+        return fetchOutcome(FetchStatus::kFailed, what + ": status OK without a pano_id");
       m->pano_id = j["pano_id"];
       m->lat = req.lat_deg;
       m->lon = req.lon_deg;
@@ -171,35 +164,35 @@ FetchOutcome StreetViewProvider::metadata(const ProviderRequest& req, Metadata* 
       }
       if (j.contains("copyright") && j["copyright"].is_string()) m->copyright = j["copyright"];
       if (j.contains("date") && j["date"].is_string()) m->date = j["date"];
-      return outcome(FetchStatus::kStored, "");
+      return fetchOutcome(FetchStatus::kStored, "");
     }
     if (status == "ZERO_RESULTS")
-      return outcome(FetchStatus::kNoImagery, what + ": ZERO_RESULTS: no Street View panorama within " +
-                                                  std::to_string(std::lround(opt_.radius_m)) + " m");
+      return fetchOutcome(FetchStatus::kNoImagery, what + ": ZERO_RESULTS: no Street View panorama within " +
+                                                       std::to_string(std::lround(opt_.radius_m)) + " m");
     if (status == "NOT_FOUND")
-      return outcome(FetchStatus::kNoImagery,
-                     what + ": NOT_FOUND: the location could not be found (no panorama there)" + detail);
+      return fetchOutcome(FetchStatus::kNoImagery,
+                          what + ": NOT_FOUND: the location could not be found (no panorama there)" + detail);
     if (status == "REQUEST_DENIED")
-      return outcome(FetchStatus::kDenied, what + ": REQUEST_DENIED: the API key in $" + opt_.key_env +
-                                               " is invalid or the Street View Static API is not enabled "
-                                               "for its project" +
-                                               (secret_.empty() ? "" : ", or the URL signature is wrong") +
-                                               detail);
+      return fetchOutcome(FetchStatus::kDenied,
+                          what + ": REQUEST_DENIED: the API key in $" + opt_.key_env +
+                              " is invalid or the Street View Static API is not enabled "
+                              "for its project" +
+                              (secret_.empty() ? "" : ", or the URL signature is wrong") + detail);
     if (status == "OVER_QUERY_LIMIT" || status == "UNKNOWN_ERROR") {
       if (attempt < opt_.retries) {
         waitBackoff(opt_, attempt);
         continue;
       }
       if (status == "OVER_QUERY_LIMIT")
-        return outcome(FetchStatus::kOverQuota,
-                       what + ": OVER_QUERY_LIMIT after " + std::to_string(attempt + 1) +
-                           " attempts: the key's quota is used up; try again later" + detail);
-      return outcome(FetchStatus::kFailed, what + ": UNKNOWN_ERROR (a server error) after " +
-                                               std::to_string(attempt + 1) + " attempts" + detail);
+        return fetchOutcome(FetchStatus::kOverQuota,
+                            what + ": OVER_QUERY_LIMIT after " + std::to_string(attempt + 1) +
+                                " attempts: the key's quota is used up; try again later" + detail);
+      return fetchOutcome(FetchStatus::kFailed, what + ": UNKNOWN_ERROR (a server error) after " +
+                                                    std::to_string(attempt + 1) + " attempts" + detail);
     }
     if (status == "INVALID_REQUEST")
-      return outcome(FetchStatus::kFailed, what + ": INVALID_REQUEST (a bad parameter)" + detail);
-    return outcome(FetchStatus::kFailed, what + ": unexpected status '" + http_.redact(status) + "'");
+      return fetchOutcome(FetchStatus::kFailed, what + ": INVALID_REQUEST (a bad parameter)" + detail);
+    return fetchOutcome(FetchStatus::kFailed, what + ": unexpected status '" + http_.redact(status) + "'");
   }
 }
 
@@ -244,7 +237,7 @@ FetchOutcome StreetViewProvider::fetchInto(const ProviderRequest& req, ImagerySt
   if (!r.ok()) return httpFailureOutcome(r, what, opt_.key_env);
   int jw = 0, jh = 0;
   if (const std::string why = checkFetchedJpeg(r.body, opt_.max_pixels, &jw, &jh); !why.empty())
-    return outcome(FetchStatus::kFailed, what + ": " + why);
+    return fetchOutcome(FetchStatus::kFailed, what + ": " + why);
 
   StoredView v;
   v.lat_deg = m.lat;

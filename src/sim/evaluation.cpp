@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include "core/geodesy.h"
+#include "core/units.h"
 
 namespace sd::sim {
 
@@ -200,9 +201,8 @@ LateralResult lateralErrorAhead(const cv::Mat& pred, const TruthFrame& tf, doubl
   if (tf.width <= 0 || tf.height <= 0 || tf.fov_deg <= 0) return r;
   const CameraIntrinsics K = CameraIntrinsics::fromFov(tf.fov_deg, tf.width, tf.height);
   const double h = tf.pose.alt_m > 0 ? tf.pose.alt_m : 1.4;
-  constexpr double kDeg = 3.14159265358979323846 / 180.0;
   // Angle below the optical axis of the road point ahead_m in front (pitch positive up).
-  const double below = std::atan2(h, ahead_m) + tf.pose.pitch_deg * kDeg;
+  const double below = std::atan2(h, ahead_m) + tf.pose.pitch_deg * kDegToRad;
   const double y = K.cy + K.fy * std::tan(below);
   const double depth = std::hypot(ahead_m, h) * std::cos(below);
   const int row = static_cast<int>(std::lround(y));

@@ -9,13 +9,13 @@
 #include <vector>
 
 #include "core/rotation.h"
+#include "core/units.h"
 #include "sim/conditions.h"
 #include "sim/rng.h"
 
 namespace sd::sim {
 
 namespace {
-constexpr double kDeg = std::numbers::pi / 180.0;
 const cv::Vec3f kWhitePaint(235, 235, 240);
 const cv::Vec3f kYellowPaint(40, 200, 230);
 
@@ -125,7 +125,8 @@ cv::Vec3f Renderer::shade(const Hit& h, const Eigen::Vector3d& dir, double range
       const Eigen::Vector3d v = h.p - L.head_pos;
       const double r = v.norm();
       const double ca = v.dot(L.head_dir) / std::max(r, 1e-6);
-      const double cone = smooth01((ca - std::cos(28 * kDeg)) / (std::cos(12 * kDeg) - std::cos(28 * kDeg)));
+      const double cone =
+          smooth01((ca - std::cos(28 * kDegToRad)) / (std::cos(12 * kDegToRad) - std::cos(28 * kDegToRad)));
       const double facing = h.kind == Hit::kObject ? std::max(0.0, -h.n.dot(v) / std::max(r, 1e-6)) : 1.0;
       const double i = c.night * c.headlights * 1.6 * cone * facing / (1 + (r / 14) * (r / 14));
       artificial += cv::Vec3f(0.9f, 0.97f, 1.0f) * static_cast<float>(i);
@@ -168,7 +169,7 @@ Renderer::Light Renderer::light(const ConditionOptions& cond) const {
   const World& world = scene_.world();
   Light L;
   L.c = cond;
-  const double el = cond.sun_elevation_deg * kDeg, az = cond.sun_azimuth_deg * kDeg;
+  const double el = cond.sun_elevation_deg * kDegToRad, az = cond.sun_azimuth_deg * kDegToRad;
   L.sun = Eigen::Vector3d(std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), std::sin(el));
   L.norm = 0.5 + 0.5 * std::max(0.05, L.sun.z());
   L.day = 1.0 - 0.94 * cond.night;
@@ -231,7 +232,7 @@ RenderOutput Renderer::renderPanorama(const GeoPose& pose, int width, const Cond
   const int W = width, H = width / 2;
   std::vector<double> sin_az(W), cos_az(W);
   for (int u = 0; u < W; ++u) {
-    const double azim = (pose.heading_deg + ((u + 0.5) / W - 0.5) * 360.0) * kDeg;
+    const double azim = (pose.heading_deg + ((u + 0.5) / W - 0.5) * 360.0) * kDegToRad;
     sin_az[u] = std::sin(azim);
     cos_az[u] = std::cos(azim);
   }
@@ -244,7 +245,7 @@ RenderOutput Renderer::renderPanorama(const GeoPose& pose, int width, const Cond
       auto* img = out.image.ptr<cv::Vec3b>(v);
       auto* dep = out.depth.ptr<float>(v);
       auto* mk = out.marker.ptr<uchar>(v);
-      const double elev = (90.0 - (v + 0.5) * 180.0 / H) * kDeg;
+      const double elev = (90.0 - (v + 0.5) * 180.0 / H) * kDegToRad;
       const double ce = std::cos(elev), se = std::sin(elev);
       for (int u = 0; u < W; ++u) {
         const Eigen::Vector3d d(sin_az[u] * ce, cos_az[u] * ce, se);

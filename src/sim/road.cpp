@@ -4,10 +4,11 @@
 #include <numbers>
 #include <opencv2/imgproc.hpp>
 
+#include "core/units.h"
+
 namespace sd::sim {
 
 namespace {
-constexpr double kDeg = std::numbers::pi / 180.0;
 Eigen::Vector2d fwd(double h) { return {std::sin(h), std::cos(h)}; }
 Eigen::Vector2d right(double h) { return {std::cos(h), -std::sin(h)}; }
 double posMod(double x, double m) {
@@ -38,13 +39,13 @@ const char* markerName(int m) {
 }
 
 RoadGeometry::RoadGeometry(const WorldOptions& opt) : opt_(opt) {
-  const double h0 = opt.road_heading_deg * kDeg;
+  const double h0 = opt.road_heading_deg * kDegToRad;
   Segment s1;
   s1.start = {0, 0};
   s1.h0 = h0;
   s1.len = opt.straight1_m;
   seg_.push_back(s1);
-  const double ang = opt.curve_angle_deg * kDeg;
+  const double ang = opt.curve_angle_deg * kDegToRad;
   double h = h0;
   Eigen::Vector2d p = s1.start + fwd(h0) * s1.len;
   double s = s1.len;
@@ -135,7 +136,7 @@ double RoadGeometry::headingDegAt(double s) const {
     if (s >= sg.s0) g = &sg;
   double h = g->h0;
   if (g->arc) h += g->sign * std::clamp(s - g->s0, 0.0, g->len) / opt_.curve_radius_m;
-  double deg = std::fmod(h / kDeg, 360.0);
+  double deg = std::fmod(h / kDegToRad, 360.0);
   return deg < 0 ? deg + 360.0 : deg;
 }
 

@@ -7,13 +7,13 @@
 #include <stdexcept>
 
 #include "core/geodesy.h"
+#include "core/units.h"
 #include "sim/rng.h"
 
 namespace sd::sim {
 
 namespace {
 constexpr double kTwoPi = 2 * std::numbers::pi;
-constexpr double kDeg = std::numbers::pi / 180.0;
 }  // namespace
 
 LiveTrajectory::LiveTrajectory(const World& world, const LiveOptions& opt, std::uint64_t seed)
@@ -40,7 +40,7 @@ TrajectorySample LiveTrajectory::at(double t) const {
   s.lateral_m = o.lateral_m + o.lateral_offset_m + o.lateral_wobble_m * std::sin(wl * t + ph_lat_);
   const double dlat = o.lateral_wobble_m * wl * std::cos(wl * t + ph_lat_);
   const double road_h = world_.road().headingDegAt(s.station_m);
-  const double drift = std::atan2(dlat, s.speed_mps) / kDeg;
+  const double drift = std::atan2(dlat, s.speed_mps) / kDegToRad;
   s.course_deg = wrap360(road_h + drift);
   const double wh = kTwoPi / o.heading_period_s;
   const double wobble =

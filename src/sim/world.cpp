@@ -4,12 +4,13 @@
 #include <cmath>
 #include <numbers>
 
+#include "core/units.h"
+
 namespace sd::sim {
 
 namespace {
-constexpr double kDeg = std::numbers::pi / 180.0;
-Eigen::Vector2d fwdDeg(double h) { return {std::sin(h * kDeg), std::cos(h * kDeg)}; }
-Eigen::Vector2d rightDeg(double h) { return {std::cos(h * kDeg), -std::sin(h * kDeg)}; }
+Eigen::Vector2d fwdDeg(double h) { return {std::sin(h * kDegToRad), std::cos(h * kDegToRad)}; }
+Eigen::Vector2d rightDeg(double h) { return {std::cos(h * kDegToRad), -std::sin(h * kDegToRad)}; }
 
 Box orientedBox(const Eigen::Vector2d& c, double heading_deg, double hx, double hy, double z0, double z1,
                 Material m, cv::Vec3f colour) {

@@ -16,8 +16,6 @@ namespace {
 // ECC needs room for its filter and gradients.
 constexpr int kMinSide = 24;
 
-std::string num(double v) { return formatNumber(v); }
-
 }  // namespace
 
 std::string AlignmentTrackerOptions::check() const {
@@ -122,7 +120,7 @@ TrackResult AlignmentTracker::track(const std::string& db_key, const cv::Mat& db
     const Prepared& p = prepare(db_key, db_bgr);
     if (p.db_small.empty() ||
         std::min({p.db_small.cols, p.db_small.rows, live_small_.cols, live_small_.rows}) < kMinSide) {
-      r.reason = "images too small at working_scale " + num(opt_.working_scale);
+      r.reason = "images too small at working_scale " + formatNumber(opt_.working_scale);
       return r;
     }
     const double s = opt_.working_scale;
@@ -159,11 +157,11 @@ TrackResult AlignmentTracker::track(const std::string& db_key, const cv::Mat& db
     }
     r.shift_px = roadShift(H, H_pred, db_bgr.size());
     if (!(r.correlation >= opt_.min_correlation)) {
-      r.reason =
-          "ECC correlation " + num(r.correlation) + " below min_correlation " + num(opt_.min_correlation);
+      r.reason = "ECC correlation " + formatNumber(r.correlation) + " below min_correlation " +
+                 formatNumber(opt_.min_correlation);
     } else if (!(r.shift_px <= opt_.max_shift_px)) {
-      r.reason =
-          "ECC moved the road by " + num(r.shift_px) + " px (max_shift_px " + num(opt_.max_shift_px) + ")";
+      r.reason = "ECC moved the road by " + formatNumber(r.shift_px) + " px (max_shift_px " +
+                 formatNumber(opt_.max_shift_px) + ")";
     } else {
       r.ok = true;
       r.H = H;

@@ -17,8 +17,6 @@ namespace {
 // ECC needs some room for its Gaussian filter and gradients; a pyramid level smaller than this is skipped.
 constexpr int kMinLevelSide = 24;
 
-std::string num(double v) { return formatNumber(v); }
-
 cv::Mat toMat32(const cv::Matx33d& H) {
   cv::Mat m(3, 3, CV_32F);
   for (int i = 0; i < 3; ++i)
@@ -49,21 +47,21 @@ double maxCornerShift(const cv::Matx33d& A, const cv::Matx33d& B, cv::Size size)
 
 std::string EccRefinerOptions::check() const {
   if (max_iterations < 1 || max_iterations > 10000)
-    return "'max_iterations' must be in [1, 10000], got " + num(max_iterations);
-  if (!(epsilon >= 0 && epsilon < 1)) return "'epsilon' must be in [0, 1), got " + num(epsilon);
+    return "'max_iterations' must be in [1, 10000], got " + formatNumber(max_iterations);
+  if (!(epsilon >= 0 && epsilon < 1)) return "'epsilon' must be in [0, 1), got " + formatNumber(epsilon);
   if (window_px < 3 || window_px > 1001 || window_px % 2 == 0)
-    return "'window_px' must be an odd size in [3, 1001], got " + num(window_px);
+    return "'window_px' must be an odd size in [3, 1001], got " + formatNumber(window_px);
   if (gauss_filt_size < 1 || gauss_filt_size > 31 || gauss_filt_size % 2 == 0)
-    return "'gauss_filt_size' must be an odd size in [1, 31], got " + num(gauss_filt_size);
+    return "'gauss_filt_size' must be an odd size in [1, 31], got " + formatNumber(gauss_filt_size);
   if (!(working_scale >= 0.05 && working_scale <= 1.0))
-    return "'working_scale' must be in [0.05, 1], got " + num(working_scale);
+    return "'working_scale' must be in [0.05, 1], got " + formatNumber(working_scale);
   if (pyramid_levels < 1 || pyramid_levels > 6)
-    return "'pyramid_levels' must be in [1, 6], got " + num(pyramid_levels);
+    return "'pyramid_levels' must be in [1, 6], got " + formatNumber(pyramid_levels);
   if (!(max_corner_shift_px >= 0 && std::isfinite(max_corner_shift_px)))
-    return "'max_corner_shift_px' must be >= 0 (0 = no limit), got " + num(max_corner_shift_px);
-  if (!(min_gain >= 0 && min_gain < 1)) return "'min_gain' must be in [0, 1), got " + num(min_gain);
+    return "'max_corner_shift_px' must be >= 0 (0 = no limit), got " + formatNumber(max_corner_shift_px);
+  if (!(min_gain >= 0 && min_gain < 1)) return "'min_gain' must be in [0, 1), got " + formatNumber(min_gain);
   if (!(min_correlation >= -1 && min_correlation <= 1))
-    return "'min_correlation' must be in [-1, 1], got " + num(min_correlation);
+    return "'min_correlation' must be in [-1, 1], got " + formatNumber(min_correlation);
   return {};
 }
 
@@ -159,7 +157,7 @@ EccResult EccRefiner::refine(const cv::Mat& db_image, const cv::Mat& live_image,
       ++levels_run;
     }
     if (levels_run == 0) {
-      r.reason = "images too small for ECC at working_scale " + num(opt_.working_scale);
+      r.reason = "images too small for ECC at working_scale " + formatNumber(opt_.working_scale);
       return r;
     }
     if (!isUsableH(W)) {
@@ -173,14 +171,15 @@ EccResult EccRefiner::refine(const cv::Mat& db_image, const cv::Mat& live_image,
     }
     r.correlation = rho;
     if (!(rho >= opt_.min_correlation)) {
-      r.reason = "ECC correlation " + num(rho) + " below min_correlation " + num(opt_.min_correlation);
+      r.reason = "ECC correlation " + formatNumber(rho) + " below min_correlation " +
+                 formatNumber(opt_.min_correlation);
       return r;
     }
     if (opt_.max_corner_shift_px > 0) {
       const double shift = maxCornerShift(H, H_db_to_live, db.size());
       if (!(shift <= opt_.max_corner_shift_px)) {
-        r.reason = "ECC moved an image corner by " + num(shift) + " px (max_corner_shift_px " +
-                   num(opt_.max_corner_shift_px) + ")";
+        r.reason = "ECC moved an image corner by " + formatNumber(shift) + " px (max_corner_shift_px " +
+                   formatNumber(opt_.max_corner_shift_px) + ")";
         return r;
       }
     }
@@ -190,8 +189,9 @@ EccResult EccRefiner::refine(const cv::Mat& db_image, const cv::Mat& live_image,
       const double before = fullResCorrelation(live, db, mask, normalizeH(normalizeH(H_db_to_live).inv()));
       const double after = fullResCorrelation(live, db, mask, W);
       if (!(after >= before + opt_.min_gain)) {
-        r.reason = "ECC result does not agree better at full size (correlation " + num(after) + " vs " +
-                   num(before) + " for the feature homography, min_gain " + num(opt_.min_gain) + ")";
+        r.reason = "ECC result does not agree better at full size (correlation " + formatNumber(after) +
+                   " vs " + formatNumber(before) + " for the feature homography, min_gain " +
+                   formatNumber(opt_.min_gain) + ")";
         return r;
       }
     }

@@ -27,8 +27,6 @@ constexpr int kPatchSize = 31;
 constexpr int kBorder = kPatchSize + 1;
 constexpr int kDescriptorBytes = 32;
 
-std::string num(double v) { return formatNumber(v); }
-
 /// Grey CV_8U copy of a CV_8UC1/3/4 image; empty for anything else.
 cv::Mat grey8(const cv::Mat& image) { return image.depth() == CV_8U ? toGrey(image) : cv::Mat(); }
 
@@ -154,7 +152,7 @@ std::string degenerateReason(const cv::Matx33d& H_raw, cv::Size db_size, double 
   const cv::Matx33d H = normalizeH(H_raw);
   const double det = cv::determinant(H);
   if (!std::isfinite(det) || std::abs(det) < 1e-8)
-    return "homography is near-singular (det " + num(det) + ")";
+    return "homography is near-singular (det " + formatNumber(det) + ")";
   if (db_size.width < 2 || db_size.height < 2) return {};  // no image extent to test against
   const double w = db_size.width - 1.0, h = db_size.height - 1.0;
   const cv::Point2d c[4] = {{0, 0}, {w, 0}, {w, h}, {0, h}};
@@ -173,7 +171,8 @@ std::string degenerateReason(const cv::Matx33d& H_raw, cv::Size db_size, double 
   }
   const double scale = std::sqrt(std::abs(area2) / 2.0 / (w * h));
   if (!(scale <= max_scale && scale >= 1.0 / max_scale))
-    return "homography changes the image scale by " + num(scale) + " (limit " + num(max_scale) + ")";
+    return "homography changes the image scale by " + formatNumber(scale) + " (limit " +
+           formatNumber(max_scale) + ")";
   return {};
 }
 
@@ -341,70 +340,74 @@ std::string FeatureMatcherOptions::check() const {
   if (detector != "gftt" && detector != "fast")
     return "'detector' must be \"gftt\" or \"fast\", got \"" + detector + "\"";
   if (max_corners < 4 || max_corners > 100000)
-    return "'max_corners' must be in [4, 100000], got " + num(max_corners);
+    return "'max_corners' must be in [4, 100000], got " + formatNumber(max_corners);
   if (!(quality_level > 0 && quality_level < 1))
-    return "'quality_level' must be in (0, 1), got " + num(quality_level);
+    return "'quality_level' must be in (0, 1), got " + formatNumber(quality_level);
   if (!(min_distance_px >= 0 && min_distance_px <= 1000))
-    return "'min_distance_px' must be in [0, 1000], got " + num(min_distance_px);
+    return "'min_distance_px' must be in [0, 1000], got " + formatNumber(min_distance_px);
   if (fast_threshold < 1 || fast_threshold > 254)
-    return "'fast_threshold' must be in [1, 254], got " + num(fast_threshold);
+    return "'fast_threshold' must be in [1, 254], got " + formatNumber(fast_threshold);
   if (blur_ksize < 0 || blur_ksize > 31 || (blur_ksize > 1 && blur_ksize % 2 == 0))
-    return "'blur_ksize' must be 0, 1 or an odd size up to 31, got " + num(blur_ksize);
+    return "'blur_ksize' must be 0, 1 or an odd size up to 31, got " + formatNumber(blur_ksize);
   if (!(working_scale >= 0.05 && working_scale <= 1.0))
-    return "'working_scale' must be in [0.05, 1], got " + num(working_scale);
-  if (!(ratio > 0 && ratio <= 1)) return "'ratio' must be in (0, 1], got " + num(ratio);
+    return "'working_scale' must be in [0.05, 1], got " + formatNumber(working_scale);
+  if (!(ratio > 0 && ratio <= 1)) return "'ratio' must be in (0, 1], got " + formatNumber(ratio);
   if (!(ransac_threshold_px > 0 && ransac_threshold_px <= 100))
-    return "'ransac_threshold_px' must be in (0, 100], got " + num(ransac_threshold_px);
+    return "'ransac_threshold_px' must be in (0, 100], got " + formatNumber(ransac_threshold_px);
   if (!(refit_threshold_px >= 0 && refit_threshold_px <= 100))
-    return "'refit_threshold_px' must be in [0, 100], got " + num(refit_threshold_px);
+    return "'refit_threshold_px' must be in [0, 100], got " + formatNumber(refit_threshold_px);
   if (ransac_max_iters < 1 || ransac_max_iters > 1000000)
-    return "'ransac_max_iters' must be in [1, 1000000], got " + num(ransac_max_iters);
+    return "'ransac_max_iters' must be in [1, 1000000], got " + formatNumber(ransac_max_iters);
   if (!(ransac_confidence > 0 && ransac_confidence < 1))
-    return "'ransac_confidence' must be in (0, 1), got " + num(ransac_confidence);
+    return "'ransac_confidence' must be in (0, 1), got " + formatNumber(ransac_confidence);
   if (min_matches < 4)
-    return "'min_matches' must be at least 4 (a homography needs 4 points), got " + num(min_matches);
-  if (grid_cells < 0 || grid_cells > 100) return "'grid_cells' must be in [0, 100], got " + num(grid_cells);
-  if (grid_max_per_cell < 1) return "'grid_max_per_cell' must be at least 1, got " + num(grid_max_per_cell);
+    return "'min_matches' must be at least 4 (a homography needs 4 points), got " + formatNumber(min_matches);
+  if (grid_cells < 0 || grid_cells > 100)
+    return "'grid_cells' must be in [0, 100], got " + formatNumber(grid_cells);
+  if (grid_max_per_cell < 1)
+    return "'grid_max_per_cell' must be at least 1, got " + formatNumber(grid_max_per_cell);
   if (!(guided_radius_px >= 0 && guided_radius_px <= 200))
-    return "'guided_radius_px' must be in [0, 200] (0 = off), got " + num(guided_radius_px);
+    return "'guided_radius_px' must be in [0, 200] (0 = off), got " + formatNumber(guided_radius_px);
   if (guided_max_distance < 0 || guided_max_distance > 256)
-    return "'guided_max_distance' must be in [0, 256] bits, got " + num(guided_max_distance);
+    return "'guided_max_distance' must be in [0, 256] bits, got " + formatNumber(guided_max_distance);
   if (!(max_scale_change >= 1.0))
-    return "'max_scale_change' must be at least 1, got " + num(max_scale_change);
+    return "'max_scale_change' must be at least 1, got " + formatNumber(max_scale_change);
   if (!(gamma_dark_mean >= 0 && gamma_dark_mean < 255))
-    return "'gamma_dark_mean' must be in [0, 255) (0 = off), got " + num(gamma_dark_mean);
+    return "'gamma_dark_mean' must be in [0, 255) (0 = off), got " + formatNumber(gamma_dark_mean);
   if (!(gamma_target_mean > 0 && gamma_target_mean < 255))
-    return "'gamma_target_mean' must be in (0, 255), got " + num(gamma_target_mean);
+    return "'gamma_target_mean' must be in (0, 255), got " + formatNumber(gamma_target_mean);
   if (!(clahe_clip_limit >= 0 && clahe_clip_limit <= 100))
-    return "'clahe_clip_limit' must be in [0, 100] (0 = off), got " + num(clahe_clip_limit);
-  if (clahe_tiles < 1 || clahe_tiles > 64) return "'clahe_tiles' must be in [1, 64], got " + num(clahe_tiles);
+    return "'clahe_clip_limit' must be in [0, 100] (0 = off), got " + formatNumber(clahe_clip_limit);
+  if (clahe_tiles < 1 || clahe_tiles > 64)
+    return "'clahe_tiles' must be in [1, 64], got " + formatNumber(clahe_tiles);
   if (denoise_ksize < 0 || denoise_ksize > 9 || (denoise_ksize > 1 && denoise_ksize % 2 == 0))
-    return "'denoise_ksize' must be 0, 1, 3, 5, 7 or 9, got " + num(denoise_ksize);
+    return "'denoise_ksize' must be 0, 1, 3, 5, 7 or 9, got " + formatNumber(denoise_ksize);
   if (!(road_mask_top >= 0 && road_mask_top <= 1))
-    return "'road_mask_top' must be in [0, 1] (fraction of image height), got " + num(road_mask_top);
+    return "'road_mask_top' must be in [0, 1] (fraction of image height), got " + formatNumber(road_mask_top);
   if (!(road_mask_top_width >= 0 && road_mask_top_width <= 4))
     return "'road_mask_top_width' must be in [0, 4] (fraction of image width), got " +
-           num(road_mask_top_width);
+           formatNumber(road_mask_top_width);
   if (!(road_mask_bottom_width >= 0 && road_mask_bottom_width <= 4))
     return "'road_mask_bottom_width' must be in [0, 4] (fraction of image width), got " +
-           num(road_mask_bottom_width);
+           formatNumber(road_mask_bottom_width);
   if (!(bonnet_fraction >= 0 && bonnet_fraction < 0.5))
-    return "'bonnet_fraction' must be in [0, 0.5), got " + num(bonnet_fraction);
+    return "'bonnet_fraction' must be in [0, 0.5), got " + formatNumber(bonnet_fraction);
   if (robust_tier != "none" && robust_tier != "sift" && robust_tier != "akaze")
     return "'robust_tier' must be \"none\", \"sift\" or \"akaze\", got \"" + robust_tier + "\"";
   if (robust_below_inliers < 0 || robust_below_inliers > 10000)
-    return "'robust_below_inliers' must be in [0, 10000], got " + num(robust_below_inliers);
+    return "'robust_below_inliers' must be in [0, 10000], got " + formatNumber(robust_below_inliers);
   if (robust_max_features < 4 || robust_max_features > 100000)
-    return "'robust_max_features' must be in [4, 100000], got " + num(robust_max_features);
+    return "'robust_max_features' must be in [4, 100000], got " + formatNumber(robust_max_features);
   if (!(robust_working_scale >= 0.1 && robust_working_scale <= 1.0))
-    return "'robust_working_scale' must be in [0.1, 1], got " + num(robust_working_scale);
+    return "'robust_working_scale' must be in [0.1, 1], got " + formatNumber(robust_working_scale);
   if (!(robust_ratio > 0 && robust_ratio <= 1))
-    return "'robust_ratio' must be in (0, 1], got " + num(robust_ratio);
+    return "'robust_ratio' must be in (0, 1], got " + formatNumber(robust_ratio);
   if (!(robust_max_shift >= 0 && robust_max_shift <= 2))
     return "'robust_max_shift' must be in [0, 2] (fraction of image width; 0 = anywhere), got " +
-           num(robust_max_shift);
+           formatNumber(robust_max_shift);
   if (!(robust_threshold >= 0 && robust_threshold < 1))
-    return "'robust_threshold' must be in [0, 1) (0 = the library's default), got " + num(robust_threshold);
+    return "'robust_threshold' must be in [0, 1) (0 = the library's default), got " +
+           formatNumber(robust_threshold);
   return {};
 }
 

@@ -5,6 +5,8 @@
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
+#include "core/image_util.h"
+
 namespace sd {
 
 namespace {
@@ -899,60 +901,60 @@ const char* markingClassName(MarkingClass c) {
 }
 
 std::string LaneDetectorOptions::check() const {
-  auto num = [](double v) { return std::to_string(v); };
   if (!(roi_top_fraction >= 0 && roi_top_fraction < 1))
-    return "roi_top_fraction must be in [0, 1), got " + num(roi_top_fraction);
+    return "roi_top_fraction must be in [0, 1), got " + formatNumber(roi_top_fraction);
   if (!(roi_bottom_fraction > roi_top_fraction && roi_bottom_fraction <= 1))
-    return "roi_bottom_fraction must be in (roi_top_fraction, 1], got " + num(roi_bottom_fraction);
+    return "roi_bottom_fraction must be in (roi_top_fraction, 1], got " + formatNumber(roi_bottom_fraction);
   if (!validBounds(white_lo, white_hi)) return "white_lo/white_hi must be 0..255 with white_lo <= white_hi";
   if (!validBounds(yellow_lo, yellow_hi))
     return "yellow_lo/yellow_hi must be 0..255 with yellow_lo <= yellow_hi";
   if (blur_ksize < 1 || blur_ksize % 2 == 0 || blur_ksize > 31)
     return "blur_ksize must be odd and in 1..31, got " + std::to_string(blur_ksize);
-  if (!(blur_sigma >= 0)) return "blur_sigma must be >= 0, got " + num(blur_sigma);
-  if (!(canny_low >= 0)) return "canny_low must be >= 0, got " + num(canny_low);
-  if (!(canny_high >= canny_low)) return "canny_high must be >= canny_low, got " + num(canny_high);
+  if (!(blur_sigma >= 0)) return "blur_sigma must be >= 0, got " + formatNumber(blur_sigma);
+  if (!(canny_low >= 0)) return "canny_low must be >= 0, got " + formatNumber(canny_low);
+  if (!(canny_high >= canny_low)) return "canny_high must be >= canny_low, got " + formatNumber(canny_high);
   if (canny_input != "mask" && canny_input != "gray")
     return "canny_input must be \"mask\" or \"gray\", got \"" + canny_input + "\"";
   if (!(yellow_min_chroma >= 0 && yellow_min_chroma < 1))
-    return "yellow_min_chroma must be in [0, 1), got " + num(yellow_min_chroma);
+    return "yellow_min_chroma must be in [0, 1), got " + formatNumber(yellow_min_chroma);
   if (!(tophat_width >= 0 && tophat_width <= 0.5))
-    return "tophat_width must be in [0, 0.5] (0 = off), got " + num(tophat_width);
+    return "tophat_width must be in [0, 0.5] (0 = off), got " + formatNumber(tophat_width);
   if (tophat_min_px < 1 || tophat_min_px > 255)
     return "tophat_min_px must be in 1..255, got " + std::to_string(tophat_min_px);
   if (!(horizon_fraction >= 0 && horizon_fraction < 1))
-    return "horizon_fraction must be in [0, 1), got " + num(horizon_fraction);
-  if (!(line_width > 0 && line_width <= 0.5)) return "line_width must be in (0, 0.5], got " + num(line_width);
+    return "horizon_fraction must be in [0, 1), got " + formatNumber(horizon_fraction);
+  if (!(line_width > 0 && line_width <= 0.5))
+    return "line_width must be in (0, 0.5], got " + formatNumber(line_width);
   if (!(max_line_width_ratio >= 1))
-    return "max_line_width_ratio must be >= 1, got " + num(max_line_width_ratio);
+    return "max_line_width_ratio must be >= 1, got " + formatNumber(max_line_width_ratio);
   if (min_crosswalk_bars < 2)
     return "min_crosswalk_bars must be >= 2, got " + std::to_string(min_crosswalk_bars);
   if (far_chain_min_dots < 3)
     return "far_chain_min_dots must be >= 3, got " + std::to_string(far_chain_min_dots);
   if (!(dashed_max_coverage >= 0 && dashed_max_coverage <= 1))
-    return "dashed_max_coverage must be in [0, 1], got " + num(dashed_max_coverage);
+    return "dashed_max_coverage must be in [0, 1], got " + formatNumber(dashed_max_coverage);
   if (!(min_contrast >= 0 && min_contrast <= 255))
-    return "min_contrast must be in [0, 255], got " + num(min_contrast);
+    return "min_contrast must be in [0, 255], got " + formatNumber(min_contrast);
   if (support_radius_px < 0 || support_radius_px > 20)
     return "support_radius_px must be in 0..20, got " + std::to_string(support_radius_px);
   if (!(min_edge_support >= 0 && min_edge_support <= 1))
-    return "min_edge_support must be in [0, 1], got " + num(min_edge_support);
+    return "min_edge_support must be in [0, 1], got " + formatNumber(min_edge_support);
   if (min_component_px < 0) return "min_component_px must be >= 0, got " + std::to_string(min_component_px);
   if (!(max_marker_width >= 0 && max_marker_width <= 1))
-    return "max_marker_width must be in [0, 1] (0 = no limit), got " + num(max_marker_width);
-  if (!(min_elongation >= 0)) return "min_elongation must be >= 0, got " + num(min_elongation);
+    return "max_marker_width must be in [0, 1] (0 = no limit), got " + formatNumber(max_marker_width);
+  if (!(min_elongation >= 0)) return "min_elongation must be >= 0, got " + formatNumber(min_elongation);
   if (!(max_lane_angle_deg >= 0 && max_lane_angle_deg <= 90))
-    return "max_lane_angle_deg must be in [0, 90], got " + num(max_lane_angle_deg);
+    return "max_lane_angle_deg must be in [0, 90], got " + formatNumber(max_lane_angle_deg);
   if (!(join_tolerance > 0 && join_tolerance <= 1))
-    return "join_tolerance must be in (0, 1], got " + num(join_tolerance);
+    return "join_tolerance must be in (0, 1], got " + formatNumber(join_tolerance);
   if (!(join_angle_deg >= 0 && join_angle_deg <= 90))
-    return "join_angle_deg must be in [0, 90], got " + num(join_angle_deg);
+    return "join_angle_deg must be in [0, 90], got " + formatNumber(join_angle_deg);
   if (poly_degree < 1 || poly_degree > 2)
     return "poly_degree must be 1 or 2, got " + std::to_string(poly_degree);
   if (!(min_lane_span >= 0 && min_lane_span <= 1))
-    return "min_lane_span must be in [0, 1], got " + num(min_lane_span);
+    return "min_lane_span must be in [0, 1], got " + formatNumber(min_lane_span);
   if (!(min_lane_area >= 0 && min_lane_area <= 1))
-    return "min_lane_area must be in [0, 1], got " + num(min_lane_area);
+    return "min_lane_area must be in [0, 1], got " + formatNumber(min_lane_area);
   if (max_lane_blobs < 1) return "max_lane_blobs must be >= 1, got " + std::to_string(max_lane_blobs);
   if (max_lanes < 0) return "max_lanes must be >= 0, got " + std::to_string(max_lanes);
   if (polyline_step_px < 1) return "polyline_step_px must be >= 1, got " + std::to_string(polyline_step_px);

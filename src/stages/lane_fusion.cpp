@@ -11,14 +11,11 @@
 #include "core/image_util.h"
 #include "core/rotation.h"
 #include "core/time.h"
+#include "core/units.h"
 
 namespace sd {
 
 namespace {
-
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
-
-std::string num(double v) { return formatNumber(v); }
 
 /// The correction of a road homography in the live camera: K R (I + t n^T / h) K^-1.
 struct Correction {
@@ -28,7 +25,7 @@ struct Correction {
 
   cv::Matx33d operator()(double lateral_m, double yaw_deg, double pitch_deg, double forward_m = 0) const {
     const Eigen::Matrix3d R =
-        (Eigen::AngleAxisd(yaw_deg * kDeg, n) * Eigen::AngleAxisd(pitch_deg * kDeg, x_axis))
+        (Eigen::AngleAxisd(yaw_deg * kDegToRad, n) * Eigen::AngleAxisd(pitch_deg * kDegToRad, x_axis))
             .toRotationMatrix();
     const Eigen::Vector3d t = lateral_m * right + forward_m * right.cross(n);
     const Eigen::Matrix3d C = K * R * (Eigen::Matrix3d::Identity() + t * n.transpose() / h) * K_inv;
@@ -139,41 +136,42 @@ const char* toString(FusionDecision d) {
 }
 
 std::string LaneFusionOptions::check() const {
-  if (min_live_lane_px < 1) return "'min_live_lane_px' must be >= 1, got " + num(min_live_lane_px);
+  if (min_live_lane_px < 1) return "'min_live_lane_px' must be >= 1, got " + formatNumber(min_live_lane_px);
   if (!(max_lateral_m >= 0 && max_lateral_m <= 3))
-    return "'max_lateral_m' must be in [0, 3] m, got " + num(max_lateral_m);
+    return "'max_lateral_m' must be in [0, 3] m, got " + formatNumber(max_lateral_m);
   if (!(lateral_step_m > 0 && lateral_step_m <= 1))
-    return "'lateral_step_m' must be in (0, 1] m, got " + num(lateral_step_m);
+    return "'lateral_step_m' must be in (0, 1] m, got " + formatNumber(lateral_step_m);
   if (!(max_yaw_deg >= 0 && max_yaw_deg <= 10))
-    return "'max_yaw_deg' must be in [0, 10], got " + num(max_yaw_deg);
+    return "'max_yaw_deg' must be in [0, 10], got " + formatNumber(max_yaw_deg);
   if (!(yaw_step_deg > 0 && yaw_step_deg <= 5))
-    return "'yaw_step_deg' must be in (0, 5], got " + num(yaw_step_deg);
+    return "'yaw_step_deg' must be in (0, 5], got " + formatNumber(yaw_step_deg);
   if (!(max_pitch_deg >= 0 && max_pitch_deg <= 10))
-    return "'max_pitch_deg' must be in [0, 10], got " + num(max_pitch_deg);
+    return "'max_pitch_deg' must be in [0, 10], got " + formatNumber(max_pitch_deg);
   if (!(pitch_step_deg > 0 && pitch_step_deg <= 5))
-    return "'pitch_step_deg' must be in (0, 5], got " + num(pitch_step_deg);
+    return "'pitch_step_deg' must be in (0, 5], got " + formatNumber(pitch_step_deg);
   if (!(truncate_px > 0 && truncate_px <= 100))
-    return "'truncate_px' must be in (0, 100], got " + num(truncate_px);
+    return "'truncate_px' must be in (0, 100], got " + formatNumber(truncate_px);
   if (!(agree_radius_px > 0 && agree_radius_px <= 50))
-    return "'agree_radius_px' must be in (0, 50], got " + num(agree_radius_px);
+    return "'agree_radius_px' must be in (0, 50], got " + formatNumber(agree_radius_px);
   if (!(min_agreement > 0 && min_agreement <= 1))
-    return "'min_agreement' must be in (0, 1], got " + num(min_agreement);
+    return "'min_agreement' must be in (0, 1], got " + formatNumber(min_agreement);
   if (!(reject_agreement >= 0 && reject_agreement <= min_agreement))
-    return "'reject_agreement' must be in [0, min_agreement], got " + num(reject_agreement);
-  if (!(min_gain >= 0 && min_gain < 1)) return "'min_gain' must be in [0, 1), got " + num(min_gain);
+    return "'reject_agreement' must be in [0, min_agreement], got " + formatNumber(reject_agreement);
+  if (!(min_gain >= 0 && min_gain < 1)) return "'min_gain' must be in [0, 1), got " + formatNumber(min_gain);
   if (!(reject_min_on_lane_share >= 0 && reject_min_on_lane_share <= 1))
-    return "'reject_min_on_lane_share' must be in [0, 1], got " + num(reject_min_on_lane_share);
+    return "'reject_min_on_lane_share' must be in [0, 1], got " + formatNumber(reject_min_on_lane_share);
   if (reject_min_live_lane_px < min_live_lane_px)
-    return "'reject_min_live_lane_px' must be >= min_live_lane_px, got " + num(reject_min_live_lane_px);
+    return "'reject_min_live_lane_px' must be >= min_live_lane_px, got " +
+           formatNumber(reject_min_live_lane_px);
   if (!(max_forward_m >= 0 && max_forward_m <= 20))
-    return "'max_forward_m' must be in [0, 20] m, got " + num(max_forward_m);
+    return "'max_forward_m' must be in [0, 20] m, got " + formatNumber(max_forward_m);
   if (!(forward_step_m > 0 && forward_step_m <= 5))
-    return "'forward_step_m' must be in (0, 5] m, got " + num(forward_step_m);
+    return "'forward_step_m' must be in (0, 5] m, got " + formatNumber(forward_step_m);
   if (!(prefer_start_margin >= 0 && prefer_start_margin <= 1))
-    return "'prefer_start_margin' must be in [0, 1], got " + num(prefer_start_margin);
-  if (max_samples < 10) return "'max_samples' must be >= 10, got " + num(max_samples);
+    return "'prefer_start_margin' must be in [0, 1], got " + formatNumber(prefer_start_margin);
+  if (max_samples < 10) return "'max_samples' must be >= 10, got " + formatNumber(max_samples);
   if (!(camera_height_m > 0.1 && camera_height_m < 10))
-    return "'camera_height_m' must be in (0.1, 10) m, got " + num(camera_height_m);
+    return "'camera_height_m' must be in (0.1, 10) m, got " + formatNumber(camera_height_m);
   return {};
 }
 

@@ -11,32 +11,30 @@
 
 namespace sd {
 
-namespace {
-std::string num(double v) { return formatNumber(v); }
-}  // namespace
+namespace {}  // namespace
 
 std::string PriorAlignmentOptions::check() const {
   if (!(live_camera_height_m > 0.1 && live_camera_height_m < 10))
-    return "'live_camera_height_m' must be in (0.1, 10) m, got " + num(live_camera_height_m);
+    return "'live_camera_height_m' must be in (0.1, 10) m, got " + formatNumber(live_camera_height_m);
   if (!(db_camera_height_m > 0.1 && db_camera_height_m < 10))
-    return "'db_camera_height_m' must be in (0.1, 10) m, got " + num(db_camera_height_m);
+    return "'db_camera_height_m' must be in (0.1, 10) m, got " + formatNumber(db_camera_height_m);
   if (!(max_distance_m > 0 && max_distance_m <= 100))
-    return "'max_distance_m' must be in (0, 100] m, got " + num(max_distance_m);
+    return "'max_distance_m' must be in (0, 100] m, got " + formatNumber(max_distance_m);
   if (!(max_heading_diff_deg > 0 && max_heading_diff_deg <= 90))
-    return "'max_heading_diff_deg' must be in (0, 90], got " + num(max_heading_diff_deg);
+    return "'max_heading_diff_deg' must be in (0, 90], got " + formatNumber(max_heading_diff_deg);
   if (!(fit_max_lateral_m >= 0 && fit_max_lateral_m <= 3))
-    return "'fit_max_lateral_m' must be in [0, 3] m, got " + num(fit_max_lateral_m);
+    return "'fit_max_lateral_m' must be in [0, 3] m, got " + formatNumber(fit_max_lateral_m);
   if (!(fit_lateral_step_m > 0 && fit_lateral_step_m <= 1))
-    return "'fit_lateral_step_m' must be in (0, 1] m, got " + num(fit_lateral_step_m);
+    return "'fit_lateral_step_m' must be in (0, 1] m, got " + formatNumber(fit_lateral_step_m);
   if (!(fit_max_yaw_deg >= 0 && fit_max_yaw_deg <= 10))
-    return "'fit_max_yaw_deg' must be in [0, 10], got " + num(fit_max_yaw_deg);
+    return "'fit_max_yaw_deg' must be in [0, 10], got " + formatNumber(fit_max_yaw_deg);
   if (!(fit_max_pitch_deg >= 0 && fit_max_pitch_deg <= 10))
-    return "'fit_max_pitch_deg' must be in [0, 10], got " + num(fit_max_pitch_deg);
+    return "'fit_max_pitch_deg' must be in [0, 10], got " + formatNumber(fit_max_pitch_deg);
   if (!(fit_max_forward_m >= 0 && fit_max_forward_m <= 20))
-    return "'fit_max_forward_m' must be in [0, 20] m, got " + num(fit_max_forward_m);
+    return "'fit_max_forward_m' must be in [0, 20] m, got " + formatNumber(fit_max_forward_m);
   if (!(min_agreement > 0 && min_agreement <= 1))
-    return "'min_agreement' must be in (0, 1], got " + num(min_agreement);
-  if (min_live_lane_px < 1) return "'min_live_lane_px' must be >= 1, got " + num(min_live_lane_px);
+    return "'min_agreement' must be in (0, 1], got " + formatNumber(min_agreement);
+  if (min_live_lane_px < 1) return "'min_live_lane_px' must be >= 1, got " + formatNumber(min_live_lane_px);
   return {};
 }
 
@@ -74,7 +72,7 @@ PriorAlignmentResult PriorAligner::align(const View& db, const GeoPose& live,
     }
     r.heading_diff_deg = angleDiffDeg(db.pose.heading_deg, live.heading_deg);
     if (std::abs(r.heading_diff_deg) > opt_.max_heading_diff_deg) {
-      r.reason = "database view heading differs by " + num(r.heading_diff_deg) + " deg";
+      r.reason = "database view heading differs by " + formatNumber(r.heading_diff_deg) + " deg";
       return r;
     }
     const double h_db = db.camera_height_m > 0 ? db.camera_height_m : opt_.db_camera_height_m;
@@ -86,7 +84,7 @@ PriorAlignmentResult PriorAligner::align(const View& db, const GeoPose& live,
     const Eigen::Vector3d p_db(0, 0, h_db);
     r.distance_m = std::hypot(p_live.x(), p_live.y());
     if (r.distance_m > opt_.max_distance_m) {
-      r.reason = "nearest database view is " + num(r.distance_m) + " m from the live position";
+      r.reason = "nearest database view is " + formatNumber(r.distance_m) + " m from the live position";
       return r;
     }
     const Eigen::Matrix3d C_db = cameraToEnu(db.pose.heading_deg, db.pose.pitch_deg, db.pose.roll_deg);

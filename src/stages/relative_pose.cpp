@@ -21,8 +21,6 @@ namespace sd {
 
 namespace {
 
-std::string num(double v) { return formatNumber(v); }
-
 cv::Matx33d toCv(const Eigen::Matrix3d& m) {
   cv::Matx33d o;
   for (int r = 0; r < 3; ++r)
@@ -142,43 +140,45 @@ double rotationAngleDeg(const cv::Matx33d& R) {
 
 std::string RelativePoseOptions::check() const {
   if (!(baseline_m > 0 && baseline_m <= 50))
-    return "'baseline_m' must be in (0, 50] m, got " + num(baseline_m);
+    return "'baseline_m' must be in (0, 50] m, got " + formatNumber(baseline_m);
   if (!(min_baseline_m > 0 && min_baseline_m <= baseline_m))
-    return "'min_baseline_m' must be in (0, baseline_m], got " + num(min_baseline_m);
-  if (!(ratio > 0 && ratio <= 1)) return "'ratio' must be in (0, 1], got " + num(ratio);
-  if (!(live_ratio > 0 && live_ratio <= 1)) return "'live_ratio' must be in (0, 1], got " + num(live_ratio);
+    return "'min_baseline_m' must be in (0, baseline_m], got " + formatNumber(min_baseline_m);
+  if (!(ratio > 0 && ratio <= 1)) return "'ratio' must be in (0, 1], got " + formatNumber(ratio);
+  if (!(live_ratio > 0 && live_ratio <= 1))
+    return "'live_ratio' must be in (0, 1], got " + formatNumber(live_ratio);
   if (!(max_triangulation_px > 0 && max_triangulation_px <= 20))
-    return "'max_triangulation_px' must be in (0, 20], got " + num(max_triangulation_px);
+    return "'max_triangulation_px' must be in (0, 20], got " + formatNumber(max_triangulation_px);
   if (!(min_depth_m >= 0 && min_depth_m < max_depth_m))
-    return "'min_depth_m' must be >= 0 and below 'max_depth_m', got " + num(min_depth_m);
+    return "'min_depth_m' must be >= 0 and below 'max_depth_m', got " + formatNumber(min_depth_m);
   if (!(max_depth_m > 0 && max_depth_m <= 10000))
-    return "'max_depth_m' must be in (0, 10000], got " + num(max_depth_m);
+    return "'max_depth_m' must be in (0, 10000], got " + formatNumber(max_depth_m);
   if (!(pnp_reprojection_px > 0 && pnp_reprojection_px <= 20))
-    return "'pnp_reprojection_px' must be in (0, 20], got " + num(pnp_reprojection_px);
+    return "'pnp_reprojection_px' must be in (0, 20], got " + formatNumber(pnp_reprojection_px);
   if (pnp_iterations < 10 || pnp_iterations > 100000)
-    return "'pnp_iterations' must be in [10, 100000], got " + num(pnp_iterations);
-  if (min_inliers < 6) return "'min_inliers' must be >= 6, got " + num(min_inliers);
+    return "'pnp_iterations' must be in [10, 100000], got " + formatNumber(pnp_iterations);
+  if (min_inliers < 6) return "'min_inliers' must be >= 6, got " + formatNumber(min_inliers);
   if (!(max_lateral_m > 0 && max_lateral_m <= 50))
-    return "'max_lateral_m' must be in (0, 50] m, got " + num(max_lateral_m);
+    return "'max_lateral_m' must be in (0, 50] m, got " + formatNumber(max_lateral_m);
   if (!(max_distance_m > 0 && max_distance_m <= 500))
-    return "'max_distance_m' must be in (0, 500] m, got " + num(max_distance_m);
+    return "'max_distance_m' must be in (0, 500] m, got " + formatNumber(max_distance_m);
   if (!(max_rotation_deg > 0 && max_rotation_deg <= 90))
-    return "'max_rotation_deg' must be in (0, 90], got " + num(max_rotation_deg);
+    return "'max_rotation_deg' must be in (0, 90], got " + formatNumber(max_rotation_deg);
   if (!(camera_height_m > 0.1 && camera_height_m < 10))
-    return "'camera_height_m' must be in (0.1, 10) m, got " + num(camera_height_m);
+    return "'camera_height_m' must be in (0.1, 10) m, got " + formatNumber(camera_height_m);
   if (!(refine_lateral_m >= 0 && refine_lateral_m <= 5))
-    return "'refine_lateral_m' must be in [0, 5] m, got " + num(refine_lateral_m);
+    return "'refine_lateral_m' must be in [0, 5] m, got " + formatNumber(refine_lateral_m);
   if (!(reanchor_back_m >= 0 && reanchor_back_m <= 20))
-    return "'reanchor_back_m' must be in [0, 20] m, got " + num(reanchor_back_m);
+    return "'reanchor_back_m' must be in [0, 20] m, got " + formatNumber(reanchor_back_m);
   if (!(reanchor_ahead_m >= 0 && reanchor_ahead_m <= 50))
-    return "'reanchor_ahead_m' must be in [0, 50] m, got " + num(reanchor_ahead_m);
-  if (robust_min_inliers < 6) return "'robust_min_inliers' must be >= 6, got " + num(robust_min_inliers);
+    return "'reanchor_ahead_m' must be in [0, 50] m, got " + formatNumber(reanchor_ahead_m);
+  if (robust_min_inliers < 6)
+    return "'robust_min_inliers' must be >= 6, got " + formatNumber(robust_min_inliers);
   if (!(guide_radius_px >= 0 && guide_radius_px <= 500))
-    return "'guide_radius_px' must be in [0, 500] px, got " + num(guide_radius_px);
+    return "'guide_radius_px' must be in [0, 500] px, got " + formatNumber(guide_radius_px);
   if (!(refine_min_gain >= 0 && refine_min_gain < 2))
-    return "'refine_min_gain' must be in [0, 2), got " + num(refine_min_gain);
+    return "'refine_min_gain' must be in [0, 2), got " + formatNumber(refine_min_gain);
   if (!(refine_longitudinal_m >= 0 && refine_longitudinal_m <= 20))
-    return "'refine_longitudinal_m' must be in [0, 20] m, got " + num(refine_longitudinal_m);
+    return "'refine_longitudinal_m' must be in [0, 20] m, got " + formatNumber(refine_longitudinal_m);
   return {};
 }
 
@@ -208,7 +208,7 @@ RelativePoseResult RelativePoseEstimator::estimate(const View& v0, const Feature
     const Eigen::Vector3d c1_flat(c1.x(), c1.y(), 0.0);
     r.baseline_m = c1_flat.norm();
     if (r.baseline_m < opt_.min_baseline_m) {
-      r.reason = "neighbour view only " + num(r.baseline_m) + " m from the chosen one";
+      r.reason = "neighbour view only " + formatNumber(r.baseline_m) + " m from the chosen one";
       return r;
     }
     const Eigen::Matrix3d R0 = cameraToEnu(v0.pose.heading_deg, v0.pose.pitch_deg, v0.pose.roll_deg);
@@ -353,8 +353,8 @@ RelativePoseResult RelativePoseEstimator::estimate(const View& v0, const Feature
     r.forward_m = cl.dot(fwd);
     if (std::abs(r.lateral_m) > opt_.max_lateral_m || cl.norm() > opt_.max_distance_m ||
         rotationAngleDeg(r.R) > opt_.max_rotation_deg) {
-      r.reason = "implausible live pose (lateral " + num(r.lateral_m) + " m, forward " + num(r.forward_m) +
-                 " m, rotation " + num(rotationAngleDeg(r.R)) + " deg)";
+      r.reason = "implausible live pose (lateral " + formatNumber(r.lateral_m) + " m, forward " +
+                 formatNumber(r.forward_m) + " m, rotation " + formatNumber(rotationAngleDeg(r.R)) + " deg)";
       return r;
     }
     const double h = v0.camera_height_m > 0 ? v0.camera_height_m : opt_.camera_height_m;

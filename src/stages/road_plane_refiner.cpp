@@ -26,8 +26,6 @@ constexpr double kMinValidShare = 0.5;
 // Longest scan per parameter, whatever the step; bounds the time of a pathological geometry.
 constexpr int kMaxScanSteps = 200;
 
-std::string num(double v) { return formatNumber(v); }
-
 /// Road normal (pointing down, towards the road) in the database camera's axes.
 Eigen::Vector3d roadNormalDown(const RoadPlaneGeometry& g) {
   return roadNormalDownInCamera(g.db_pitch_deg, g.db_roll_deg);
@@ -231,31 +229,31 @@ double gaussNewton(const Level& L, const Model& M, cv::Vec3d& tau, int iteration
 
 std::string RoadPlaneOptions::check() const {
   if (!(camera_height_m > 0.1 && camera_height_m < 10))
-    return "'camera_height_m' must be in (0.1, 10) m, got " + num(camera_height_m);
+    return "'camera_height_m' must be in (0.1, 10) m, got " + formatNumber(camera_height_m);
   if (!(min_range_m >= 0 && min_range_m < max_range_m))
-    return "'min_range_m' must be >= 0 and below 'max_range_m', got " + num(min_range_m);
+    return "'min_range_m' must be >= 0 and below 'max_range_m', got " + formatNumber(min_range_m);
   if (!(max_range_m > 0 && max_range_m <= 1000))
-    return "'max_range_m' must be in (0, 1000] m, got " + num(max_range_m);
+    return "'max_range_m' must be in (0, 1000] m, got " + formatNumber(max_range_m);
   if (!(half_width_m > 0 && half_width_m <= 100))
-    return "'half_width_m' must be in (0, 100] m, got " + num(half_width_m);
+    return "'half_width_m' must be in (0, 100] m, got " + formatNumber(half_width_m);
   if (!(max_lateral_m >= 0 && max_lateral_m <= 20))
-    return "'max_lateral_m' must be in [0, 20] m, got " + num(max_lateral_m);
+    return "'max_lateral_m' must be in [0, 20] m, got " + formatNumber(max_lateral_m);
   if (!(max_longitudinal_m >= 0 && max_longitudinal_m <= 50))
-    return "'max_longitudinal_m' must be in [0, 50] m, got " + num(max_longitudinal_m);
+    return "'max_longitudinal_m' must be in [0, 50] m, got " + formatNumber(max_longitudinal_m);
   if (!(working_scale >= 0.05 && working_scale <= 1.0))
-    return "'working_scale' must be in [0.05, 1], got " + num(working_scale);
+    return "'working_scale' must be in [0.05, 1], got " + formatNumber(working_scale);
   if (pyramid_levels < 1 || pyramid_levels > 6)
-    return "'pyramid_levels' must be in [1, 6], got " + num(pyramid_levels);
+    return "'pyramid_levels' must be in [1, 6], got " + formatNumber(pyramid_levels);
   if (!(scan_step_px >= 0.25 && scan_step_px <= 10))
-    return "'scan_step_px' must be in [0.25, 10], got " + num(scan_step_px);
+    return "'scan_step_px' must be in [0.25, 10], got " + formatNumber(scan_step_px);
   if (max_iterations < 0 || max_iterations > 1000)
-    return "'max_iterations' must be in [0, 1000], got " + num(max_iterations);
-  if (!(min_gain >= 0 && min_gain < 2)) return "'min_gain' must be in [0, 2), got " + num(min_gain);
-  if (!(min_ncc >= -1 && min_ncc <= 1)) return "'min_ncc' must be in [-1, 1], got " + num(min_ncc);
+    return "'max_iterations' must be in [0, 1000], got " + formatNumber(max_iterations);
+  if (!(min_gain >= 0 && min_gain < 2)) return "'min_gain' must be in [0, 2), got " + formatNumber(min_gain);
+  if (!(min_ncc >= -1 && min_ncc <= 1)) return "'min_ncc' must be in [-1, 1], got " + formatNumber(min_ncc);
   if (!(min_road_fraction >= 0 && min_road_fraction < 1))
-    return "'min_road_fraction' must be in [0, 1), got " + num(min_road_fraction);
+    return "'min_road_fraction' must be in [0, 1), got " + formatNumber(min_road_fraction);
   if (!(min_live_texture >= 0 && min_live_texture < 100))
-    return "'min_live_texture' must be in [0, 100) grey levels, got " + num(min_live_texture);
+    return "'min_live_texture' must be in [0, 100) grey levels, got " + formatNumber(min_live_texture);
   return {};
 }
 
@@ -350,7 +348,7 @@ RoadPlaneResult RoadPlaneRefiner::refine(const cv::Mat& db_bgr, const cv::Mat& l
       if (count < opt_.min_road_fraction * full_mask.total() || count < 16) {
         if (i == 0) {
           r.reason = "road region covers too little of the database image (" +
-                     num(100.0 * count / full_mask.total()) + " %)";
+                     formatNumber(100.0 * count / full_mask.total()) + " %)";
           return r;
         }
         break;
@@ -379,7 +377,8 @@ RoadPlaneResult RoadPlaneRefiner::refine(const cv::Mat& db_bgr, const cv::Mat& l
       levels.push_back(std::move(L));
     }
     if (levels.empty()) {
-      r.reason = "images too small for the road-plane refinement at working_scale " + num(opt_.working_scale);
+      r.reason = "images too small for the road-plane refinement at working_scale " +
+                 formatNumber(opt_.working_scale);
       return r;
     }
 
@@ -410,12 +409,12 @@ RoadPlaneResult RoadPlaneRefiner::refine(const cv::Mat& db_bgr, const cv::Mat& l
       return r;
     }
     if (!(r.ncc_final >= opt_.min_ncc)) {
-      r.reason = "road ZNCC " + num(r.ncc_final) + " below min_ncc " + num(opt_.min_ncc);
+      r.reason = "road ZNCC " + formatNumber(r.ncc_final) + " below min_ncc " + formatNumber(opt_.min_ncc);
       return r;
     }
     if (!(r.ncc_final >= r.ncc_start + opt_.min_gain)) {
-      r.reason = "road ZNCC " + num(r.ncc_final) + " does not beat the start's " + num(r.ncc_start) +
-                 " by min_gain " + num(opt_.min_gain);
+      r.reason = "road ZNCC " + formatNumber(r.ncc_final) + " does not beat the start's " +
+                 formatNumber(r.ncc_start) + " by min_gain " + formatNumber(opt_.min_gain);
       return r;
     }
     r.H = H;

@@ -5,6 +5,7 @@
 #include <filesystem>
 
 #include "core/rotation.h"
+#include "core/units.h"
 
 namespace sd {
 
@@ -12,8 +13,6 @@ using namespace poses_detail;
 namespace fs = std::filesystem;
 
 namespace {
-
-constexpr double kRadToDeg = 180.0 / M_PI;
 
 void checkIncreasing(const CsvReader& csv, int col, double t, const ImuLog& log) {
   if (!log.samples.empty() && !(t > log.samples.back().t_s))

@@ -5,14 +5,14 @@
 #include <filesystem>
 #include <sstream>
 
+#include "core/units.h"
+
 namespace sd {
 
 using namespace poses_detail;
 namespace fs = std::filesystem;
 
 namespace {
-
-constexpr double kRadToDeg = 180.0 / M_PI;
 const char* const kNames[30] = {"lat",          "lon",     "alt",     "roll",    "pitch",   "yaw",
                                 "vn",           "ve",      "vf",      "vl",      "vu",      "ax",
                                 "ay",           "az",      "af",      "al",      "au",      "wx",
