@@ -8,8 +8,6 @@
 
 namespace sd {
 
-namespace {}
-
 CameraIntrinsics CameraIntrinsics::fromFov(double hfov_deg, int width, int height) {
   CameraIntrinsics c;
   c.width = width;

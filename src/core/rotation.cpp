@@ -9,8 +9,6 @@
 
 namespace sd {
 
-namespace {}
-
 Eigen::Matrix3d cameraToEnu(double heading_deg, double pitch_deg, double roll_deg) {
   const double h = heading_deg * kDegToRad, p = pitch_deg * kDegToRad, r = roll_deg * kDegToRad;
   // Forward and right before roll; down completes the right-handed triad x=right, y=down, z=forward.

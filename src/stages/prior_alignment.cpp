@@ -11,8 +11,6 @@
 
 namespace sd {
 
-namespace {}  // namespace
-
 std::string PriorAlignmentOptions::check() const {
   if (!(live_camera_height_m > 0.1 && live_camera_height_m < 10))
     return "'live_camera_height_m' must be in (0.1, 10) m, got " + formatNumber(live_camera_height_m);
