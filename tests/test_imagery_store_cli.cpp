@@ -30,7 +30,8 @@ namespace fs = std::filesystem;
 namespace {
 
 // One world (seed 1), two drives through it: an earlier clear drive (its own line: starts 10 m earlier, no
-// lateral offset) that fills the store, and a worn-paint drive to align. Rendered once per process.
+// lateral offset) that fills the store, and a worn-paint drive to align. Rendered once per process; under a
+// sanitizer shorter (30 and 16 frames instead of 90 and 50), the figures asserted in the Release build.
 struct Drives {
   fs::path root, clear, worn;
   Drives() {
@@ -38,16 +39,17 @@ struct Drives {
     clear = root / "clear";
     worn = root / "worn";
     const std::string scen = std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/";
-    sim::synthesize(sim::loadScenario(scen + "clear.yaml",
-                                      {"live.frames=90", "live.start_m=10", "live.lateral_offset_m=0",
-                                       "panoramas.enabled=false", "database.end_m=4"},
-                                      1),
-                    clear.string());
     sim::synthesize(
-        sim::loadScenario(
-            scen + "worn.yaml",
-            {"live.frames=50", "live.video=false", "panoramas.enabled=false", "database.end_m=4"}, 1),
-        worn.string());
+        sim::loadScenario(scen + "clear.yaml",
+                          {"live.frames=" + std::to_string(test::fullOr(90, 30)), "live.start_m=10",
+                           "live.lateral_offset_m=0", "panoramas.enabled=false", "database.end_m=4"},
+                          1),
+        clear.string());
+    sim::synthesize(sim::loadScenario(scen + "worn.yaml",
+                                      {"live.frames=" + std::to_string(test::fullOr(50, 16)),
+                                       "live.video=false", "panoramas.enabled=false", "database.end_m=4"},
+                                      1),
+                    worn.string());
   }
   ~Drives() { fs::remove_all(root); }
   std::string buildArgs(const fs::path& out, int batch) const {
@@ -141,7 +143,7 @@ TEST_CASE("db build: killed with SIGKILL mid-batch, the store keeps every commit
   const auto a = keysOf(store.string()), b = keysOf(clean.string());
   CHECK(a == b);
   CHECK(ImageryStore(store.string()).count() == static_cast<std::int64_t>(b.size()));
-  CHECK(b.size() > 20);
+  CHECK(b.size() > static_cast<std::size_t>(test::fullOr(20, 10)));
   fs::remove_all(dir);
 }
 
@@ -157,7 +159,7 @@ TEST_CASE("db build + align --db store.sqlite: the same alignment as the folder 
   const sim::TruthSet clear_truth = sim::TruthSet::load(d.clear.string());
   const ImageryStore s(store.string());
   const auto views = s.all();
-  REQUIRE(views.size() > 20);
+  REQUIRE(views.size() > static_cast<std::size_t>(test::fullOr(20, 10)));
   for (const auto& v : views) {
     const int frame = std::stoi(v.source_key.substr(6));
     const auto& t = clear_truth.live()[static_cast<std::size_t>(frame)];
@@ -224,9 +226,10 @@ TEST_CASE("db build + align --db store.sqlite: the same alignment as the folder 
   MESSAGE("worn frames against the clear drive's store: lane F1 @5px "
           << f1_store << " (folder of the same views " << f1_folder << "), " << aligned << "/" << frames
           << " aligned");
-  CHECK(frames >= 10);
+  CHECK(frames >= test::fullOr(10, 4));
   CHECK(aligned == frames);
-  CHECK(f1_store >= 0.85);  // floor just under the 0.873 measured on 2026-12-17 (README "Imagery store")
+  if (test::kAssertStatistics)
+    CHECK(f1_store >= 0.85);  // floor just under the 0.873 measured on 2026-12-17 (README "Imagery store")
   fs::remove_all(dir);
 }
 

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
+#include <string>
 
 #include "app/config_loader.h"
 #include "app/relocalizer.h"
@@ -91,23 +92,29 @@ double mean(const std::vector<double>& v) {
 
 TEST_CASE("relative pose: metric live offset against the exact truth on a snowy road") {
   const fs::path drive = test::tempDir("relative-pose");
-  sim::SynthConfig cfg = sim::loadScenario(
-      std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/snow.yaml",
-      {"live.frames=32", "live.video=false", "panoramas.enabled=false", "database.end_m=70"}, 5);
+  sim::SynthConfig cfg =
+      sim::loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/snow.yaml",
+                        {"live.frames=" + std::to_string(test::fullOr(32, 17)), "live.video=false",
+                         "panoramas.enabled=false", "database.start_m=" + std::to_string(test::fullOr(0, 10)),
+                         "database.end_m=" + std::to_string(test::fullOr(70, 45))},
+                        5);
   sim::synthesize(cfg, drive.string());
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
-  const PoseScores ours = run(drive, truth, "default");
-  const PoseScores paper = run(drive, truth, "paper");
+  // Under a sanitizer frames 0 and 16 (of 17 rendered, the database from 10 m to 45 m), the statistics
+  // asserted in the Release build only.
+  const PoseScores ours = run(drive, truth, "default", {}, test::fullOr(4, 16));
+  const PoseScores paper = run(drive, truth, "paper", {}, test::fullOr(4, 16));
+  fs::remove_all(drive);
   MESSAGE("snow, default: metric pose on "
           << ours.with_pose << "/" << ours.frames << " frames, lateral error median "
           << median(ours.lateral_err) << " m, forward error median " << median(ours.forward_err)
           << " m; lane F1@3px " << mean(ours.f1_3) << " (paper config " << mean(paper.f1_3) << ")");
+  CHECK(paper.with_pose == 0);  // the paper's configuration has no metric pose
+  if (!test::kAssertStatistics) return;
   CHECK(ours.with_pose >= ours.frames * 3 / 4);
   CHECK(median(ours.lateral_err) < 0.15);
   CHECK(median(ours.forward_err) < 0.4);
-  CHECK(paper.with_pose == 0);  // the paper's configuration has no metric pose
   CHECK(mean(ours.f1_3) > mean(paper.f1_3));
-  fs::remove_all(drive);
 }
 
 TEST_CASE(
@@ -117,26 +124,35 @@ TEST_CASE(
   // starts beyond the live near road (the lanes nearest the car are lost); the search picks whichever view
   // matches best, often 1-2 m ahead. Scored against the exact truth (stations, lane pixels).
   const fs::path drive = test::tempDir("reanchor");
-  sim::SynthConfig cfg = sim::loadScenario(
-      std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
-      {"live.frames=36", "live.video=false", "panoramas.enabled=false", "database.end_m=70"}, 7);
+  sim::SynthConfig cfg =
+      sim::loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
+                        {"live.frames=" + std::to_string(test::fullOr(36, 25)), "live.video=false",
+                         "panoramas.enabled=false", "database.start_m=" + std::to_string(test::fullOr(0, 10)),
+                         "database.end_m=" + std::to_string(test::fullOr(70, 45))},
+                        7);
   sim::synthesize(cfg, drive.string());
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
-  const PoseScores ours = run(drive, truth, "default", {}, 2);
-  const PoseScores no_reanchor = run(drive, truth, "default", {"relative_pose.reanchor_back_m=0"}, 2);
-  const PoseScores one_start = run(drive, truth, "default", {"relative_pose.road_best_of_starts=false"}, 2);
+  // Under a sanitizer frames 0, 12 and 24 (of 25 rendered, the database from 10 m to 45 m), the statistics
+  // asserted in the Release build only.
+  const int every = test::fullOr(2, 12);
+  const PoseScores ours = run(drive, truth, "default", {}, every);
+  const PoseScores no_reanchor = run(drive, truth, "default", {"relative_pose.reanchor_back_m=0"}, every);
+  const PoseScores one_start =
+      run(drive, truth, "default", {"relative_pose.road_best_of_starts=false"}, every);
+  fs::remove_all(drive);
   MESSAGE("worn, default: " << ours.behind_view << "/" << ours.with_pose
                             << " frames with the view ahead of the "
                             << "live camera, lane F1@3px " << mean(ours.f1_3) << "; without re-anchoring "
                             << no_reanchor.behind_view << "/" << no_reanchor.with_pose << ", F1 "
                             << mean(no_reanchor.f1_3) << "; road fit from the feature homography only: F1 "
                             << mean(one_start.f1_3));
+  CHECK(ours.frames > 0);
+  if (!test::kAssertStatistics) return;
   CHECK(ours.with_pose >= ours.frames * 3 / 4);
   CHECK(no_reanchor.behind_view >= 3);  // the situation the step is for does occur on this drive
   CHECK(ours.behind_view * 3 <= no_reanchor.behind_view);
   CHECK(mean(ours.f1_3) > mean(no_reanchor.f1_3));
   CHECK(mean(ours.f1_3) >= mean(one_start.f1_3));
-  fs::remove_all(drive);
 }
 
 TEST_CASE(
@@ -144,21 +160,29 @@ TEST_CASE(
   // Night: headlights, street lights, noise and blur leave too few ORB corners matching the triangulated
   // structure; the SIFT features the search computed anyway are pooled in. Scored against the exact truth.
   const fs::path drive = test::tempDir("pose-night");
-  sim::SynthConfig cfg = sim::loadScenario(
-      std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/night.yaml",
-      {"live.frames=32", "live.video=false", "panoramas.enabled=false", "database.end_m=70"}, 9);
+  sim::SynthConfig cfg =
+      sim::loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/night.yaml",
+                        {"live.frames=" + std::to_string(test::fullOr(32, 17)), "live.video=false",
+                         "panoramas.enabled=false", "database.start_m=" + std::to_string(test::fullOr(0, 10)),
+                         "database.end_m=" + std::to_string(test::fullOr(70, 45))},
+                        9);
   sim::synthesize(cfg, drive.string());
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
-  const PoseScores ours = run(drive, truth, "default", {"relative_pose.robust_features=true"});
-  const PoseScores corners = run(drive, truth, "default");
+  // Under a sanitizer frames 0 and 16 (of 17 rendered, the database from 10 m to 45 m), the statistics
+  // asserted in the Release build only.
+  const PoseScores ours =
+      run(drive, truth, "default", {"relative_pose.robust_features=true"}, test::fullOr(4, 16));
+  const PoseScores corners = run(drive, truth, "default", {}, test::fullOr(4, 16));
+  fs::remove_all(drive);
   MESSAGE("night, robust_features on: metric pose on "
           << ours.with_pose << "/" << ours.frames << " frames, lateral error median "
           << median(ours.lateral_err) << " m, lane F1@3px " << mean(ours.f1_3)
           << "; corners only: " << corners.with_pose << "/" << corners.frames << ", lateral "
           << median(corners.lateral_err) << " m, F1 " << mean(corners.f1_3));
+  CHECK(ours.frames > 0);
+  if (!test::kAssertStatistics) return;
   CHECK(ours.with_pose >= ours.frames * 3 / 4);
   CHECK(ours.with_pose > corners.with_pose);
   CHECK(median(ours.lateral_err) < 0.3);
   CHECK(mean(ours.f1_3) > mean(corners.f1_3));
-  fs::remove_all(drive);
 }

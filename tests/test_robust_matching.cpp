@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <vector>
 
 #include "app/config_loader.h"
 #include "app/relocalizer.h"
@@ -58,16 +59,18 @@ struct SimScore {
 /// Synthesizes `scenario` (12 live frames, a database drive covering them) with `seed` into a temp folder.
 fs::path synthDrive(const std::string& scenario, int seed) {
   const fs::path drive = test::tempDir("robust-" + scenario + "-" + std::to_string(seed));
-  sim::SynthConfig cfg = sim::loadScenario(
-      configPath("scenarios/" + scenario),
-      {"live.frames=12", "live.video=false", "panoramas.enabled=false", "database.end_m=60"}, seed);
+  sim::SynthConfig cfg = sim::loadScenario(configPath("scenarios/" + scenario),
+                                           {"live.frames=12", "live.video=false", "panoramas.enabled=false",
+                                            "database.start_m=" + std::to_string(test::fullOr(0, 10)),
+                                            "database.end_m=" + std::to_string(test::fullOr(60, 40))},
+                                           seed);
   sim::synthesize(cfg, drive.string());
   return drive;
 }
 
 /// Every live frame relocalized against the database folder from its noisy GPS fix (what `safedrive align
 /// --db-dir --guess` does), lane mask scored against the exact truth (no alignment: no lanes).
-SimScore alignDrive(const fs::path& drive, const std::string& config) {
+SimScore alignDrive(const fs::path& drive, const std::string& config, int every = 1) {
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
   PoseInterpolator gps(PoseInterpolatorOptions{}, readPoseLog((drive / "live" / "gps.csv").string()));
   const SafeDriveConfig cfg = loadConfig(configPath(config));
@@ -76,6 +79,7 @@ SimScore alignDrive(const fs::path& drive, const std::string& config) {
   DirectViewProvider provider(source, reloc.matcher());
   SimScore s;
   for (const auto& f : truth.live()) {
+    if (f.frame % every != 0) continue;
     const PoseLookup p = gps.at(f.t_s);
     if (!p.ok()) continue;  // a GPS outage (mixed weather): no guess to search around
     const cv::Mat live = cv::imread(truth.path(f.image), cv::IMREAD_COLOR);
@@ -112,19 +116,23 @@ struct Floors {
 };
 
 /// Default vs paper on two seeds of a scenario: the default aligns at least `floors.aligned_fraction` of the
-/// frames of every seed, reaches `floors.f1_3` on average and is never below the paper's figures.
+/// frames of every seed, reaches `floors.f1_3` on average and is never below the paper's figures. Under a
+/// sanitizer: one seed, every third frame, the database from 10 m to 40 m, and the floors are the Release
+/// build's to assert.
 void scenarioAcceptance(const std::string& scenario, Floors floors) {
   double f1_default = 0, f1_paper = 0;
   int aligned_default = 0, aligned_paper = 0, frames = 0;
-  for (int seed : {3, 4}) {
+  const std::vector<int> seeds = test::kAssertStatistics ? std::vector<int>{3, 4} : std::vector<int>{3};
+  for (int seed : seeds) {
     const fs::path drive = synthDrive(scenario, seed);
-    const SimScore d = alignDrive(drive, "default");
-    const SimScore p = alignDrive(drive, "paper");
+    const SimScore d = alignDrive(drive, "default", test::fullOr(1, 3));
+    const SimScore p = alignDrive(drive, "paper", test::fullOr(1, 3));
     MESSAGE(scenario << " seed " << seed << ": default " << d.aligned << "/" << d.frames
                      << " aligned, F1 @3px " << d.f1_3 << " @5px " << d.f1_5 << " (tiers " << tierText(d)
                      << "); paper " << p.aligned << "/" << p.frames << ", F1 @3px " << p.f1_3 << " @5px "
                      << p.f1_5);
-    CHECK(d.aligned >= floors.aligned_fraction * d.frames);
+    REQUIRE(d.frames > 0);
+    if (test::kAssertStatistics) CHECK(d.aligned >= floors.aligned_fraction * d.frames);
     f1_default += d.f1_3;
     f1_paper += p.f1_3;
     aligned_default += d.aligned;
@@ -132,10 +140,12 @@ void scenarioAcceptance(const std::string& scenario, Floors floors) {
     frames += d.frames;
     fs::remove_all(drive);
   }
-  f1_default /= 2;
-  f1_paper /= 2;
-  MESSAGE(scenario << " over 2 seeds: default " << aligned_default << "/" << frames << " aligned, F1 @3px "
-                   << f1_default << "; paper " << aligned_paper << "/" << frames << ", F1 @3px " << f1_paper);
+  f1_default /= static_cast<double>(seeds.size());
+  f1_paper /= static_cast<double>(seeds.size());
+  MESSAGE(scenario << " over " << seeds.size() << " seeds: default " << aligned_default << "/" << frames
+                   << " aligned, F1 @3px " << f1_default << "; paper " << aligned_paper << "/" << frames
+                   << ", F1 @3px " << f1_paper);
+  if (!test::kAssertStatistics) return;
   CHECK(f1_default >= floors.f1_3);
   CHECK(aligned_default >= aligned_paper);
 }

@@ -23,13 +23,13 @@ struct Scores {
   int frames = 0, aligned = 0;
 };
 
-Scores alignWorn(const fs::path& drive, const sim::TruthSet& truth, const std::string& config) {
+Scores alignWorn(const fs::path& drive, const sim::TruthSet& truth, const std::string& config, int every) {
   // The guess as that configuration's pose stage gives it (paper.yaml: the look-ahead interpolation).
   const std::string config_path = std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + config + ".yaml";
   PoseInterpolator gps(loadConfig(config_path).pose, readPoseLog((drive / "live" / "gps.csv").string()));
   Scores s;
   for (const auto& f : truth.live()) {
-    if (f.frame % 5 != 0) continue;
+    if (f.frame % every != 0) continue;
     const PoseLookup p = gps.at(f.t_s);
     REQUIRE_MESSAGE(p.ok(), "no GPS pose at frame " << f.frame << ": " << p.reason);
     char guess[160];
@@ -62,19 +62,28 @@ Scores alignWorn(const fs::path& drive, const sim::TruthSet& truth, const std::s
 
 TEST_CASE("sim: align on worn-paint live frames against the database folder, GPS guess") {
   const fs::path drive = test::tempDir("sim-align");
-  sim::SynthConfig cfg = sim::loadScenario(
-      std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
-      {"live.frames=40", "live.video=false", "panoramas.enabled=false", "database.end_m=80"}, 1);
+  sim::SynthConfig cfg = sim::loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
+                                           {"live.frames=40", "live.video=false", "panoramas.enabled=false",
+                                            "database.start_m=" + std::to_string(test::fullOr(0, 10)),
+                                            "database.end_m=" + std::to_string(test::fullOr(80, 50))},
+                                           1);
   sim::synthesize(cfg, drive.string());
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
-  const Scores ours = alignWorn(drive, truth, "default");
-  const Scores paper = alignWorn(drive, truth, "paper");
+  // Every 5th frame; under a sanitizer every 15th (3 frames, the database from 10 m to 50 m), the floors
+  // being the Release build's.
+  const int every = test::fullOr(5, 15);
+  const Scores ours = alignWorn(drive, truth, "default", every);
+  const Scores paper = alignWorn(drive, truth, "paper", every);
   MESSAGE("worn, default config: lane F1 @3px " << ours.f1_3 << ", @5px " << ours.f1_5 << " (" << ours.aligned
                                                 << "/" << ours.frames << " frames aligned)");
   MESSAGE("worn, paper config:   lane F1 @3px " << paper.f1_3 << ", @5px " << paper.f1_5 << " ("
                                                 << paper.aligned << "/" << paper.frames
                                                 << " frames aligned)");
   CHECK(ours.aligned == ours.frames);
+  if (!test::kAssertStatistics) {
+    fs::remove_all(drive);
+    return;
+  }
   // Floors just under the figures measured on 2026-12-12: default 0.802, paper 0.193 (README "Figures").
   CHECK(ours.f1_5 >= 0.78);
   CHECK(paper.f1_5 >= 0.17);

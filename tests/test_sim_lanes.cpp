@@ -172,7 +172,12 @@ void scoreClearFrames(const std::vector<std::string>& overrides, ClearScores& li
   cv::setNumThreads(1);  // the detection time is reported for one core
   const LaneDetector det{
       loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml", overrides).lanes};
-  for (std::uint64_t seed : {1, 2, 3}) scoreClearSeed(det, seed, 8, 16.0, live, db);
+  // Under a sanitizer: seed 1, 3 live frames and a database view every 48 m; the floors are the Release
+  // build's (seeds 1-3, 8 live frames each, a view every 16 m).
+  const std::vector<std::uint64_t> seeds =
+      test::kAssertStatistics ? std::vector<std::uint64_t>{1, 2, 3} : std::vector<std::uint64_t>{1};
+  for (std::uint64_t seed : seeds)
+    scoreClearSeed(det, seed, test::fullOr(8, 3), test::kAssertStatistics ? 16.0 : 48.0, live, db);
   cv::setNumThreads(threads);
   live.finish();
   db.finish();
@@ -190,16 +195,17 @@ void scoreClearFrames(const std::vector<std::string>& overrides, ClearScores& li
 /// What both detectors' cases ask beyond their lane-line floors: what is drawn is paint, the other markings
 /// are found, and detection stays cheap.
 void checkPaintMarkingsAndTime(const ClearScores& live, const ClearScores& db) {
+  REQUIRE(live.frames > 0);
+  REQUIRE(db.frames > 0);
+  if (!test::kAssertStatistics) return;
   CHECK(db.all_p >= 0.99);          // what is drawn is paint
   CHECK(db.marking_recall >= 0.8);  // stop lines, crosswalks, arrows and words are drawn, not dropped
   CHECK(db.found[static_cast<size_t>(MarkingClass::kStopLine)] >= 1);
   CHECK(db.found[static_cast<size_t>(MarkingClass::kCrosswalk)] >= 1);
   // Measured 6.1 ms (live) and 6.3 ms (database views) of CPU per 640x480 frame; a generous ceiling, the
-  // machine is shared. Not under a sanitizer (test::kSanitizerBuild: 43-48 ms under ASan).
-  if (!test::kSanitizerBuild) {
-    CHECK(live.detect_ms < 40.0);
-    CHECK(db.detect_ms < 40.0);
-  }
+  // machine is shared. Release build only, with the floors (43-48 ms under ASan).
+  CHECK(live.detect_ms < 40.0);
+  CHECK(db.detect_ms < 40.0);
 }
 }  // namespace
 
@@ -207,6 +213,8 @@ void checkPaintMarkingsAndTime(const ClearScores& live, const ClearScores& db) {
 TEST_CASE("sim lanes: the classifying detector finds every lane line on clear frames (issue 7)") {
   ClearScores live, db;
   scoreClearFrames({}, live, db);
+  checkPaintMarkingsAndTime(live, db);
+  if (!test::kAssertStatistics) return;
   // Issue 7 asks 0.95 for the lane lines. Database views every 16 m measured F1 0.960 (P 0.979); live frames
   // over the whole drive (straight, intersection, curve) 0.938 (P 0.990): the frames at the intersection see
   // only the far lines beyond it and the crossing street's, of which the thin far white lines are missed
@@ -217,7 +225,6 @@ TEST_CASE("sim lanes: the classifying detector finds every lane line on clear fr
   CHECK(db.lane_p >= 0.96);
   CHECK(live.all_f1 >= 0.95);
   CHECK(db.all_f1 >= 0.97);
-  checkPaintMarkingsAndTime(live, db);
 }
 
 // The same detector with lanes.far_chains (off by default: on real frames it lowers the lane precision below
@@ -225,6 +232,8 @@ TEST_CASE("sim lanes: the classifying detector finds every lane line on clear fr
 TEST_CASE("sim lanes: with far_chains the classifying detector finds the far lines beyond an intersection") {
   ClearScores live, db;
   scoreClearFrames({"lanes.far_chains=true"}, live, db);
+  checkPaintMarkingsAndTime(live, db);
+  if (!test::kAssertStatistics) return;
   // Issue 7 asks 0.95 for the lane lines. Before far_chains: database views every 16 m F1 0.960 (P 0.979),
   // live frames 0.938 (P 0.990): at the intersection the live frames see only the far lines beyond it, thin
   // dotted steps that no lane line reached (F1 0.62-0.73 there). With far_chains (dots on one line to the
@@ -237,5 +246,4 @@ TEST_CASE("sim lanes: with far_chains the classifying detector finds the far lin
   CHECK(db.lane_p >= 0.975);
   CHECK(live.all_f1 >= 0.975);
   CHECK(db.all_f1 >= 0.99);
-  checkPaintMarkingsAndTime(live, db);
 }

@@ -11,7 +11,9 @@ using namespace sd;
 using namespace sd::test;
 
 TEST_CASE("replay: a store and the folder it was imported from give the same frames.jsonl") {
-  const Drive d = makeWornDrive("store-replay", 24);
+  // Under a sanitizer a drive of 12 frames (the same comparison, on fewer frames).
+  const int n = fullOr(24, 12);
+  const Drive d = makeWornDrive("store-replay", n);
   const fs::path root = d.dir.parent_path();
   const fs::path store = root / "db.sqlite";
   const RunResult imp = runSafedrive(shellJoin(
@@ -31,7 +33,7 @@ TEST_CASE("replay: a store and the folder it was imported from give the same fra
     REQUIRE(r.exit_code == 0);
     runs.push_back(readJsonl(out / "frames.jsonl"));
   }
-  REQUIRE(runs[0].size() == 24);
+  REQUIRE(runs[0].size() == static_cast<std::size_t>(n));
   REQUIRE(runs[1].size() == runs[0].size());
   // The candidate's name differs ("DIR/000004.jpg" against "STORE#5"): the store's view must be that file
   // (its source_key); every other field, the homography and the lanes included, must be equal.
@@ -56,8 +58,8 @@ TEST_CASE("replay: a store and the folder it was imported from give the same fra
     CHECK(a == b);
     relocalized += runs[0][i].value("source", "") == "relocalized" ? 1 : 0;
   }
-  CHECK(named >= 12);
-  CHECK(relocalized >= 12);  // the comparison covers aligned frames, not only frames without a view
+  CHECK(named >= n / 2);
+  CHECK(relocalized >= n / 2);  // the comparison covers aligned frames, not only frames without a view
   MESSAGE("folder vs store: " << runs[0].size() << " frames compared, " << relocalized << " relocalized");
   fs::remove_all(root);
 }

@@ -26,6 +26,15 @@ constexpr bool kSanitizerBuild = true;
 constexpr bool kSanitizerBuild = false;
 #endif
 
+/// The accuracy tests (lane F1 against the truth, aligned fractions, pose errors) assert statistics that
+/// mean something only over enough frames; the Release build (tools/test.sh, CI's first stage) runs them on
+/// all of them and asserts every floor. Under a sanitizer the same tests run the same code on a few frames,
+/// `fullOr(full, few)`, so that CI's asan stage checks every path for memory errors and undefined behaviour
+/// within its time, and assert only what holds on any number of frames (it ran, what it produced is
+/// well-formed, equalities); `kAssertStatistics` guards the floors.
+constexpr int fullOr(int full, int few) { return kSanitizerBuild ? few : full; }
+constexpr bool kAssertStatistics = !kSanitizerBuild;
+
 /// The message of the exception f throws, empty when it throws none.
 std::string errorOf(const std::function<void()>& f);
 

@@ -142,7 +142,8 @@ TEST_CASE("trace: threads on their own tracks, nesting, counters, instants, vali
   CHECK(tracks == kThreads);
   // A non-object argument is wrapped; special characters survive. (Metadata events have no "cat": operator[]
   // on a const json with a missing key is undefined behaviour, hence value().)
-  const auto fetch = std::find_if(ev.begin(), ev.end(), [](const json& e) { return e.value("cat", std::string()) == "io"; });
+  const auto fetch =
+      std::find_if(ev.begin(), ev.end(), [](const json& e) { return e.value("cat", std::string()) == "io"; });
   REQUIRE(fetch != ev.end());
   CHECK((*fetch)["args"]["value"] == 42);
   CHECK((*fetch)["name"] == "fetch 44.9745647,-93.27 ü");
