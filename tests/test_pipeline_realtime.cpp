@@ -68,16 +68,19 @@ void checkOneLinePerFrame(const std::vector<json>& lines, const json& summary) {
 TEST_CASE(
     "realtime: with the frame path made slower than the frames arrive, frames older than max_age are dropped "
     "and none reaches the sink") {
-  // Analysis (on the frame path, serial) made 3x slower than the frame interval on purpose, inside the stage:
+  // Analysis (on the frame path, serial) made 6x slower than the frame interval on purpose, inside the stage:
   // frames queue behind it (up to max_in_flight), so without the age check before rendering the frames at the
   // back of the queue would reach the sink older than max_age. The test counts them, from what the sink
   // wrote: a frame's age when it reached the render stage is its end-to-end latency less its render time.
   const Drive d = makeWornDrive("rt-stale", 45, machinePace().realtimeFps());
   const double interval_ms = d.frameIntervalMs();
-  const double delay_ms = 3 * interval_ms;
-  // Two and a half delays: the first frame, which finds the path empty, is fresh even under ThreadSanitizer;
-  // one that waits behind two others is not.
-  const double max_age_ms = 2.5 * delay_ms;
+  // Analysis 6 frame intervals long, and a max_age of 2.6 delays: a frame admitted as a slot frees waits
+  // behind two others and is about 3 delays old at render, so it is stale; the first frame, which finds the
+  // path empty, has 1.6 delays (9.6 intervals) left for its decode, its real analysis and the process's
+  // warm-up (measured up to 1.15 s under ThreadSanitizer on a loaded machine, where 3 intervals and 2.5
+  // delays left none of 45 frames drawn).
+  const double delay_ms = 6 * interval_ms;
+  const double max_age_ms = 2.6 * delay_ms;
   const fs::path out = d.dir.parent_path() / "run";
   const RunResult r = runSafedrive(shellJoin(d.replayArgs(
       out, {"--realtime", "--set", "pipeline.inject_analyze_delay_ms=" + std::to_string(delay_ms), "--set",
