@@ -210,6 +210,7 @@ TEST_CASE(
   // paper): the same code on 12 pairs instead of 168, and the floors below are asserted in the Release build.
   const std::set<int> default_frames = test::kAssertStatistics ? std::set<int>{} : std::set<int>{75};
   const PairScores def = run("config/default.yaml", default_frames);
+  const std::size_t default_n = default_frames.empty() ? truth.items.size() : default_frames.size();
   // The paper's parameters take about 2 s per pair (full-size ECC): two live frames, far apart in the drive,
   // keep this test within its time; SAFEDRIVE_REAL_PAIRS_FULL=1 runs them on every annotated frame.
   const bool full = std::getenv("SAFEDRIVE_REAL_PAIRS_FULL") != nullptr;
@@ -220,8 +221,7 @@ TEST_CASE(
   std::ostringstream table;
   char buf[256];
   table << "median lane F1 @5px against the hand-made truth of the live frame; default / paper / live-only ("
-        << (default_frames.empty() ? truth.items.size() : default_frames.size())
-        << " live frames per cell; paper: "
+        << default_n << " live frames per cell; paper: "
         << (full ? std::to_string(truth.items.size())
                  : std::string(test::kAssertStatistics ? "frames 75 and 180" : "frame 75"))
         << ")\n";
@@ -256,9 +256,7 @@ TEST_CASE(
   // fails. The targets (0.85 at 5 frames, 0.70 at 25) are not reached: fog gets no alignment at all
   // (median 0), the blacked-out road at 25 frames lands the lanes off (0.02), and the clear-frame detector
   // finds about 60 % of the hand-drawn paint (see the next test), which bounds every projected figure.
-  REQUIRE(def.pairs ==
-          static_cast<int>((default_frames.empty() ? truth.items.size() : default_frames.size()) *
-                           kOffsets.size() * kDegradations.size()));
+  REQUIRE(def.pairs == static_cast<int>(default_n * kOffsets.size() * kDegradations.size()));
   CHECK(def.no_alignment < def.pairs);  // on any subset, some pairs align and draw lanes
   if (!test::kAssertStatistics) return;
   auto cell = [](const PairScores& s, size_t oi, Degradation d) {

@@ -9,14 +9,12 @@
 #include <filesystem>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
-#include <string>
 
 #include "app/config_loader.h"
 #include "app/relocalizer.h"
 #include "core/geodesy.h"
 #include "io/folder_view_source.h"
 #include "io/pose_log.h"
-#include "sim/synth.h"
 #include "sim/truth.h"
 #include "stages/pose_interpolator.h"
 #include "test_support.h"
@@ -82,20 +80,6 @@ PoseScores run(const fs::path& drive, const sim::TruthSet& truth, const std::str
   return s;
 }
 
-/// Renders `scenario` with `frames` live frames (no video, no panoramas) and its database drive, from 0 to
-/// 70 m; under a sanitizer from 10 m to 45 m, around the few live frames aligned there.
-fs::path synthDrive(const std::string& tag, const std::string& scenario, int frames, int seed) {
-  const fs::path drive = test::tempDir(tag);
-  const sim::SynthConfig cfg =
-      sim::loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/" + scenario + ".yaml",
-                        {"live.frames=" + std::to_string(frames), "live.video=false",
-                         "panoramas.enabled=false", "database.start_m=" + std::to_string(test::fullOr(0, 10)),
-                         "database.end_m=" + std::to_string(test::fullOr(70, 45))},
-                        static_cast<std::uint64_t>(seed));
-  sim::synthesize(cfg, drive.string());
-  return drive;
-}
-
 double mean(const std::vector<double>& v) {
   double m = 0;
   for (double x : v) m += x;
@@ -105,7 +89,7 @@ double mean(const std::vector<double>& v) {
 }  // namespace
 
 TEST_CASE("relative pose: metric live offset against the exact truth on a snowy road") {
-  const fs::path drive = synthDrive("relative-pose", "snow", test::fullOr(32, 17), 5);
+  const fs::path drive = test::synthAlignDrive("relative-pose", "snow", test::fullOr(32, 17), 5, 70, 45);
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
   // Under a sanitizer frames 0 and 16 (of 17 rendered, the database from 10 m to 45 m), the statistics
   // asserted in the Release build only.
@@ -130,7 +114,7 @@ TEST_CASE(
   // Worn paint: the road shows texture, the live frame no paint. A database view ahead of the live camera
   // starts beyond the live near road (the lanes nearest the car are lost); the search picks whichever view
   // matches best, often 1-2 m ahead. Scored against the exact truth (stations, lane pixels).
-  const fs::path drive = synthDrive("reanchor", "worn", test::fullOr(36, 25), 7);
+  const fs::path drive = test::synthAlignDrive("reanchor", "worn", test::fullOr(36, 25), 7, 70, 45);
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
   // Under a sanitizer frames 0, 12 and 24 (of 25 rendered, the database from 10 m to 45 m), the statistics
   // asserted in the Release build only.
@@ -159,7 +143,7 @@ TEST_CASE(
     "relative pose: at night the robust tier's features give the metric pose the corners cannot (option)") {
   // Night: headlights, street lights, noise and blur leave too few ORB corners matching the triangulated
   // structure; the SIFT features the search computed anyway are pooled in. Scored against the exact truth.
-  const fs::path drive = synthDrive("pose-night", "night", test::fullOr(32, 17), 9);
+  const fs::path drive = test::synthAlignDrive("pose-night", "night", test::fullOr(32, 17), 9, 70, 45);
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
   // Under a sanitizer frames 0 and 16 (of 17 rendered, the database from 10 m to 45 m), the statistics
   // asserted in the Release build only.

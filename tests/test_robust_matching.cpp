@@ -18,7 +18,6 @@
 #include "core/homography.h"
 #include "io/folder_view_source.h"
 #include "io/pose_log.h"
-#include "sim/synth.h"
 #include "sim/truth.h"
 #include "stages/feature_matcher.h"
 #include "stages/pose_interpolator.h"
@@ -58,14 +57,8 @@ struct SimScore {
 
 /// Synthesizes `scenario` (12 live frames, a database drive covering them) with `seed` into a temp folder.
 fs::path synthDrive(const std::string& scenario, int seed) {
-  const fs::path drive = test::tempDir("robust-" + scenario + "-" + std::to_string(seed));
-  sim::SynthConfig cfg = sim::loadScenario(configPath("scenarios/" + scenario),
-                                           {"live.frames=12", "live.video=false", "panoramas.enabled=false",
-                                            "database.start_m=" + std::to_string(test::fullOr(0, 10)),
-                                            "database.end_m=" + std::to_string(test::fullOr(60, 40))},
-                                           seed);
-  sim::synthesize(cfg, drive.string());
-  return drive;
+  return test::synthAlignDrive("robust-" + scenario + "-" + std::to_string(seed), scenario, 12,
+                               static_cast<std::uint64_t>(seed), 60, 40);
 }
 
 /// Every live frame relocalized against the database folder from its noisy GPS fix (what `safedrive align

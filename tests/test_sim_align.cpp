@@ -8,7 +8,6 @@
 
 #include "app/config_loader.h"
 #include "io/pose_log.h"
-#include "sim/synth.h"
 #include "sim/truth.h"
 #include "stages/pose_interpolator.h"
 #include "test_support.h"
@@ -61,32 +60,23 @@ Scores alignWorn(const fs::path& drive, const sim::TruthSet& truth, const std::s
 }  // namespace
 
 TEST_CASE("sim: align on worn-paint live frames against the database folder, GPS guess") {
-  const fs::path drive = test::tempDir("sim-align");
-  sim::SynthConfig cfg = sim::loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/worn.yaml",
-                                           {"live.frames=40", "live.video=false", "panoramas.enabled=false",
-                                            "database.start_m=" + std::to_string(test::fullOr(0, 10)),
-                                            "database.end_m=" + std::to_string(test::fullOr(80, 50))},
-                                           1);
-  sim::synthesize(cfg, drive.string());
+  const fs::path drive = test::synthAlignDrive("sim-align", "worn", 40, 1, 80, 50);
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
   // Every 5th frame; under a sanitizer every 15th (3 frames, the database from 10 m to 50 m), the floors
   // being the Release build's.
   const int every = test::fullOr(5, 15);
   const Scores ours = alignWorn(drive, truth, "default", every);
   const Scores paper = alignWorn(drive, truth, "paper", every);
+  fs::remove_all(drive);
   MESSAGE("worn, default config: lane F1 @3px " << ours.f1_3 << ", @5px " << ours.f1_5 << " (" << ours.aligned
                                                 << "/" << ours.frames << " frames aligned)");
   MESSAGE("worn, paper config:   lane F1 @3px " << paper.f1_3 << ", @5px " << paper.f1_5 << " ("
                                                 << paper.aligned << "/" << paper.frames
                                                 << " frames aligned)");
   CHECK(ours.aligned == ours.frames);
-  if (!test::kAssertStatistics) {
-    fs::remove_all(drive);
-    return;
-  }
+  if (!test::kAssertStatistics) return;
   // Floors just under the figures measured on 2026-12-12: default 0.802, paper 0.193 (README "Figures").
   CHECK(ours.f1_5 >= 0.78);
   CHECK(paper.f1_5 >= 0.17);
   CHECK(ours.f1_5 > paper.f1_5);
-  fs::remove_all(drive);
 }

@@ -98,6 +98,19 @@ Drive makeWornDrive(const std::string& tag, int frames, double fps) {
   return {dir, frames, cfg.live.fps, cfg.live.fov_deg};
 }
 
+fs::path synthAlignDrive(const std::string& tag, const std::string& scenario, int frames, std::uint64_t seed,
+                         int full_end_m, int few_end_m) {
+  const fs::path drive = tempDir(tag);
+  const sim::SynthConfig cfg =
+      sim::loadScenario(configPath("scenarios/" + scenario),
+                        {"live.frames=" + std::to_string(frames), "live.video=false",
+                         "panoramas.enabled=false", "database.start_m=" + std::to_string(fullOr(0, 10)),
+                         "database.end_m=" + std::to_string(fullOr(full_end_m, few_end_m))},
+                        seed);
+  sim::synthesize(cfg, drive.string());
+  return drive;
+}
+
 double MachinePace::realtimeFps() const {
   const double interval_ms = std::max(3.0 * frame_path_ms, relocalization_ms / 3.0);
   return interval_ms <= 0 ? scenario_fps : std::min(scenario_fps, 1000.0 / interval_ms);

@@ -106,6 +106,13 @@ Drive makeWornDrive(const std::string& tag, int frames);
 /// the longer stretch.
 Drive makeWornDrive(const std::string& tag, int frames, double fps);
 
+/// A drive of config/scenarios/SCENARIO.yaml at its own size, for the alignment tests, rendered into
+/// tempDir(tag): `frames` live frames (no video), no panoramas, the database drive from 0 m to `full_end_m`;
+/// under a sanitizer from 10 m to `few_end_m` only, around the few live frames aligned there (the live drive
+/// starts at 20 m). Returns the folder.
+fs::path synthAlignDrive(const std::string& tag, const std::string& scenario, int frames, std::uint64_t seed,
+                         int full_end_m, int few_end_m);
+
 /// What this machine takes for the small worn drive's stages with this build (Release, or under a
 /// sanitizer) and at its present load: medians of a lossless replay of 16 frames, measured once per process.
 struct MachinePace {
