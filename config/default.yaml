@@ -148,15 +148,18 @@ lanes:
   # line whose paint they lie on; one dash of a dashed line is a lane when it runs to the lines' vanishing
   # point; far lines seen only as dots (beyond an intersection, far dashes) are chains of dots on one line
   # to the vanishing point (far_chains; test_sim_lanes: clear frames, lane lines F1 @3px live 0.938 -> 0.980,
-  # database views 0.960 -> 0.990). Off: on real frames it lowers the lane precision (test_align evaluation 1
-  # 0.954 against its floor 0.99, test_real_pairs' clear-frame floor 0.95, test_lanes' road region)
+  # database views 0.960 -> 0.985; test_real_pairs' hand-made truth of 22 real frames: median F1 @5px
+  # 0.796 -> 0.884), each dot thin across the chain's direction (not a number plate or a wheel), and none
+  # beyond a single solid edge line (far_chain_solid_edges: the top of a barrier, rails, the other
+  # carriageway; real precision 0.782 -> 0.965 on udacity-advanced test4)
   tophat_width: 0.25
   tophat_per_row: true
   tophat_square: true
   classify_markings: true
   attach_far_paint: true
   short_lines: true
-  far_chains: false
+  far_chains: true
+  far_chain_solid_edges: true
   # beige concrete and dry grass are inside the paper's yellow range, but far less saturated than yellow
   # paint (real udacity-advanced test1/test5: precision 0.90 -> 0.97 against the hand-made truth)
   yellow_min_chroma: 0.25

@@ -179,10 +179,11 @@ TEST_CASE("lanes: the road region bounds paint and polylines (hood excluded)") {
   CHECK(s.right);
   for (const LanePolyline& l : d.lanes) {
     // Extended down to the bottom row of the road region, or to the image side where a line of the next lane
-    // leaves the view first.
+    // leaves the view first; a line marked not extended (a far chain, drawn where its dots are) ends at its
+    // paint, inside the road region too.
     const cv::Point2f f = l.points.front();
     const bool at_side = f.x <= 0.5f || f.x >= im.cols - 1.5f;
-    CHECK((f.y == doctest::Approx(y1 - 1) || at_side));
+    CHECK((f.y == doctest::Approx(y1 - 1) || at_side || !l.extended));
     for (const auto& p : l.points) CHECK((p.y >= y0 && p.y <= y1 - 1));
   }
 }
@@ -300,6 +301,82 @@ TEST_CASE("lanes: far_chains: a line of dots to the vanishing point is a lane li
   cv::Mat across = road(13);
   dashes(across, {100, 300}, {600, 330});
   CHECK(LaneDetector(on).detect(across).lanes.empty());
+}
+
+// What a chain of dots may not be, also when it runs to the vanishing point: beyond a single solid line that
+// is the outermost line on its side (the road's edge: there lie the top of a barrier, rails and the other
+// carriageway), or made of blobs thicker across it than paint there (number plates and wheels of the cars
+// along a lane). Beyond a double line (a centre line) the other direction's lanes are kept.
+TEST_CASE(
+    "lanes: far_chains: none beyond a single solid edge line or of thick blobs, lanes beyond a double line") {
+  auto road = [] {
+    cv::Mat im(480, 640, CV_8UC3, cv::Scalar(80, 80, 80));
+    cv::Mat noise(im.size(), CV_8UC3);
+    cv::theRNG().state = 7;
+    cv::randn(noise, cv::Scalar::all(0), cv::Scalar::all(6));
+    im += noise;
+    return im;
+  };
+  const cv::Point2d vp(320, 240);
+  // A solid line on the ray from the vanishing point to (x_bottom, 479), from 12 rows below the horizon (the
+  // lines do not touch) to the bottom, as wide as it is far: 12 px at the bottom.
+  auto solid = [&](cv::Mat& im, double x_bottom) {
+    const double x_top = 320 + (x_bottom - 320) * 12 / 239;
+    const std::vector<cv::Point> wedge = {cv::Point(cvRound(x_top), 252), cv::Point(cvRound(x_bottom - 6), 479),
+                                          cv::Point(cvRound(x_bottom + 6), 479)};
+    cv::fillConvexPoly(im, wedge, cv::Scalar(235, 235, 235), cv::LINE_AA);
+  };
+  // Far paint along the ray from the vanishing point to (0, 300): dashes 6 px long every 12 px, or blobs 6 px
+  // long and 5 px high at the same places.
+  auto far = [&](cv::Mat& im, int height) {
+    const cv::Point2d to(0, 300), d = (to - vp) / cv::norm(to - vp);
+    for (double s = 10; s + 6 < cv::norm(to - vp); s += 12) {
+      if (height <= 1) {
+        cv::line(im, vp + d * s, vp + d * (s + 6), cv::Scalar(235, 235, 235), 1, cv::LINE_8);
+      } else {
+        const cv::Point2d c = vp + d * (s + 3);
+        cv::rectangle(im, cv::Rect(cvRound(c.x - 3), cvRound(c.y - height / 2.0), 6, height),
+                      cv::Scalar(235, 235, 235), cv::FILLED);
+      }
+    }
+  };
+  // The chain's polyline: a lane line not extended to the bottom, on the ray to (0, 300).
+  auto chains = [](const LaneDetection& d) {
+    int n = 0;
+    for (const auto& l : d.lanes)
+      if (!l.extended && l.points.front().x < 200 && l.points.front().y < 320) ++n;
+    return n;
+  };
+  LaneDetectorOptions o = defaultLanes(), no_edges = o;
+  REQUIRE(o.far_chains);
+  REQUIRE(o.far_chain_solid_edges);
+  no_edges.far_chain_solid_edges = false;
+
+  // The ego lane between two solid lines, far dashes two lanes out beyond the left one.
+  cv::Mat edge = road();
+  solid(edge, 60);
+  solid(edge, 580);
+  far(edge, 1);
+  const LaneDetection with_edges = LaneDetector(o).detect(edge);
+  CHECK(with_edges.lanes.size() == 2);
+  CHECK(chains(with_edges) == 0);
+  CHECK(chains(LaneDetector(no_edges).detect(edge)) == 1);
+
+  // The left line doubled (a centre line): the dashes beyond it are a lane line of the other direction.
+  cv::Mat centre = road();
+  solid(centre, 60);
+  solid(centre, 84);
+  solid(centre, 580);
+  far(centre, 1);
+  CHECK(chains(LaneDetector(o).detect(centre)) == 1);
+
+  // Blobs 5 px high along the same ray (a dashed line's paint there is 1-2 px thick across it): no chain,
+  // also without the edge rule.
+  cv::Mat blobs = road();
+  solid(blobs, 60);
+  solid(blobs, 580);
+  far(blobs, 5);
+  CHECK(chains(LaneDetector(no_edges).detect(blobs)) == 0);
 }
 
 TEST_CASE("lanes: odd inputs give empty detections, never exceptions") {

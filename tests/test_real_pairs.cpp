@@ -252,10 +252,11 @@ TEST_CASE(
   MESSAGE(table.str());
   std::printf("%s\n", table.str().c_str());
 
-  // Floors just under the figures measured on 2026-12-15 (this table, printed above), so that a regression
-  // fails. The issue's targets (0.85 at 5 frames, 0.70 at 25) are not reached: fog gets no alignment at all
-  // (median 0), the blacked-out road at 25 frames lands the lanes off (0.02), and the clear-frame detector
-  // finds about 60 % of the hand-drawn paint (see the next test), which bounds every projected figure.
+  // Floors just under the figures measured (this table, printed above), so that a regression fails. The
+  // issue's targets (0.85 at 5 frames, 0.70 at 25) are not reached: fog at 25 frames gets no alignment at
+  // all (median 0), the blacked-out road at 25 frames lands the lanes off (0.33), and the clear-frame
+  // detector finds about 80 % of the hand-drawn paint (see the next test), which bounds every projected
+  // figure.
   REQUIRE(def.pairs == static_cast<int>(default_n * kOffsets.size() * kDegradations.size()));
   CHECK(def.no_alignment < def.pairs);  // on any subset, some pairs align and draw lanes
   if (!test::kAssertStatistics) return;
@@ -263,25 +264,26 @@ TEST_CASE(
     return median(s.f1[oi][static_cast<size_t>(std::find(kDegradations.begin(), kDegradations.end(), d) -
                                                kDegradations.begin())]);
   };
-  // default: over all degradations (measured 2026-12-17: 0.672, 0.778, 0.635; at the start of issue 7
-  // 0.564, 0.660, 0.046)
+  // default: over all degradations (measured 2026-12-22 with far_chains: 0.676, 0.816, 0.635; 2026-12-17
+  // without: 0.672, 0.778, 0.635; at the start of issue 7 0.564, 0.660, 0.046)
   CHECK(median(def.offsetAll(0)) >= 0.64);
-  CHECK(median(def.offsetAll(1)) >= 0.75);
+  CHECK(median(def.offsetAll(1)) >= 0.79);
   CHECK(median(def.offsetAll(2)) >= 0.60);
-  // default, per degradation (measured: 5 frames dark 0.624, blackout 0.632, blur 0.761; 12 frames 0.785,
-  // 0.729, 0.783; 25 frames dark 0.554)
+  // default, per degradation (measured 2026-12-22: 5 frames dark 0.627, blackout 0.632, fog 0.824, blur
+  // 0.768; 12 frames dark 0.814, blackout 0.779, blur 0.835; 25 frames dark 0.558)
   CHECK(cell(def, 0, Degradation::Dark) >= 0.59);
   CHECK(cell(def, 0, Degradation::Blackout) >= 0.60);
-  CHECK(cell(def, 0, Degradation::Blur) >= 0.73);
-  CHECK(cell(def, 1, Degradation::Dark) >= 0.75);
-  CHECK(cell(def, 1, Degradation::Blackout) >= 0.70);
-  CHECK(cell(def, 1, Degradation::Blur) >= 0.75);
+  CHECK(cell(def, 0, Degradation::Fog) >= 0.79);
+  CHECK(cell(def, 0, Degradation::Blur) >= 0.74);
+  CHECK(cell(def, 1, Degradation::Dark) >= 0.79);
+  CHECK(cell(def, 1, Degradation::Blackout) >= 0.75);
+  CHECK(cell(def, 1, Degradation::Blur) >= 0.80);
   CHECK(cell(def, 2, Degradation::Dark) >= 0.52);
   CHECK(def.no_alignment <= 16);  // measured 13 of 168 (fog at 25 frames and a few others)
-  // live-only detection (measured fog 0.801, blur 0.785; nothing found in the dark or on the blacked-out
-  // road)
-  CHECK(cell(live_only, 0, Degradation::Fog) >= 0.77);
-  CHECK(cell(live_only, 0, Degradation::Blur) >= 0.75);
+  // live-only detection (measured fog 0.883, blur 0.800; nothing found in the dark, 0.143 on the blacked-out
+  // road: far dashes above the black area)
+  CHECK(cell(live_only, 0, Degradation::Fog) >= 0.85);
+  CHECK(cell(live_only, 0, Degradation::Blur) >= 0.77);
   // the paper's parameters, frames 75 and 180 (measured 0.131 and 0.187 over all degradations at 5 and 12
   // frames)
   if (!full) {
@@ -342,12 +344,13 @@ TEST_CASE("the default lane detector on the clear annotated frames, against the 
   table << buf;
   MESSAGE(table.str());
   std::printf("%s\n", table.str().c_str());
-  // Floors just under the figures measured on 2026-12-17 with the classifying detector as the default: median
-  // F1 @3px 0.791, @5px 0.796, worst @5px 0.662 (test3); precision at least 0.965 everywhere (test1, bright
-  // concrete, 0.37 before paint had to lie on a line and yellow had to be saturated). Recall is about 0.65
-  // (far dashes and the far ends of the lines are missed).
-  CHECK(median(f3) >= 0.77);
-  CHECK(median(f5) >= 0.78);
-  CHECK(*std::min_element(f5.begin(), f5.end()) >= 0.64);
+  // Floors just under the figures measured on 2026-12-22 with far_chains: median F1 @3px 0.869, @5px 0.884,
+  // worst @5px 0.770 (solidWhiteRight #45); precision at least 0.960 everywhere (test6; 0.607 on test4
+  // before a chain had to be thin across its direction and to lie inside a single solid edge line: the top of
+  // the barrier and the rails, number plates and wheels). Without far_chains (2026-12-17): 0.791, 0.796,
+  // worst 0.662 (test3), precision 0.965; recall about 0.65 (far dashes and far ends of the lines missed).
+  CHECK(median(f3) >= 0.85);
+  CHECK(median(f5) >= 0.87);
+  CHECK(*std::min_element(f5.begin(), f5.end()) >= 0.75);
   CHECK(min_precision >= 0.95);
 }

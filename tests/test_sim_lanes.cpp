@@ -209,41 +209,39 @@ void checkPaintMarkingsAndTime(const ClearScores& live, const ClearScores& db) {
 }
 }  // namespace
 
-// The default detector (config/default.yaml: the classifying detector of issue 7).
+// The default detector (config/default.yaml: the classifying detector of issue 7, with far_chains).
 TEST_CASE("sim lanes: the classifying detector finds every lane line on clear frames (issue 7)") {
   ClearScores live, db;
   scoreClearFrames({}, live, db);
   checkPaintMarkingsAndTime(live, db);
   if (!test::kAssertStatistics) return;
-  // Issue 7 asks 0.95 for the lane lines. Database views every 16 m measured F1 0.960 (P 0.979); live frames
-  // over the whole drive (straight, intersection, curve) 0.938 (P 0.990): the frames at the intersection see
-  // only the far lines beyond it and the crossing street's, of which the thin far white lines are missed
-  // (F1 0.62-0.73 there, 0.97-0.99 on the other frames).
-  CHECK(live.lane_f1 >= 0.92);
-  CHECK(live.lane_p >= 0.97);
-  CHECK(db.lane_f1 >= 0.95);
-  CHECK(db.lane_p >= 0.96);
-  CHECK(live.all_f1 >= 0.95);
-  CHECK(db.all_f1 >= 0.97);
-}
-
-// The same detector with lanes.far_chains (off by default: on real frames it lowers the lane precision below
-// test_align's, test_lanes' and test_real_pairs' floors).
-TEST_CASE("sim lanes: with far_chains the classifying detector finds the far lines beyond an intersection") {
-  ClearScores live, db;
-  scoreClearFrames({"lanes.far_chains=true"}, live, db);
-  checkPaintMarkingsAndTime(live, db);
-  if (!test::kAssertStatistics) return;
-  // Issue 7 asks 0.95 for the lane lines. Before far_chains: database views every 16 m F1 0.960 (P 0.979),
-  // live frames 0.938 (P 0.990): at the intersection the live frames see only the far lines beyond it, thin
-  // dotted steps that no lane line reached (F1 0.62-0.73 there). With far_chains (dots on one line to the
-  // vanishing point): live 0.980 (P 0.977, R 0.983; 0.87-0.90 at the intersection, where crosswalk bars
-  // of the side street, seen edge-on, lie on such lines too), database views 0.990 (P 0.990); all paint
-  // 0.983 live, 0.997 database.
+  // Issue 7 asks 0.95 for the lane lines. Measured 2026-12-22: live frames over the whole drive (straight,
+  // intersection, curve) F1 0.980 (P 0.977, R 0.983), database views every 16 m 0.985 (P 0.989, R 0.986);
+  // all paint 0.983 live, 0.997 database. At the intersection the live frames see only the far lines beyond
+  // it, thin dotted steps that no long line reaches: far_chains makes lane lines of them (0.87-0.90 there,
+  // where crosswalk bars of the side street, seen edge-on, lie on such lines too).
   CHECK(live.lane_f1 >= 0.97);
   CHECK(live.lane_p >= 0.97);
   CHECK(db.lane_f1 >= 0.98);
   CHECK(db.lane_p >= 0.975);
   CHECK(live.all_f1 >= 0.975);
   CHECK(db.all_f1 >= 0.99);
+}
+
+// The same detector without far_chains (the default before 2026-12-22).
+TEST_CASE(
+    "sim lanes: without far_chains the classifying detector misses the far lines beyond an intersection") {
+  ClearScores live, db;
+  scoreClearFrames({"lanes.far_chains=false"}, live, db);
+  checkPaintMarkingsAndTime(live, db);
+  if (!test::kAssertStatistics) return;
+  // Database views every 16 m measured F1 0.960 (P 0.979); live frames 0.938 (P 0.990): the frames at the
+  // intersection see only the far lines beyond it and the crossing street's, of which the thin far white
+  // lines are missed (F1 0.62-0.73 there, 0.97-0.99 on the other frames).
+  CHECK(live.lane_f1 >= 0.92);
+  CHECK(live.lane_p >= 0.97);
+  CHECK(db.lane_f1 >= 0.95);
+  CHECK(db.lane_p >= 0.96);
+  CHECK(live.all_f1 >= 0.95);
+  CHECK(db.all_f1 >= 0.97);
 }

@@ -30,7 +30,7 @@ TEST_CASE("lane detection bytes: a round trip is exact, damaged bytes are refuse
   d.edge_mask = cv::Mat::zeros(60, 80, CV_8U);
   cv::rectangle(d.edge_mask, {5, 5}, {20, 20}, cv::Scalar(255));
   d.class_mask = d.marker_mask / 255;
-  d.lanes.push_back({{{10.25f, 59.5f}, {30.125f, 20.0f}}, "yellow", "dashed"});
+  d.lanes.push_back({{{10.25f, 59.5f}, {30.125f, 20.0f}}, "yellow", "dashed", false});
   RoadMarking m;
   m.cls = MarkingClass::kArrow;
   m.color = "white";
@@ -49,6 +49,7 @@ TEST_CASE("lane detection bytes: a round trip is exact, damaged bytes are refuse
   CHECK(back.lanes[0].points == d.lanes[0].points);
   CHECK(back.lanes[0].color == "yellow");
   CHECK(back.lanes[0].style == "dashed");
+  CHECK_FALSE(back.lanes[0].extended);
   REQUIRE(back.markings.size() == 1);
   CHECK(back.markings[0].cls == MarkingClass::kArrow);
   CHECK(back.markings[0].box == m.box);

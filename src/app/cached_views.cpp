@@ -90,7 +90,7 @@ struct Reader {
   }
 };
 
-constexpr std::uint32_t kLanesMagic = 0x314c4453;  // "SDL1"
+constexpr std::uint32_t kLanesMagic = 0x324c4453;  // "SDL2"
 constexpr std::uint32_t kMaxItems = 1u << 20;
 
 void putMask(Writer& w, const cv::Mat& m) {
@@ -144,6 +144,7 @@ std::string encodeLanes(const LaneDetection& d) {
     }
     w.str(l.color);
     w.str(l.style);
+    w.pod(static_cast<std::uint8_t>(l.extended ? 1 : 0));
   }
   w.pod(static_cast<std::uint32_t>(d.markings.size()));
   for (const auto& m : d.markings) {
@@ -169,7 +170,7 @@ bool decodeLanes(const std::string& bytes, LaneDetection* d, std::string* why) {
     return false;
   };
   Reader r{bytes};
-  if (r.pod<std::uint32_t>() != kLanesMagic || !r.ok) return fail("not a lane detection (SDL1)");
+  if (r.pod<std::uint32_t>() != kLanesMagic || !r.ok) return fail("not a lane detection (SDL2)");
   LaneDetection out;
   if (!getMask(r, &out.marker_mask) || !getMask(r, &out.edge_mask) || !getMask(r, &out.class_mask))
     return fail("a lane mask does not decode");
@@ -186,6 +187,9 @@ bool decodeLanes(const std::string& bytes, LaneDetection* d, std::string* why) {
     }
     l.color = r.str(64);
     l.style = r.str(64);
+    const auto extended = r.pod<std::uint8_t>();
+    if (extended > 1) return fail("bad polyline flag");
+    l.extended = extended == 1;
     out.lanes.push_back(std::move(l));
   }
   const auto n_marks = r.pod<std::uint32_t>();

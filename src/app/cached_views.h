@@ -38,7 +38,7 @@ constexpr int kDerivedVersion = 1;
 std::string featureParamsKey(const FeatureMatcherOptions& o);
 std::string laneParamsKey(const LaneDetectorOptions& o);
 
-/// A lane detection as bytes ("SDL1": the masks as PNG, the polylines and markings) and back; decodeLanes
+/// A lane detection as bytes ("SDL2": the masks as PNG, the polylines and markings) and back; decodeLanes
 /// refuses malformed bytes (false, *why set), safe on any input.
 std::string encodeLanes(const LaneDetection& d);
 bool decodeLanes(const std::string& bytes, LaneDetection* d, std::string* why);

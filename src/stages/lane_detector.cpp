@@ -747,6 +747,77 @@ std::vector<Track> groupLanes(const Fitter& f, const Blobs& b,
   return tracks;
 }
 
+// The road's edges for far_chains. A line's lateral place on the road is the dx/dy of its ray from the
+// vanishing point (its lateral offset on the ground in camera heights). A single solid line that is the
+// outermost long line on its side is an edge of the road: no lane line lies beyond it (there lie a
+// barrier's top edge, rails, the other carriageway, all parallel to the road, so that they run to the
+// vanishing point too). A double line (a centre line: two tracks side by side, or one blob about twice as
+// wide as the other lines) is not an edge: the lanes of the other direction lie beyond it.
+struct RoadEdges {
+  double k_lo = 1e18, k_hi = -1e18;       // lateral places of the outermost long lines (left, right)
+  bool edge_lo = false, edge_hi = false;  // that line is an edge of the road
+  double lane_k = 0;                      // one lane's width in the same units (0: unknown)
+  bool beyond(double k) const {
+    return lane_k > 0 && ((edge_lo && k < k_lo - 0.2 * lane_k) || (edge_hi && k > k_hi + 0.2 * lane_k));
+  }
+};
+
+RoadEdges roadEdges(const Fitter& f, const std::vector<Track>& tracks, double xv, double yh,
+                    const RowScale& rs, int roi_h, const LaneDetectorOptions& o) {
+  struct Line {
+    double k, width;
+    bool solid;
+  };
+  std::vector<Line> lines;
+  std::vector<double> any_k;  // every line's place, short ones too (the partner of a double line)
+  std::vector<char> row_has;
+  for (const Track& t : tracks) {
+    if (t.ymax < yh + 4) continue;
+    any_k.push_back((f.x(t, t.ymax) - xv) / (t.ymax - yh));
+    if (t.alone || t.ymax - t.ymin + 1 < o.min_lane_span * roi_h) continue;
+    const double span = t.ymax - t.ymin + 1;
+    row_has.assign(static_cast<size_t>(span) + 1, 0);
+    for (const auto& q : t.pts) row_has[static_cast<size_t>(std::clamp(q.y - t.ymin, 0.0, span - 1))] = 1;
+    const auto covered = static_cast<double>(std::count(row_has.begin(), row_has.end(), 1));
+    lines.push_back(
+        {(f.x(t, t.ymax) - xv) / (t.ymax - yh), trackWidth(t, rs), covered >= o.dashed_max_coverage * span});
+  }
+  RoadEdges e;
+  if (lines.empty()) return e;
+  double k_left = -1e18, k_right = 1e18;
+  size_t lo = 0, hi = 0;
+  for (size_t i = 0; i < lines.size(); ++i) {
+    if (lines[i].k < lines[lo].k) lo = i;
+    if (lines[i].k > lines[hi].k) hi = i;
+    if (lines[i].k < 0) k_left = std::max(k_left, lines[i].k);
+    if (lines[i].k >= 0) k_right = std::min(k_right, lines[i].k);
+  }
+  e.k_lo = lines[lo].k;
+  e.k_hi = lines[hi].k;
+  // One lane: the ego lane, or twice the nearest line's offset when less (the camera is about central in
+  // its lane, and one of the ego lane's lines may be missing).
+  e.lane_k = 2 * std::min(std::abs(e.k_lo), std::abs(e.k_hi));
+  if (k_left > -1e17 && k_right < 1e17) e.lane_k = std::min(e.lane_k, k_right - k_left);
+  auto edge = [&](size_t i) {
+    if (!lines[i].solid) return false;
+    int near = 0;  // lines within a quarter lane of it: itself, and the partner of a double line
+    for (double k : any_k) near += std::abs(k - lines[i].k) < 0.25 * e.lane_k ? 1 : 0;
+    if (near > 1) return false;
+    std::vector<double> others;
+    for (size_t j = 0; j < lines.size(); ++j)
+      if (j != i) others.push_back(lines[j].width);
+    double ref = 2.0 * o.line_width * f.width();  // without other lines: twice a lane line's width
+    if (!others.empty()) {
+      std::nth_element(others.begin(), others.begin() + static_cast<long>(others.size() / 2), others.end());
+      ref = 1.6 * others[others.size() / 2];
+    }
+    return lines[i].width < ref;  // wider: both lines of a double line in one blob
+  };
+  e.edge_lo = e.k_lo < 0 && edge(lo);  // an edge on the left lies left of the camera
+  e.edge_hi = e.k_hi > 0 && edge(hi);
+  return e;
+}
+
 // far_chains: lane lines made of dots only. Paint blobs on no lane line and in no marking, each no wider than
 // a lane line at its row, that lie on one straight line through the vanishing point of the lines found
 // (their far-end tangents at the horizon; straight ahead without any) become a lane line of their own,
@@ -768,6 +839,7 @@ void farChains(const Fitter& f, Blobs& blobs, const std::vector<std::vector<Run>
     xv = xs[xs.size() / 2];
   }
   const double vp_tol = (xs.empty() ? 0.1 : 0.05) * w;
+  const RoadEdges edges = roadEdges(f, tracks, xv, yh, rs, roi_h, o);
   struct Dot {
     int label;
     double x, y, lw;  // centre (image pixels), lane-line paint width at its row
@@ -820,15 +892,19 @@ void farChains(const Fitter& f, Blobs& blobs, const std::vector<std::vector<Run>
       d = {std::cos(th), std::sin(th)};
       best.members = m;
     }
-    // Only the dots on the final line, all of whose paint lies on it (not a stop line it crosses).
+    // Only the dots on the final line, all of whose paint lies on it (not a stop line it crosses, not a
+    // number plate or a wheel it passes): a ground line of horizontal width lw at its row is lw * |d.y|
+    // thick across a line of direction d (thin for a line far to the side, which is almost horizontal in the
+    // image), plus 1.75 px for the paint's blurred boundary and the pixel grid.
     std::vector<size_t> m;
     for (size_t j : best.members) {
       if (!(dist(dots[j], p, d) <= tol(dots[j]))) continue;
+      const double thick = 1.75 + 0.5 * dots[j].lw * std::abs(d.y);
       bool on = true;
       for (const Run& r : runs[static_cast<size_t>(dots[j].label)]) {
         const Dot a{0, static_cast<double>(r.minx), static_cast<double>(r.y), 0, 0};
         const Dot c{0, static_cast<double>(r.maxx), static_cast<double>(r.y), 0, 0};
-        on = on && dist(a, p, d) <= tol(dots[j]) + 1.0 && dist(c, p, d) <= tol(dots[j]) + 1.0;
+        on = on && dist(a, p, d) <= thick && dist(c, p, d) <= thick;
       }
       if (on) m.push_back(j);
     }
@@ -837,6 +913,7 @@ void farChains(const Fitter& f, Blobs& blobs, const std::vector<std::vector<Run>
     // It runs to the vanishing point, and along the road (not across it: a stop line, a crossing street).
     if (std::abs(d.y) < 1e-3 || !(dist(Dot{0, xv, yh, 0, 0}, p, d) <= vp_tol)) return Line{};
     if (std::atan2(std::abs(d.x), std::abs(d.y)) * 180.0 / kPi > 85.0) return Line{};
+    if (o.far_chain_solid_edges && edges.beyond(d.x / d.y)) return Line{};
     // Paint covers a share of the line it makes (dashes 3 m in 12 m, a far line's steps almost all of
     // it); dots strewn by chance along a ray are far apart.
     double lo = 1e18, hi = -1e18, covered = 0;
@@ -1058,6 +1135,7 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
     std::vector<char> row_has(static_cast<size_t>(h), 0);
     for (const Track& t : tracks) {
       LanePolyline pl = sample(fitter, t, w, y1, opt_);
+      pl.extended = opt_.extend_to_bottom && !t.alone;
       // Dashed: paint on few of the rows the line spans (and more than one piece).
       std::fill(row_has.begin(), row_has.end(), 0);
       for (const auto& p : t.pts)

@@ -65,7 +65,10 @@ struct LaneDetectorOptions {
   /// running to the lines' vanishing point, each no wider than the paint width at its row, make a lane line
   /// of their own (with classify_markings; drawn only where its dots are).
   bool far_chains = false;
-  int far_chain_min_dots = 4;        ///< blobs a chain holds at least (each on its own rows)
+  int far_chain_min_dots = 4;  ///< blobs a chain holds at least (each on its own rows)
+  /// No far chain beyond the outermost long line on its side when that line is solid (the road's edge:
+  /// beyond it a barrier's top edge, rails and the other carriageway run to the vanishing point too).
+  bool far_chain_solid_edges = false;
   double dashed_max_coverage = 0.8;  ///< a lane whose paint covers less of its rows than this is dashed
   double min_contrast = 20;          ///< by at least this much: grey level for white, min(R,G)-B for yellow
   int support_radius_px = 2;  ///< a blob boundary pixel counts as outlined within this distance of an edge
@@ -116,6 +119,7 @@ struct LaneDetectorOptions {
     v("short_lines", short_lines);
     v("far_chains", far_chains);
     v("far_chain_min_dots", far_chain_min_dots);
+    v("far_chain_solid_edges", far_chain_solid_edges);
     v("dashed_max_coverage", dashed_max_coverage);
     v("min_contrast", min_contrast);
     v("support_radius_px", support_radius_px);
@@ -143,6 +147,9 @@ struct LanePolyline {
   std::vector<cv::Point2f> points;  ///< image pixels, ordered from the bottom of the image upwards
   std::string color;                ///< "white" or "yellow"
   std::string style = "solid";      ///< "solid" or "dashed" (paint covers few of the rows it spans)
+  /// Extended down to the bottom row of the road region (extend_to_bottom). False: a line drawn only where
+  /// its paint is (a short line alone, or a far chain: beyond an intersection the line may not go on).
+  bool extended = true;
 };
 
 /// Class of a paint pixel (LaneDetection::class_mask) and of a reported marking.
