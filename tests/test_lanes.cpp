@@ -322,7 +322,8 @@ TEST_CASE(
   // lines do not touch) to the bottom, as wide as it is far: 12 px at the bottom.
   auto solid = [&](cv::Mat& im, double x_bottom) {
     const double x_top = 320 + (x_bottom - 320) * 12 / 239;
-    const std::vector<cv::Point> wedge = {cv::Point(cvRound(x_top), 252), cv::Point(cvRound(x_bottom - 6), 479),
+    const std::vector<cv::Point> wedge = {cv::Point(cvRound(x_top), 252),
+                                          cv::Point(cvRound(x_bottom - 6), 479),
                                           cv::Point(cvRound(x_bottom + 6), 479)};
     cv::fillConvexPoly(im, wedge, cv::Scalar(235, 235, 235), cv::LINE_AA);
   };
