@@ -140,6 +140,10 @@ road_plane:
   min_ncc: 0.2
   min_road_fraction: 0.05
   min_live_texture: 0.5
+  # where no metric pose is known (real pairs, no GPS), also fit the road from the database camera's own pose
+  # and keep the higher road ZNCC (test_real_pairs, median F1 @5px over all degradations at 5 / 12 / 25
+  # frames: 0.676 / 0.816 / 0.635 -> 0.688 / 0.842 / 0.781)
+  same_pose_start: true
 
 lanes:
   # the classifying lane detector of issue 7 (every key not named keeps its built-in default): paint stands

@@ -196,6 +196,26 @@ TEST_CASE(
             f1 = scoreAgainstPolylines(a.lanes.marker_mask, t, kTolPx).f1;
           else
             ++s.no_alignment;
+          // SAFEDRIVE_REAL_PAIRS_DUMP=DIR: the projected lanes (green) and the hand-made truth (red) on the
+          // degraded live frame, per pair and config, with the scores in the file name.
+          if (const char* dump = std::getenv("SAFEDRIVE_REAL_PAIRS_DUMP")) {
+            cv::Mat vis = live[L][di].clone();
+            PixelScore ps;
+            if (a.ok && !a.lanes.marker_mask.empty()) {
+              vis.setTo(cv::Scalar(0, 255, 0), a.lanes.marker_mask);
+              ps = scoreAgainstPolylines(a.lanes.marker_mask, t, kTolPx);
+            }
+            for (const auto& l : t.lines) {
+              std::vector<cv::Point> pts;
+              for (const auto& q : l.points) pts.emplace_back(cvRound(q.x), cvRound(q.y));
+              cv::polylines(vis, pts, false, cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+            }
+            char fname[160];
+            std::snprintf(fname, sizeof fname, "/pair_%s_L%d_off%d_%s_P%.2f_R%.2f.png",
+                          config.find("paper") != std::string::npos ? "paper" : "default", L, kOffsets[oi],
+                          name(kDegradations[di]), ps.precision, ps.recall);
+            cv::imwrite(std::string(dump) + fname, vis);
+          }
           s.f1[oi][di].push_back(f1);
           ++n;
         }
@@ -253,10 +273,11 @@ TEST_CASE(
   std::printf("%s\n", table.str().c_str());
 
   // Floors just under the figures measured (this table, printed above), so that a regression fails. The
-  // issue's targets (0.85 at 5 frames, 0.70 at 25) are not reached: fog at 25 frames gets no alignment at
-  // all (median 0), the blacked-out road at 25 frames lands the lanes off (0.33), and the clear-frame
-  // detector finds about 80 % of the hand-drawn paint (see the next test), which bounds every projected
-  // figure.
+  // issue's target at 25 frames (0.70) is reached, not the one at 5 frames (0.85): fog at 25 frames gets no
+  // alignment at all (median 0), the blacked-out road at 25 frames lands the lanes off (0.33), the dark and
+  // blacked-out frames at 5 frames are about 0.64 (the feature homography and the road fit leave the dashes
+  // a few metres off along the road), and the clear-frame detector finds about 80 % of the hand-drawn paint
+  // (see the next test), which bounds every projected figure.
   REQUIRE(def.pairs == static_cast<int>(default_n * kOffsets.size() * kDegradations.size()));
   CHECK(def.no_alignment < def.pairs);  // on any subset, some pairs align and draw lanes
   if (!test::kAssertStatistics) return;
@@ -264,21 +285,23 @@ TEST_CASE(
     return median(s.f1[oi][static_cast<size_t>(std::find(kDegradations.begin(), kDegradations.end(), d) -
                                                kDegradations.begin())]);
   };
-  // default: over all degradations (measured 2026-12-22 with far_chains: 0.676, 0.816, 0.635; 2026-12-17
-  // without: 0.672, 0.778, 0.635; at the start of issue 7 0.564, 0.660, 0.046)
-  CHECK(median(def.offsetAll(0)) >= 0.64);
-  CHECK(median(def.offsetAll(1)) >= 0.79);
-  CHECK(median(def.offsetAll(2)) >= 0.60);
-  // default, per degradation (measured 2026-12-22: 5 frames dark 0.627, blackout 0.632, fog 0.824, blur
-  // 0.768; 12 frames dark 0.814, blackout 0.779, blur 0.835; 25 frames dark 0.558)
-  CHECK(cell(def, 0, Degradation::Dark) >= 0.59);
+  // default: over all degradations (measured 2026-12-22 with far_chains and the road also fitted from the
+  // database camera's own pose: 0.688, 0.842, 0.781; far_chains only: 0.676, 0.816, 0.635; 2026-12-17:
+  // 0.672, 0.778, 0.635; at the start of issue 7 0.564, 0.660, 0.046). Issue 7 asks 0.70 at 25 frames.
+  CHECK(median(def.offsetAll(0)) >= 0.65);
+  CHECK(median(def.offsetAll(1)) >= 0.81);
+  CHECK(median(def.offsetAll(2)) >= 0.75);
+  // default, per degradation (measured 2026-12-22: 5 frames dark 0.647, blackout 0.632, fog 0.817, blur
+  // 0.772; 12 frames dark 0.844, blackout 0.779, blur 0.854; 25 frames dark 0.823, blur 0.833)
+  CHECK(cell(def, 0, Degradation::Dark) >= 0.61);
   CHECK(cell(def, 0, Degradation::Blackout) >= 0.60);
   CHECK(cell(def, 0, Degradation::Fog) >= 0.79);
   CHECK(cell(def, 0, Degradation::Blur) >= 0.74);
-  CHECK(cell(def, 1, Degradation::Dark) >= 0.79);
+  CHECK(cell(def, 1, Degradation::Dark) >= 0.81);
   CHECK(cell(def, 1, Degradation::Blackout) >= 0.75);
-  CHECK(cell(def, 1, Degradation::Blur) >= 0.80);
-  CHECK(cell(def, 2, Degradation::Dark) >= 0.52);
+  CHECK(cell(def, 1, Degradation::Blur) >= 0.82);
+  CHECK(cell(def, 2, Degradation::Dark) >= 0.79);
+  CHECK(cell(def, 2, Degradation::Blur) >= 0.80);
   CHECK(def.no_alignment <= 16);  // measured 13 of 168 (fog at 25 frames and a few others)
   // live-only detection (measured fog 0.883, blur 0.800; nothing found in the dark, 0.143 on the blacked-out
   // road: far dashes above the black area)

@@ -166,7 +166,16 @@ RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr,
                                         double live_fov_deg, const RelativePoseResult* pose) const {
   const RoadPlaneGeometry g = roadGeometry(db, live_bgr.size(), live_fov_deg);
   RoadPlaneResult photometric = road_.refine(db.image, live_bgr, H, g);
-  if (!pose || !pose->ok) return photometric;
+  if (!pose || !pose->ok) {
+    if (!road_.options().same_pose_start) return photometric;
+    // The database camera's own pose as a second start; both fits score the same road pixels.
+    const cv::Matx33d K_live = g.live_camera.K(), K_db = g.db_camera.K();
+    RoadPlaneResult same = road_.refine(db.image, live_bgr, K_live * K_db.inv(), g);
+    auto score = [](const RoadPlaneResult& r) { return r.refined ? r.ncc_final : r.ncc_start; };
+    if (!(score(same) > score(photometric))) return photometric;
+    if (!same.refined) same.reason = "database camera's own pose (photometric refit: " + same.reason + ")";
+    return same;
+  }
   // Without road_best_of_starts, a converged fit from the feature homography is kept as it is (a PnP on
   // 15-30 facade points can be a few decimetres off sideways).
   if (photometric.refined && !pose_.options().road_best_of_starts) return photometric;

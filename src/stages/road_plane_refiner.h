@@ -37,6 +37,11 @@ struct RoadPlaneOptions {
   double min_ncc = 0.2;             ///< accept only when the final road ZNCC reaches this
   double min_road_fraction = 0.05;  ///< the road region must cover this share of the database image
   double min_live_texture = 0.5;    ///< live pixels with a 3x3 grey std below this are not used (painted out)
+  /// Where no metric pose is known, the road is also fitted from the database camera's own pose (no
+  /// rotation, no offset: H = K_live K_db^-1, a camera driving along the same road), and the fit with the
+  /// higher road ZNCC is kept. The feature homography mixes far content with the parallax of near content
+  /// (cars driving along, kerbs) and is no rotation, which the rank-one model above needs as its start.
+  bool same_pose_start = false;
 
   template <class V>
   void visit(V& v) {
@@ -55,6 +60,7 @@ struct RoadPlaneOptions {
     v("min_ncc", min_ncc);
     v("min_road_fraction", min_road_fraction);
     v("min_live_texture", min_live_texture);
+    v("same_pose_start", same_pose_start);
   }
   std::string check() const;
 };
