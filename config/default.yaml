@@ -167,6 +167,11 @@ lanes:
   # beige concrete and dry grass are inside the paper's yellow range, but far less saturated than yellow
   # paint (real udacity-advanced test1/test5: precision 0.90 -> 0.97 against the hand-made truth)
   yellow_min_chroma: 0.25
+  # a dark frame (mean grey below 50) is scaled to the exposure a camera's gain would give before detection:
+  # the paint thresholds are absolute (test_real_pairs, live frame at 0.3 of the light: live-only F1 @5px
+  # 0.000 -> 0.638; scenario mixed, seeds 1-3: 0.162 / 0.180 / 0.174 -> 0.316 / 0.309 / 0.325; night
+  # unchanged, its frames are brighter)
+  dark_mean: 50
   # a camera in its lane sees the edge lines at 75-81 deg from vertical
   max_lane_angle_deg: 80
   max_lanes: 8

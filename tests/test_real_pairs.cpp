@@ -285,15 +285,16 @@ TEST_CASE(
     return median(s.f1[oi][static_cast<size_t>(std::find(kDegradations.begin(), kDegradations.end(), d) -
                                                kDegradations.begin())]);
   };
-  // default: over all degradations (measured 2026-12-22 with far_chains and the road also fitted from the
-  // database camera's own pose: 0.688, 0.842, 0.781; far_chains only: 0.676, 0.816, 0.635; 2026-12-17:
-  // 0.672, 0.778, 0.635; at the start of issue 7 0.564, 0.660, 0.046). Issue 7 asks 0.70 at 25 frames.
-  CHECK(median(def.offsetAll(0)) >= 0.65);
+  // default: over all degradations (measured 2026-12-22 with far_chains, the road also fitted from the
+  // database camera's own pose and dark frames scaled before lane detection: 0.706, 0.842, 0.781; without
+  // the scaling 0.688, 0.842, 0.781; far_chains only: 0.676, 0.816, 0.635; 2026-12-17: 0.672, 0.778, 0.635;
+  // at the start of issue 7 0.564, 0.660, 0.046). Issue 7 asks 0.70 at 25 frames.
+  CHECK(median(def.offsetAll(0)) >= 0.67);
   CHECK(median(def.offsetAll(1)) >= 0.81);
   CHECK(median(def.offsetAll(2)) >= 0.75);
-  // default, per degradation (measured 2026-12-22: 5 frames dark 0.647, blackout 0.632, fog 0.817, blur
+  // default, per degradation (measured 2026-12-22: 5 frames dark 0.655, blackout 0.632, fog 0.817, blur
   // 0.772; 12 frames dark 0.844, blackout 0.779, blur 0.854; 25 frames dark 0.823, blur 0.833)
-  CHECK(cell(def, 0, Degradation::Dark) >= 0.61);
+  CHECK(cell(def, 0, Degradation::Dark) >= 0.62);
   CHECK(cell(def, 0, Degradation::Blackout) >= 0.60);
   CHECK(cell(def, 0, Degradation::Fog) >= 0.79);
   CHECK(cell(def, 0, Degradation::Blur) >= 0.74);
@@ -303,9 +304,10 @@ TEST_CASE(
   CHECK(cell(def, 2, Degradation::Dark) >= 0.79);
   CHECK(cell(def, 2, Degradation::Blur) >= 0.80);
   CHECK(def.no_alignment <= 16);  // measured 13 of 168 (fog at 25 frames and a few others)
-  // live-only detection (measured fog 0.883, blur 0.800; nothing found in the dark, 0.143 on the blacked-out
-  // road: far dashes above the black area)
+  // live-only detection (measured fog 0.883, blur 0.800, dark 0.638 with lanes.dark_mean (0.000 without:
+  // the paint thresholds are absolute), 0.143 on the blacked-out road: far dashes above the black area)
   CHECK(cell(live_only, 0, Degradation::Fog) >= 0.85);
+  CHECK(cell(live_only, 0, Degradation::Dark) >= 0.60);
   CHECK(cell(live_only, 0, Degradation::Blur) >= 0.77);
   // the paper's parameters, frames 75 and 180 (measured 0.131 and 0.187 over all degradations at 5 and 12
   // frames)

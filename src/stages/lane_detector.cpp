@@ -982,6 +982,10 @@ std::string LaneDetectorOptions::check() const {
     return "roi_top_fraction must be in [0, 1), got " + formatNumber(roi_top_fraction);
   if (!(roi_bottom_fraction > roi_top_fraction && roi_bottom_fraction <= 1))
     return "roi_bottom_fraction must be in (roi_top_fraction, 1], got " + formatNumber(roi_bottom_fraction);
+  if (!(dark_mean >= 0 && dark_mean < 255))
+    return "dark_mean must be in [0, 255) (0 = off), got " + formatNumber(dark_mean);
+  if (!(dark_target_mean > 0 && dark_target_mean < 255))
+    return "dark_target_mean must be in (0, 255), got " + formatNumber(dark_target_mean);
   if (!validBounds(white_lo, white_hi)) return "white_lo/white_hi must be 0..255 with white_lo <= white_hi";
   if (!validBounds(yellow_lo, yellow_hi))
     return "yellow_lo/yellow_hi must be 0..255 with yellow_lo <= yellow_hi";
@@ -1045,8 +1049,19 @@ LaneDetector::LaneDetector(LaneDetectorOptions options) : opt_(std::move(options
 LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
   LaneDetection out;
   try {
-    const cv::Mat bgr = toBgr8(bgr_in);
+    cv::Mat bgr = toBgr8(bgr_in);
     if (bgr.empty()) return out;
+    if (opt_.dark_mean > 0) {
+      // A dark frame (night, dusk, a tunnel) is brought to the exposure a camera's gain would have given:
+      // scaled so that its mean grey level is dark_target_mean (the paint thresholds are absolute).
+      const cv::Scalar m = cv::mean(bgr);
+      const double mean = (m[0] + m[1] + m[2]) / 3.0;
+      if (mean < opt_.dark_mean && mean >= 1.0) {
+        cv::Mat scaled;
+        bgr.convertTo(scaled, -1, opt_.dark_target_mean / mean, 0.0);
+        bgr = scaled;
+      }
+    }
     const int w = bgr.cols, h = bgr.rows;
     out.marker_mask = cv::Mat::zeros(h, w, CV_8U);
     out.edge_mask = cv::Mat::zeros(h, w, CV_8U);

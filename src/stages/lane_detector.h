@@ -17,6 +17,11 @@ namespace sd {
 struct LaneDetectorOptions {
   double roi_top_fraction = 0.5;  ///< road region starts at this fraction of the height (paper: bottom half)
   double roi_bottom_fraction = 1.0;  ///< and ends here (below: the car's own hood, not road; paper: 1)
+  /// A frame whose mean grey level is below this is scaled linearly so that its mean is dark_target_mean
+  /// before detection (the exposure a camera's gain would have given: the paint thresholds are absolute).
+  /// 0 = off (paper).
+  double dark_mean = 0;
+  double dark_target_mean = 100;                ///< the mean grey level a dark frame is scaled to
   std::array<int, 3> white_lo{180, 180, 190};   ///< BGR lower bound of white paint (paper)
   std::array<int, 3> white_hi{255, 255, 255};   ///< BGR upper bound of white paint
   std::array<int, 3> yellow_lo{0, 150, 170};    ///< BGR lower bound of yellow paint (paper)
@@ -96,6 +101,8 @@ struct LaneDetectorOptions {
   void visit(V& v) {
     v("roi_top_fraction", roi_top_fraction);
     v("roi_bottom_fraction", roi_bottom_fraction);
+    v("dark_mean", dark_mean);
+    v("dark_target_mean", dark_target_mean);
     v("white_lo", white_lo);
     v("white_hi", white_hi);
     v("yellow_lo", yellow_lo);
