@@ -191,20 +191,17 @@ TEST_CASE(
         const cv::Mat& db = frames.at(db_of.at(L * 100 + kOffsets[oi]));
         for (size_t di = 0; di < kDegradations.size(); ++di) {
           const AlignOutput a = reloc.alignDirect(live[L][di], db, "db");
-          double f1 = 0.0;  // no alignment (or nothing to project): no lanes drawn
-          if (a.ok && !a.lanes.marker_mask.empty())
-            f1 = scoreAgainstPolylines(a.lanes.marker_mask, t, kTolPx).f1;
+          PixelScore ps;  // no alignment (or nothing to project): no lanes drawn, F1 0
+          const bool drawn = a.ok && !a.lanes.marker_mask.empty();
+          if (drawn)
+            ps = scoreAgainstPolylines(a.lanes.marker_mask, t, kTolPx);
           else
             ++s.no_alignment;
           // SAFEDRIVE_REAL_PAIRS_DUMP=DIR: the projected lanes (green) and the hand-made truth (red) on the
           // degraded live frame, per pair and config, with the scores in the file name.
           if (const char* dump = std::getenv("SAFEDRIVE_REAL_PAIRS_DUMP")) {
             cv::Mat vis = live[L][di].clone();
-            PixelScore ps;
-            if (a.ok && !a.lanes.marker_mask.empty()) {
-              vis.setTo(cv::Scalar(0, 255, 0), a.lanes.marker_mask);
-              ps = scoreAgainstPolylines(a.lanes.marker_mask, t, kTolPx);
-            }
+            if (drawn) vis.setTo(cv::Scalar(0, 255, 0), a.lanes.marker_mask);
             for (const auto& l : t.lines) {
               std::vector<cv::Point> pts;
               for (const auto& q : l.points) pts.emplace_back(cvRound(q.x), cvRound(q.y));
@@ -216,7 +213,7 @@ TEST_CASE(
                           name(kDegradations[di]), ps.precision, ps.recall);
             cv::imwrite(std::string(dump) + fname, vis);
           }
-          s.f1[oi][di].push_back(f1);
+          s.f1[oi][di].push_back(ps.f1);
           ++n;
         }
       }

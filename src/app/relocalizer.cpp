@@ -162,6 +162,12 @@ RoadPlaneGeometry Relocalizer::roadGeometry(const View& db, cv::Size live_size, 
   return g;
 }
 
+namespace {
+// The road ZNCC a fit ends with (its start's when it did not refine): fits from two starts score the same
+// road pixels, so the higher one is the better alignment.
+double roadScore(const RoadPlaneResult& r) { return r.refined ? r.ncc_final : r.ncc_start; }
+}  // namespace
+
 RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr, const cv::Matx33d& H,
                                         double live_fov_deg, const RelativePoseResult* pose) const {
   const RoadPlaneGeometry g = roadGeometry(db, live_bgr.size(), live_fov_deg);
@@ -171,8 +177,7 @@ RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr,
     // The database camera's own pose as a second start; both fits score the same road pixels.
     const cv::Matx33d K_live = g.live_camera.K(), K_db = g.db_camera.K();
     RoadPlaneResult same = road_.refine(db.image, live_bgr, K_live * K_db.inv(), g);
-    auto score = [](const RoadPlaneResult& r) { return r.refined ? r.ncc_final : r.ncc_start; };
-    if (!(score(same) > score(photometric))) return photometric;
+    if (!(roadScore(same) > roadScore(photometric))) return photometric;
     if (!same.refined) same.reason = "database camera's own pose (photometric refit: " + same.reason + ")";
     return same;
   }
@@ -189,8 +194,7 @@ RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr,
   // Both starts: the feature homography's rotation comes from facades a few metres off and can lead the fit
   // to a wrong optimum (measured on the worn drives: lanes 100+ px off with the metric pose within 5 cm);
   // the two fits score the same road pixels, so the higher road ZNCC is the better alignment.
-  const double near_score = near_pose.refined ? near_pose.ncc_final : near_pose.ncc_start;
-  return near_score > photometric.ncc_final ? near_pose : photometric;
+  return roadScore(near_pose) > roadScore(photometric) ? near_pose : photometric;
 }
 
 RoadPlaneResult Relocalizer::checkRoadAgainstLive(RoadPlaneResult road, const cv::Matx33d& H_start,

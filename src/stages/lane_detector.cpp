@@ -209,6 +209,15 @@ double trackWidth(const Track& t, const RowScale& rs) {
   return v[v.size() / 2];
 }
 
+// Image rows on which track t has paint (its points lie on whole rows).
+long rowsWithPaint(const Track& t) {
+  std::vector<double> rows;
+  rows.reserve(t.pts.size());
+  for (const auto& p : t.pts) rows.push_back(std::floor(p.y));
+  std::sort(rows.begin(), rows.end());
+  return static_cast<long>(std::unique(rows.begin(), rows.end()) - rows.begin());
+}
+
 // Mean normalised distance of the paint rows `pts` from the centre of track t (<= 1: they lie on the line's
 // paint). Each row's centre may be off the line by half the line's paint width at that row (tw: its width at
 // the bottom row), half the row's own width and 2 px; beyond the rows the track covers, where its polynomial
@@ -770,17 +779,14 @@ RoadEdges roadEdges(const Fitter& f, const std::vector<Track>& tracks, double xv
   };
   std::vector<Line> lines;
   std::vector<double> any_k;  // every line's place, short ones too (the partner of a double line)
-  std::vector<char> row_has;
   for (const Track& t : tracks) {
     if (t.ymax < yh + 4) continue;
-    any_k.push_back((f.x(t, t.ymax) - xv) / (t.ymax - yh));
-    if (t.alone || t.ymax - t.ymin + 1 < o.min_lane_span * roi_h) continue;
+    const double k = (f.x(t, t.ymax) - xv) / (t.ymax - yh);
+    any_k.push_back(k);
     const double span = t.ymax - t.ymin + 1;
-    row_has.assign(static_cast<size_t>(span) + 1, 0);
-    for (const auto& q : t.pts) row_has[static_cast<size_t>(std::clamp(q.y - t.ymin, 0.0, span - 1))] = 1;
-    const auto covered = static_cast<double>(std::count(row_has.begin(), row_has.end(), 1));
+    if (t.alone || span < o.min_lane_span * roi_h) continue;
     lines.push_back(
-        {(f.x(t, t.ymax) - xv) / (t.ymax - yh), trackWidth(t, rs), covered >= o.dashed_max_coverage * span});
+        {k, trackWidth(t, rs), static_cast<double>(rowsWithPaint(t)) >= o.dashed_max_coverage * span});
   }
   RoadEdges e;
   if (lines.empty()) return e;
@@ -839,7 +845,8 @@ void farChains(const Fitter& f, Blobs& blobs, const std::vector<std::vector<Run>
     xv = xs[xs.size() / 2];
   }
   const double vp_tol = (xs.empty() ? 0.1 : 0.05) * w;
-  const RoadEdges edges = roadEdges(f, tracks, xv, yh, rs, roi_h, o);
+  // (no edges when the rule is off: beyond() is then false everywhere)
+  const RoadEdges edges = o.far_chain_solid_edges ? roadEdges(f, tracks, xv, yh, rs, roi_h, o) : RoadEdges{};
   struct Dot {
     int label;
     double x, y, lw;  // centre (image pixels), lane-line paint width at its row
@@ -913,7 +920,7 @@ void farChains(const Fitter& f, Blobs& blobs, const std::vector<std::vector<Run>
     // It runs to the vanishing point, and along the road (not across it: a stop line, a crossing street).
     if (std::abs(d.y) < 1e-3 || !(dist(Dot{0, xv, yh, 0, 0}, p, d) <= vp_tol)) return Line{};
     if (std::atan2(std::abs(d.x), std::abs(d.y)) * 180.0 / kPi > 85.0) return Line{};
-    if (o.far_chain_solid_edges && edges.beyond(d.x / d.y)) return Line{};
+    if (edges.beyond(d.x / d.y)) return Line{};
     // Paint covers a share of the line it makes (dashes 3 m in 12 m, a far line's steps almost all of
     // it); dots strewn by chance along a ray are far apart.
     double lo = 1e18, hi = -1e18, covered = 0;
@@ -1147,17 +1154,13 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
       // they come and go with the view (measured: test_lanes, a detection warped by a homography).
       if (opt_.far_chains) farChains(fitter, blobs, runs, tracks, horizon, rs, y0, rh, opt_);
     }
-    std::vector<char> row_has(static_cast<size_t>(h), 0);
     for (const Track& t : tracks) {
       LanePolyline pl = sample(fitter, t, w, y1, opt_);
       pl.extended = opt_.extend_to_bottom && !t.alone;
       // Dashed: paint on few of the rows the line spans (and more than one piece).
-      std::fill(row_has.begin(), row_has.end(), 0);
-      for (const auto& p : t.pts)
-        row_has[static_cast<size_t>(std::clamp(static_cast<int>(p.y), 0, h - 1))] = 1;
       const double span = t.ymax - t.ymin + 1;
-      const double covered = static_cast<double>(std::count(row_has.begin(), row_has.end(), 1));
-      if (t.labels.size() >= 2 && covered < opt_.dashed_max_coverage * span) pl.style = "dashed";
+      if (t.labels.size() >= 2 && static_cast<double>(rowsWithPaint(t)) < opt_.dashed_max_coverage * span)
+        pl.style = "dashed";
       if (pl.points.size() >= 2) out.lanes.push_back(std::move(pl));
     }
 
