@@ -372,3 +372,49 @@ TEST_CASE("candidate search: parallel and serial scoring give the same search") 
   // And the search found the best grid cell (the one nearest the truth) with the heading across north.
   CHECK(std::abs(angleDiffDeg(p.best_request.heading_deg, 1.0)) < 0.5);
 }
+
+TEST_CASE("candidate search: along_steps scores the views ahead of and behind the best one along the road") {
+  const Features live = randomLiveFeatures(19);
+  const FeatureMatcher matcher{FeatureMatcherOptions{}};
+  // Views stored every 2 m. The truth lies 14 m from the guess along the heading: the grid's cell at 10 m is
+  // the best cell, and only the view 4 m further along it is where the live camera is.
+  for (const double heading : {0.0, 90.0}) {
+    CAPTURE(heading);
+    const GeoPose guess = poseAt(44.9745, -93.2705, heading);
+    const LatLon at = destination(guess.lat_deg, guess.lon_deg, heading, 14.0);
+    const Truth truth{at.lat_deg, at.lon_deg, heading, 0.0};
+    CandidateSearchOptions o = metresGrid(10.0);
+    o.angle_search = "none";
+    KnownScoreProvider views(live, truth, 2.0, 1.0);
+    const SearchResult off = CandidateSearch(o, matcher).search(live, guess, ViewRequest{}, views);
+    REQUIRE(off.ok);
+    CHECK(off.log.size() == 9);  // the paper's search: the grid only
+    const double off_m =
+        distanceM(off.best->view.pose.lat_deg, off.best->view.pose.lon_deg, truth.lat_deg, truth.lon_deg);
+    CHECK(off_m == doctest::Approx(4.0).epsilon(0.01));
+    o.along_steps = 2;
+    o.along_step_m = 2.0;
+    const SearchResult on = CandidateSearch(o, matcher).search(live, guess, ViewRequest{}, views);
+    REQUIRE(on.ok);
+    REQUIRE(on.log.size() == 9 + 4);
+    // +2, -2, +4, -4 m from the best view along its heading, each scored as the test's provider says.
+    const double along[4] = {2, -2, 4, -4};
+    for (std::size_t k = 0; k < 4; ++k) {
+      CAPTURE(k);
+      const CandidateScore& c = on.log[9 + k];
+      CHECK(c.phase == "along");
+      CHECK(c.inliers == views.expectedScore(c.request));
+      const double from_guess = distanceM(guess.lat_deg, guess.lon_deg, c.request.lat_deg, c.request.lon_deg);
+      CHECK(from_guess == doctest::Approx(10.0 + along[k]).epsilon(0.001));
+    }
+    CHECK(distanceM(on.best->view.pose.lat_deg, on.best->view.pose.lon_deg, truth.lat_deg, truth.lon_deg) <
+          0.01);
+    CHECK(on.match.inliers > off.match.inliers);
+  }
+  CandidateSearchOptions bad;
+  bad.along_steps = -1;
+  CHECK(bad.check().find("along_steps") != std::string::npos);
+  bad.along_steps = 1;
+  bad.along_step_m = 0;
+  CHECK(bad.check().find("along_step_m") != std::string::npos);
+}

@@ -190,6 +190,53 @@ TEST_CASE("LaneFusion does not reject an alignment over a few stray live pixels"
   CHECK(cv::norm(cv::Mat(r.H), cv::Mat(cv::Matx33d::eye())) < 1e-12);
 }
 
+TEST_CASE(
+    "LaneFusion with markings_near_px fits to the live lane lines, not to patches classed as markings") {
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
+  const std::vector<double> lines{-1.75, 1.75};
+  const double offset = 0.5;
+  // The live frame: its two lane lines (class lane line), and snow patches between them that the detector
+  // classed as stop lines, twice as many pixels as the lines.
+  LaneDetection live = liveLanes(K, lines, offset, 0.0, 3);
+  live.class_mask = cv::Mat::zeros(live.marker_mask.size(), CV_8U);
+  live.class_mask.setTo(static_cast<int>(MarkingClass::kLaneLine), live.marker_mask);
+  cv::Mat patches = cv::Mat::zeros(live.marker_mask.size(), CV_8U);
+  // Rows 345, 370 and 395, about 20 px or more from the lines where both cameras see them.
+  const int cx[3][3] = {{250, 310, 360}, {230, 300, 370}, {200, 280, 360}};
+  const int ax[3] = {24, 32, 32};
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c)
+      cv::ellipse(patches, cv::Point(cx[r][c], 345 + 25 * r), cv::Size(ax[r], 14), 0, 0, 360, 255,
+                  cv::FILLED);
+  REQUIRE(cv::countNonZero(patches & live.marker_mask) == 0);
+  REQUIRE(cv::countNonZero(patches) >= 2 * cv::countNonZero(live.marker_mask));
+  // And a stop line across the lane that the clear view has too (across the road: the same rows from both).
+  cv::Mat stop = cv::Mat::zeros(live.marker_mask.size(), CV_8U);
+  cv::rectangle(stop, cv::Rect(200, 448, 240, 8), 255, cv::FILLED);
+  live.class_mask.setTo(static_cast<int>(MarkingClass::kStopLine), patches | stop);
+  live.marker_mask |= patches | stop;
+  // The database view: the same lines seen from the lane's centre, and that stop line.
+  LaneDetection db = detection(roadLines(K, lines, 0.0, 0.0));
+  cv::rectangle(db.marker_mask, cv::Rect(200, 448, 240, 8), 255, cv::FILLED);
+  const cv::Mat truth = roadLines(K, lines, offset, 0.0);
+
+  LaneFusionOptions o = enabled();
+  const LaneFusionResult all = LaneFusion(o).fuse(db, cv::Matx33d::eye(), live, K);
+  o.markings_near_px = 20;
+  const LaneFusionResult near = LaneFusion(o).fuse(db, cv::Matx33d::eye(), live, K);
+  // The patches are left out, the stop line is kept: the projection is confirmed and moved onto the lines.
+  const int not_patches = cv::countNonZero(live.marker_mask) - cv::countNonZero(patches);
+  CHECK(near.live_lane_px >= not_patches);
+  CHECK(near.live_lane_px <= not_patches + cv::countNonZero(patches) / 20);
+  CHECK(std::string(toString(near.decision)) == toString(FusionDecision::kConfirmed));
+  CHECK(std::abs(near.lateral_m + offset) < 0.06);
+  CHECK(coverage(roadLines(K, lines, 0.0, 0.0), near.H, truth, 2.0) > 0.95);
+  // With every live pixel, the patches make it look unconfirmed (the premise of the option).
+  CHECK(all.live_lane_px == cv::countNonZero(live.marker_mask));
+  CHECK(all.agreement_after < near.agreement_after);
+  CHECK(std::string(toString(all.decision)) != toString(FusionDecision::kConfirmed));
+}
+
 TEST_CASE("LaneFusion leaves the projection alone when the live frame shows no paint or fusion is off") {
   const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
   const cv::Mat db = roadLines(K, {-1.75, 1.75}, 0.0, 0.0);

@@ -6,6 +6,7 @@ std::string PipelineOptions::check() const {
   if (max_in_flight < 1 || max_in_flight > 64) return "max_in_flight must be in [1, 64]";
   if (!(max_age_ms > 0)) return "max_age_ms must be > 0";
   if (relocalize_every < 1) return "relocalize_every must be >= 1";
+  if (!(live_markings_near_px <= 100)) return "live_markings_near_px must be <= 100 (< 0: no check)";
   if (!(inject_score_delay_ms >= 0)) return "inject_score_delay_ms must be >= 0";
   if (!(inject_analyze_delay_ms >= 0)) return "inject_analyze_delay_ms must be >= 0";
   if (!(inject_render_delay_ms >= 0)) return "inject_render_delay_ms must be >= 0";

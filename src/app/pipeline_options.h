@@ -21,7 +21,13 @@ struct PipelineOptions {
   int inject_fault_frame = -1;  ///< testing: the first frame (seq) inject_fault_stage may throw on; -1: none
   int lossless_reloc_concurrency = 2;  ///< lossless graph: frames relocalized at once
   bool merge_live_lanes = true;  ///< also draw the lanes detected on the live frame where it shows paint
-  bool write_masks = true;       ///< write each frame's drawn lane mask (PNG) for `safedrive eval`
+  /// With an alignment drawn, the live frame's markings other than lane lines (stop lines, crosswalks,
+  /// arrows, words) are merged only within this many pixels of the paint projected from the clear view: a
+  /// marking the camera sees is where the clear view has one too (a crosswalk under the headlights), while a
+  /// patch of snow or glare that passes for a stop line is not. < 0: all of them (no check). Without an
+  /// alignment everything the live frame shows is drawn either way.
+  double live_markings_near_px = -1;
+  bool write_masks = true;  ///< write each frame's drawn lane mask (PNG) for `safedrive eval`
 
   template <class V>
   void visit(V& v) {
@@ -36,6 +42,7 @@ struct PipelineOptions {
     v("inject_fault_frame", inject_fault_frame);
     v("lossless_reloc_concurrency", lossless_reloc_concurrency);
     v("merge_live_lanes", merge_live_lanes);
+    v("live_markings_near_px", live_markings_near_px);
     v("write_masks", write_masks);
   }
   std::string check() const;

@@ -26,6 +26,8 @@ std::string CandidateSearchOptions::check() const {
   if (heading_steps < 0 || heading_steps > 20) return "heading_steps must be in [0, 20]";
   if (pitch_steps < 0 || pitch_steps > 20) return "pitch_steps must be in [0, 20]";
   if (min_inliers < 4) return "min_inliers must be >= 4 (a homography needs 4 points)";
+  if (along_steps < 0 || along_steps > 10) return "along_steps must be in [0, 10]";
+  if (!(along_step_m > 0 && along_step_m <= 100)) return "along_step_m must be in (0, 100]";
   return {};
 }
 
@@ -271,6 +273,27 @@ SearchResult CandidateSearch::search(const Features& live, const GeoPose& guess,
                   opt_.heading_steps, "heading");
     bracketSearch(scorer, scorer.bestRequest(), &ViewRequest::pitch_deg, opt_.pitch_range_deg,
                   opt_.pitch_steps, "pitch");
+  }
+  if (opt_.along_steps > 0) {
+    // The views next to the best one along the road, looking the way the best request looks.
+    const View& v0 = scorer.best()->view->view;
+    const ViewRequest base = scorer.bestRequest();
+    if (std::isfinite(v0.pose.lat_deg) && std::isfinite(v0.pose.lon_deg) &&
+        std::isfinite(v0.pose.heading_deg)) {
+      const LocalEnu enu(v0.pose.lat_deg, v0.pose.lon_deg);
+      const double hd = v0.pose.heading_deg * 3.14159265358979323846 / 180.0;
+      std::vector<ViewRequest> reqs;
+      for (int k = 1; k <= opt_.along_steps; ++k)
+        for (int sign : {1, -1}) {
+          const double along = sign * k * opt_.along_step_m;
+          const LatLon ll = enu.toGeo(Eigen::Vector3d(along * std::sin(hd), along * std::cos(hd), 0.0));
+          ViewRequest r = base;
+          r.lat_deg = ll.lat_deg;
+          r.lon_deg = wrapLon(ll.lon_deg);
+          reqs.push_back(r);
+        }
+      scorer.score(reqs, "along");
+    }
   }
   const auto* best = scorer.best();
   if (best->match.inliers < opt_.min_inliers) {

@@ -29,8 +29,14 @@ struct CandidateSearchOptions {
   int heading_steps = 5;                   ///< bisection steps for heading (paper: 5)
   double pitch_range_deg = 5.0;            ///< pitch bracket is guess +- this (paper/original code: 5)
   int pitch_steps = 5;                     ///< bisection steps for pitch (paper: 5)
-  int min_inliers = 4;   ///< the best candidate needs at least this many inliers, else "no match"
-  bool parallel = true;  ///< score the candidates of one round with tbb::parallel_for
+  int min_inliers = 4;  ///< the best candidate needs at least this many inliers, else "no match"
+  /// After the grid (and the angle search): the views along_step_m, 2 along_step_m, ... up to along_steps
+  /// steps ahead of and behind the best view, along its heading, are scored too (phase "along"). The grid's
+  /// cells are 8-11 m apart, so the best cell's view can lie metres from the live camera, and a view closer
+  /// along the road matches better. 0 = off (paper).
+  int along_steps = 0;
+  double along_step_m = 2.0;  ///< spacing of those views along the road, metres
+  bool parallel = true;       ///< score the candidates of one round with tbb::parallel_for
 
   template <class V>
   void visit(V& v) {
@@ -43,6 +49,8 @@ struct CandidateSearchOptions {
     v("pitch_range_deg", pitch_range_deg);
     v("pitch_steps", pitch_steps);
     v("min_inliers", min_inliers);
+    v("along_steps", along_steps);
+    v("along_step_m", along_step_m);
     v("parallel", parallel);
   }
   std::string check() const;
@@ -81,7 +89,7 @@ class DirectViewProvider : public PreparedViewProvider {
 
 /// One scored candidate, for logs and result files.
 struct CandidateScore {
-  std::string phase;    ///< "grid", "grid-robust" (the robust tier on the grid), "heading" or "pitch"
+  std::string phase;    ///< "grid", "grid-robust" (the robust tier on the grid), "heading", "pitch", "along"
   ViewRequest request;  ///< what was asked
   std::string key;      ///< the view it resolved to (empty: none)
   int inliers = 0;      ///< score (0 when there was no view or no match)

@@ -68,10 +68,25 @@ double chamfer(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, const 
   return pts.empty() ? trunc : sum / static_cast<double>(pts.size());
 }
 
-/// Live paint pixels within radius of the live detection's fitted lane polylines.
-int paintOnLanes(const LaneDetection& d, double radius) {
-  if (d.lanes.empty() || d.marker_mask.empty()) return 0;
-  cv::Mat band = cv::Mat::zeros(d.marker_mask.size(), CV_8U);
+/// The live pixels the fit uses: all the live paint, or with near_px >= 0 the lane lines and the other
+/// markings' pixels within near_px of the database paint projected by H (a detection without classes keeps
+/// its whole mask).
+cv::Mat livePixels(const LaneDetection& live, const cv::Mat& db_mask, const cv::Matx33d& H, double near_px) {
+  if (near_px < 0 || live.class_mask.empty() || live.class_mask.size() != live.marker_mask.size())
+    return live.marker_mask;
+  cv::Mat warped, near;
+  cv::warpPerspective(db_mask, warped, cv::Mat(H), live.marker_mask.size(), cv::INTER_NEAREST,
+                      cv::BORDER_CONSTANT, 0);
+  const int k = 2 * static_cast<int>(std::ceil(near_px)) + 1;
+  cv::dilate(warped, near, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+  const cv::Mat lines = live.class_mask == static_cast<int>(MarkingClass::kLaneLine);
+  return live.marker_mask & (lines | near);
+}
+
+/// Paint pixels of `mask` within radius of the detection's fitted lane polylines.
+int paintOnLanes(const LaneDetection& d, const cv::Mat& mask, double radius) {
+  if (d.lanes.empty() || mask.empty()) return 0;
+  cv::Mat band = cv::Mat::zeros(mask.size(), CV_8U);
   const int thickness = 2 * static_cast<int>(std::ceil(radius)) + 1;
   for (const LanePolyline& l : d.lanes) {
     std::vector<cv::Point> pts;
@@ -79,7 +94,7 @@ int paintOnLanes(const LaneDetection& d, double radius) {
     for (const cv::Point2f& p : l.points) pts.emplace_back(cvRound(p.x), cvRound(p.y));
     if (pts.size() >= 2) cv::polylines(band, pts, false, cv::Scalar(255), thickness, cv::LINE_8);
   }
-  return cv::countNonZero(band & d.marker_mask);
+  return cv::countNonZero(band & mask);
 }
 
 /// How well the database lanes projected by H agree with the live lane pixels: the F1 of (share of live lane
@@ -191,20 +206,21 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
     if (live_lanes.marker_mask.empty() || db_lanes.marker_mask.empty() || !isUsableH(H) ||
         !live_camera.check().empty())
       return r;
-    r.live_lane_px = cv::countNonZero(live_lanes.marker_mask);
+    const cv::Mat& db_mask = db_lanes.marker_mask;
+    const cv::Mat live_mask = livePixels(live_lanes, db_mask, H, opt_.markings_near_px);
+    r.live_lane_px = cv::countNonZero(live_mask);
     if (r.live_lane_px < opt_.min_live_lane_px) return r;
 
     // The fit: database lane pixels against the distance to the nearest live lane pixel.
     cv::Mat dist;
-    cv::distanceTransform(live_lanes.marker_mask == 0, dist, cv::DIST_L2, 3);
-    const std::vector<cv::Point2d> live_pts = samplePixels(live_lanes.marker_mask, 4 * opt_.max_samples);
+    cv::distanceTransform(live_mask == 0, dist, cv::DIST_L2, 3);
+    const std::vector<cv::Point2d> live_pts = samplePixels(live_mask, 4 * opt_.max_samples);
     auto agree = [&](const cv::Matx33d& Hx) {
-      return agreement(db_lanes.marker_mask, Hx, live_lanes.marker_mask, dist, live_pts,
-                       opt_.agree_radius_px);
+      return agreement(db_mask, Hx, live_mask, dist, live_pts, opt_.agree_radius_px);
     };
     r.agreement_before = agree(H);
     r.agreement_after = r.agreement_before;
-    const std::vector<cv::Point2d> db_pts = samplePixels(db_lanes.marker_mask, opt_.max_samples);
+    const std::vector<cv::Point2d> db_pts = samplePixels(db_mask, opt_.max_samples);
     Correction C;
     const cv::Matx33d K = live_camera.K();
     for (int i = 0; i < 3; ++i)
@@ -284,9 +300,10 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
     } else {
       r.decision = FusionDecision::kUnchecked;
       if (best_agreement < opt_.reject_agreement) {
-        r.live_on_lane_px = paintOnLanes(live_lanes, opt_.agree_radius_px);
+        // Judged on all the live paint either way: the share on fitted lines tells lanes from clutter.
+        r.live_on_lane_px = paintOnLanes(live_lanes, live_lanes.marker_mask, opt_.agree_radius_px);
         if (r.live_on_lane_px >= opt_.reject_min_live_lane_px &&
-            r.live_on_lane_px >= opt_.reject_min_on_lane_share * r.live_lane_px)
+            r.live_on_lane_px >= opt_.reject_min_on_lane_share * cv::countNonZero(live_lanes.marker_mask))
           r.decision = FusionDecision::kRejected;
       }
     }

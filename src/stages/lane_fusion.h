@@ -48,6 +48,12 @@ struct LaneFusionOptions {
   /// live lanes, its projection agrees with them better by at least this much (night: the headlights' pool
   /// moves with the car, not with the road, and pulls the photometric road fit away).
   double prefer_start_margin = 0.05;
+  /// The live frame's markings other than lane lines (stop lines, crosswalks, arrows, words; class_mask) are
+  /// fitted and judged by only within this many pixels of the database paint as H projects it: a marking the
+  /// camera sees lies near one the clear view has (a crosswalk under the headlights, which fixes pitch and
+  /// yaw), while a patch of snow, glare or a wet reflection that passes for a stop line mostly does not.
+  /// < 0: all of them (no check).
+  double markings_near_px = -1;
 
   template <class V>
   void visit(V& v) {
@@ -71,6 +77,7 @@ struct LaneFusionOptions {
     v("max_samples", max_samples);
     v("camera_height_m", camera_height_m);
     v("prefer_start_margin", prefer_start_margin);
+    v("markings_near_px", markings_near_px);
   }
   /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;

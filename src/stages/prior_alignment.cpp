@@ -44,6 +44,8 @@ LaneFusionOptions PriorAlignmentOptions::fitOptions(const LaneFusionOptions& bas
   o.max_yaw_deg = fit_max_yaw_deg;
   o.max_pitch_deg = fit_max_pitch_deg;
   o.max_forward_m = fit_max_forward_m;
+  // Metres off before the fit: every live marking counts (the crosswalk that tells where along the road).
+  o.markings_near_px = -1;
   o.min_agreement = min_agreement;
   o.reject_agreement = std::min(o.reject_agreement, min_agreement);
   o.min_live_lane_px = min_live_lane_px;
