@@ -373,11 +373,11 @@ TEST_CASE("candidate search: parallel and serial scoring give the same search") 
   CHECK(std::abs(angleDiffDeg(p.best_request.heading_deg, 1.0)) < 0.5);
 }
 
-TEST_CASE("candidate search: along_steps scores the views ahead of and behind the best one along the road") {
+TEST_CASE("candidate search: along() scores the views ahead of and behind a view along the road") {
   const Features live = randomLiveFeatures(19);
   const FeatureMatcher matcher{FeatureMatcherOptions{}};
   // Views stored every 2 m. The truth lies 14 m from the guess along the heading: the grid's cell at 10 m is
-  // the best cell, and only the view 4 m further along it is where the live camera is.
+  // the best cell, and only the view 4 m further along the road is where the live camera is.
   for (const double heading : {0.0, 90.0}) {
     CAPTURE(heading);
     const GeoPose guess = poseAt(44.9745, -93.2705, heading);
@@ -385,23 +385,24 @@ TEST_CASE("candidate search: along_steps scores the views ahead of and behind th
     const Truth truth{at.lat_deg, at.lon_deg, heading, 0.0};
     CandidateSearchOptions o = metresGrid(10.0);
     o.angle_search = "none";
-    KnownScoreProvider views(live, truth, 2.0, 1.0);
-    const SearchResult off = CandidateSearch(o, matcher).search(live, guess, ViewRequest{}, views);
-    REQUIRE(off.ok);
-    CHECK(off.log.size() == 9);  // the paper's search: the grid only
-    const double off_m =
-        distanceM(off.best->view.pose.lat_deg, off.best->view.pose.lon_deg, truth.lat_deg, truth.lon_deg);
-    CHECK(off_m == doctest::Approx(4.0).epsilon(0.01));
     o.along_steps = 2;
     o.along_step_m = 2.0;
-    const SearchResult on = CandidateSearch(o, matcher).search(live, guess, ViewRequest{}, views);
+    KnownScoreProvider views(live, truth, 2.0, 1.0);
+    const CandidateSearch search(o, matcher);
+    const SearchResult grid = search.search(live, guess, ViewRequest{}, views);
+    REQUIRE(grid.ok);
+    CHECK(grid.log.size() == 9);  // search() itself is the paper's: the grid only
+    const double grid_m =
+        distanceM(grid.best->view.pose.lat_deg, grid.best->view.pose.lon_deg, truth.lat_deg, truth.lon_deg);
+    CHECK(grid_m == doctest::Approx(4.0).epsilon(0.01));
+    const SearchResult on = search.along(live, *grid.best, grid.match.inliers, ViewRequest{}, views);
     REQUIRE(on.ok);
-    REQUIRE(on.log.size() == 9 + 4);
-    // +2, -2, +4, -4 m from the best view along its heading, each scored as the test's provider says.
+    REQUIRE(on.log.size() == 4);
+    // +2, -2, +4, -4 m from the view along its heading, each scored as the test's provider says.
     const double along[4] = {2, -2, 4, -4};
     for (std::size_t k = 0; k < 4; ++k) {
       CAPTURE(k);
-      const CandidateScore& c = on.log[9 + k];
+      const CandidateScore& c = on.log[k];
       CHECK(c.phase == "along");
       CHECK(c.inliers == views.expectedScore(c.request));
       const double from_guess = distanceM(guess.lat_deg, guess.lon_deg, c.request.lat_deg, c.request.lon_deg);
@@ -409,7 +410,16 @@ TEST_CASE("candidate search: along_steps scores the views ahead of and behind th
     }
     CHECK(distanceM(on.best->view.pose.lat_deg, on.best->view.pose.lon_deg, truth.lat_deg, truth.lon_deg) <
           0.01);
-    CHECK(on.match.inliers > off.match.inliers);
+    CHECK(on.match.inliers > grid.match.inliers);
+    // From the view at the truth, none along the road is better: not ok, nothing replaced.
+    const SearchResult again = search.along(live, *on.best, on.match.inliers, ViewRequest{}, views);
+    CHECK_FALSE(again.ok);
+    // Off (the paper): nothing scored.
+    o.along_steps = 0;
+    const SearchResult off =
+        CandidateSearch(o, matcher).along(live, *grid.best, grid.match.inliers, ViewRequest{}, views);
+    CHECK_FALSE(off.ok);
+    CHECK(off.log.empty());
   }
   CandidateSearchOptions bad;
   bad.along_steps = -1;

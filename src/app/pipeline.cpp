@@ -326,6 +326,14 @@ void Pipeline::stepRefine(FrameJob& job) {
       job.latency_ms["reanchor"] = rw.ms();
     }
   }
+  {
+    Stopwatch aw;
+    if (reloc_.alongRoad(a.db, job.score_match, a.pose, job.live_features, job.frame->image.size(), shape_,
+                         *provider_)) {
+      a.inliers = job.score_match.inliers;
+      job.latency_ms["along"] = aw.ms();
+    }
+  }
   const EccResult e = reloc_.refine(a.db->view.image, job.frame->image, job.score_match);
   a.ecc_refined = e.refined;
   a.db_lanes = lanesOf(*a.db, reloc_.laneDetector());
@@ -392,6 +400,7 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
       a.H = normalizeH(it->second * a.H);
     }
     if (carried && tracking && !acceptRelocalization(job, a)) carried = false;
+    if (carried && keepCarriedPrior(job, a)) carried = false;
     if (carried) {
       current_ = a;
       motion_lost = false;
@@ -421,8 +430,13 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     const double roll = job.pose.ok() ? job.pose.pose->roll_deg : 0.0;
     const cv::Size size = job.frame->image.size();
     const LaneFusion& fusion = current_->from_prior ? prior_fusion_ : fusion_;
-    job.fusion = fusion.fuse(*current_->db_lanes, current_->H, job.live_lanes,
-                             CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height), pitch, roll);
+    if (job.carried_prior_fusion) {  // fitted already, when it was compared with this frame's own
+      job.fusion = *job.carried_prior_fusion;
+    } else {
+      job.fusion =
+          fusion.fuse(*current_->db_lanes, current_->H, job.live_lanes,
+                      CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height), pitch, roll);
+    }
     // Dropped: an alignment that contradicts the live lanes, or one from the poses they do not confirm.
     std::string drop;
     if (current_->from_prior && job.fusion.decision != FusionDecision::kConfirmed)
@@ -440,6 +454,7 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     } else {
       if (job.fusion.corrected && job.fusion.decision == FusionDecision::kConfirmed)
         current_->H = job.fusion.H;  // measured on this frame: carried on from here
+      if (current_->from_prior) current_->prior_confirmed = true;  // (unconfirmed ones are dropped above)
       job.used = current_;
       job.lanes = projector_.project(*current_->db_lanes, job.fusion.H, size);
       job.overlay = overlay_.render(job.frame->image, current_->db->view.image, job.fusion.H, job.lanes);
@@ -494,6 +509,28 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
   }
   job.latency_ms["render"] = sw.ms();
   stats_.record(latency_keys_[static_cast<int>(Stage::kRender)], job.latency_ms["render"]);
+}
+
+bool Pipeline::keepCarriedPrior(FrameJob& job, const Alignment& fresh) {
+  const double margin = prior_.options().keep_carried_margin;
+  if (margin < 0 || !fresh.from_prior || !current_ || !current_->from_prior || !current_->prior_confirmed ||
+      !fresh.db_lanes || !current_->db_lanes)
+    return false;
+  const cv::Size size = job.frame->image.size();
+  const CameraIntrinsics cam = CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height);
+  const double pitch = job.pose.ok() ? job.pose.pose->pitch_deg : 0.0;
+  const double roll = job.pose.ok() ? job.pose.pose->roll_deg : 0.0;
+  LaneFusionResult carried =
+      prior_fusion_.fuse(*current_->db_lanes, current_->H, job.live_lanes, cam, pitch, roll);
+  if (carried.decision != FusionDecision::kConfirmed) return false;
+  const LaneFusionResult own = prior_fusion_.fuse(*fresh.db_lanes, fresh.H, job.live_lanes, cam, pitch, roll);
+  if (own.decision == FusionDecision::kConfirmed && own.agreement_after >= carried.agreement_after + margin)
+    return false;
+  job.source_reason = "alignment from the poses of frame " + std::to_string(current_->seq) +
+                      ", carried (agreement " + formatNumber(carried.agreement_after) +
+                      ", this frame's own " + formatNumber(own.agreement_after) + ")";
+  job.carried_prior_fusion = std::move(carried);
+  return true;
 }
 
 bool Pipeline::acceptRelocalization(FrameJob& job, const Alignment& a) {

@@ -72,6 +72,8 @@ struct Alignment {
   RelativePoseResult pose;  ///< metric pose of frame `seq` against the view (ok = false when none)
   /// From the poses alone (no database view matched): drawn only once the live lanes confirm it.
   bool from_prior = false;
+  bool prior_confirmed =
+      false;  ///< from the poses, and confirmed by the live lanes of a frame it was drawn on
   /// The search's view was replaced by the one just behind the live camera (relative_pose.reanchor_back_m).
   bool reanchored = false;
   /// The last frame the alignment was measured on (relocalized on `seq`, or tracked since).
@@ -99,7 +101,10 @@ struct FrameJob {
   AlignmentSource source = AlignmentSource::kNone;
   std::string source_reason;      ///< why "none" (or how old the propagated alignment is)
   std::optional<Alignment> used;  ///< the alignment drawn, carried to this frame
-  ProjectedLanes lanes;           ///< lanes drawn, in this frame's pixels
+  /// The carried alignment from the poses, fitted to this frame's live lanes, when it was kept over this
+  /// frame's own (prior.keep_carried_margin).
+  std::optional<LaneFusionResult> carried_prior_fusion;
+  ProjectedLanes lanes;  ///< lanes drawn, in this frame's pixels
   VisibilityResult visibility;
   double confidence = 0;       ///< tracking on: the temporal state's confidence in the drawn alignment
   double opacity = 1;          ///< tracking on: overlay opacity (fades as the confidence decays)
@@ -202,6 +207,8 @@ class Pipeline {
   bool trackCurrent(FrameJob& job, bool motion_lost);
   /// Tracking on: should the relocalized alignment `a` (carried to this frame) replace the tracked current_?
   bool acceptRelocalization(FrameJob& job, const Alignment& a);
+  // prior.keep_carried_margin: true when the carried confirmed alignment from the poses is kept over `fresh`.
+  bool keepCarriedPrior(FrameJob& job, const Alignment& fresh);
   AlignmentTracker tracker_;
   // relocalization schedule (real time; touched by the serial analysis stage only)
   std::uint64_t last_offered_order_ = 0;

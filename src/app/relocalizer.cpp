@@ -73,6 +73,9 @@ AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& gue
     if (reanchor(out.db, out.match, out.pose, live, live_bgr.size(), shape.fov_deg, views))
       out.timings_ms.emplace_back("reanchor", sw.ms());
   }
+  sw.reset();
+  if (alongRoad(out.db, out.match, out.pose, live, live_bgr.size(), shape, views))
+    out.timings_ms.emplace_back("along", sw.ms());
   return finish(live_bgr, std::move(out), shape.fov_deg);
 }
 
@@ -291,6 +294,18 @@ bool Relocalizer::reanchor(PreparedViewPtr& db, MatchResult& match, RelativePose
   } catch (const std::exception&) {
     return false;
   }
+}
+
+bool Relocalizer::alongRoad(PreparedViewPtr& db, MatchResult& match, RelativePoseResult& pose,
+                            const Features& live, cv::Size live_size, const ViewRequest& shape,
+                            const PreparedViewProvider& views) const {
+  if (search_.options().along_steps <= 0 || pose.ok || !db || !match.ok) return false;
+  SearchResult s = search_.along(live, *db, match.inliers, shape, views);
+  if (!s.ok) return false;
+  db = s.best;
+  match = std::move(s.match);
+  if (pose_.options().enabled) pose = relativePose(*db, live, live_size, shape.fov_deg, views, &match);
+  return true;
 }
 
 cv::Mat Relocalizer::renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const {

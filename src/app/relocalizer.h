@@ -70,6 +70,11 @@ class Relocalizer {
   /// and is better placed, db, match and pose are replaced by it and true is returned. Never throws.
   bool reanchor(PreparedViewPtr& db, MatchResult& match, RelativePoseResult& pose, const Features& live,
                 cv::Size live_size, double live_fov_deg, const PreparedViewProvider& views) const;
+  /// Where no metric pose was found (pose.ok false), the views along the road from `db`
+  /// (search.along_steps) replace it when one matches `live` better; the pose is then estimated for it.
+  /// True when db and match (and pose) were replaced. Never throws.
+  bool alongRoad(PreparedViewPtr& db, MatchResult& match, RelativePoseResult& pose, const Features& live,
+                 cv::Size live_size, const ViewRequest& shape, const PreparedViewProvider& views) const;
   /// Overlay image and the paper's difference image of an alignment.
   cv::Mat renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const;
 

@@ -274,27 +274,6 @@ SearchResult CandidateSearch::search(const Features& live, const GeoPose& guess,
     bracketSearch(scorer, scorer.bestRequest(), &ViewRequest::pitch_deg, opt_.pitch_range_deg,
                   opt_.pitch_steps, "pitch");
   }
-  if (opt_.along_steps > 0) {
-    // The views next to the best one along the road, looking the way the best request looks.
-    const View& v0 = scorer.best()->view->view;
-    const ViewRequest base = scorer.bestRequest();
-    if (std::isfinite(v0.pose.lat_deg) && std::isfinite(v0.pose.lon_deg) &&
-        std::isfinite(v0.pose.heading_deg)) {
-      const LocalEnu enu(v0.pose.lat_deg, v0.pose.lon_deg);
-      const double hd = v0.pose.heading_deg * 3.14159265358979323846 / 180.0;
-      std::vector<ViewRequest> reqs;
-      for (int k = 1; k <= opt_.along_steps; ++k)
-        for (int sign : {1, -1}) {
-          const double along = sign * k * opt_.along_step_m;
-          const LatLon ll = enu.toGeo(Eigen::Vector3d(along * std::sin(hd), along * std::cos(hd), 0.0));
-          ViewRequest r = base;
-          r.lat_deg = ll.lat_deg;
-          r.lon_deg = wrapLon(ll.lon_deg);
-          reqs.push_back(r);
-        }
-      scorer.score(reqs, "along");
-    }
-  }
   const auto* best = scorer.best();
   if (best->match.inliers < opt_.min_inliers) {
     out.reason = "best candidate has " + std::to_string(best->match.inliers) + " inliers, need " +
@@ -306,6 +285,46 @@ SearchResult CandidateSearch::search(const Features& live, const GeoPose& guess,
   out.best_request = scorer.bestRequest();
   out.best_request.heading_deg = wrap360(out.best_request.heading_deg);
   out.match = best->match;
+  return out;
+}
+
+std::vector<ViewRequest> CandidateSearch::alongRequests(const View& v0, const ViewRequest& shape) const {
+  std::vector<ViewRequest> reqs;
+  if (!(std::isfinite(v0.pose.lat_deg) && std::isfinite(v0.pose.lon_deg) &&
+        std::isfinite(v0.pose.heading_deg)))
+    return reqs;
+  const LocalEnu enu(v0.pose.lat_deg, v0.pose.lon_deg);
+  const double hd = v0.pose.heading_deg * 3.14159265358979323846 / 180.0;
+  for (int k = 1; k <= opt_.along_steps; ++k)
+    for (int sign : {1, -1}) {
+      const double along = sign * k * opt_.along_step_m;
+      const LatLon ll = enu.toGeo(Eigen::Vector3d(along * std::sin(hd), along * std::cos(hd), 0.0));
+      ViewRequest r = shape;
+      r.lat_deg = ll.lat_deg;
+      r.lon_deg = wrapLon(ll.lon_deg);
+      r.heading_deg = wrap360(v0.pose.heading_deg);
+      r.pitch_deg = v0.pose.pitch_deg;
+      reqs.push_back(r);
+    }
+  return reqs;
+}
+
+SearchResult CandidateSearch::along(const Features& live, const PreparedView& best, int best_inliers,
+                                    const ViewRequest& shape, const PreparedViewProvider& views) const {
+  SearchResult out;
+  out.reason = "no view along the road matches better than " + std::to_string(best_inliers) + " inliers";
+  if (opt_.along_steps <= 0) return out;
+  const std::vector<ViewRequest> reqs = alongRequests(best.view, shape);
+  if (reqs.empty()) return out;
+  Scorer scorer(matcher_, live, views, opt_.parallel, out);
+  scorer.score(reqs, "along");
+  const auto* b = scorer.best();
+  if (!b || !b->view || b->view->view.key == best.view.key || b->match.inliers <= best_inliers) return out;
+  out.ok = true;
+  out.reason.clear();
+  out.best = b->view;
+  out.best_request = scorer.bestRequest();
+  out.match = b->match;
   return out;
 }
 

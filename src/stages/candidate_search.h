@@ -30,10 +30,11 @@ struct CandidateSearchOptions {
   double pitch_range_deg = 5.0;            ///< pitch bracket is guess +- this (paper/original code: 5)
   int pitch_steps = 5;                     ///< bisection steps for pitch (paper: 5)
   int min_inliers = 4;  ///< the best candidate needs at least this many inliers, else "no match"
-  /// After the grid (and the angle search): the views along_step_m, 2 along_step_m, ... up to along_steps
-  /// steps ahead of and behind the best view, along its heading, are scored too (phase "along"). The grid's
-  /// cells are 8-11 m apart, so the best cell's view can lie metres from the live camera, and a view closer
-  /// along the road matches better. 0 = off (paper).
+  /// Where no metric pose places the live camera against the chosen view (too few matches to the structure:
+  /// night, rain, mixed weather), the views along_step_m, 2 along_step_m, ... up to along_steps steps ahead
+  /// of and behind it along its heading are scored too (along()), and a better-matching one replaces it: the
+  /// grid's cells are 8-11 m apart, and in mixed weather the chosen view was up to 7 m from the live camera.
+  /// 0 = off (paper).
   int along_steps = 0;
   double along_step_m = 2.0;  ///< spacing of those views along the road, metres
   bool parallel = true;       ///< score the candidates of one round with tbb::parallel_for
@@ -121,9 +122,15 @@ class CandidateSearch {
   /// row from south-west to north-east; longitudes wrapped into [-180, 180).
   std::vector<ViewRequest> gridRequests(const GeoPose& guess, const ViewRequest& shape) const;
 
+  /// The views along the road from `best` (along_steps, along_step_m), scored against `live`: ok with the
+  /// best of them when it has more inliers than best_inliers (and is another view). Never throws.
+  SearchResult along(const Features& live, const PreparedView& best, int best_inliers,
+                     const ViewRequest& shape, const PreparedViewProvider& views) const;
+
   const CandidateSearchOptions& options() const { return opt_; }
 
  private:
+  std::vector<ViewRequest> alongRequests(const View& v0, const ViewRequest& shape) const;
   CandidateSearchOptions opt_;
   const FeatureMatcher& matcher_;
 };

@@ -20,6 +20,8 @@ std::string PriorAlignmentOptions::check() const {
     return "'max_distance_m' must be in (0, 100] m, got " + formatNumber(max_distance_m);
   if (!(max_heading_diff_deg > 0 && max_heading_diff_deg <= 90))
     return "'max_heading_diff_deg' must be in (0, 90], got " + formatNumber(max_heading_diff_deg);
+  if (!(keep_carried_margin <= 1))
+    return "'keep_carried_margin' must be <= 1 (< 0: off), got " + formatNumber(keep_carried_margin);
   if (!(fit_max_lateral_m >= 0 && fit_max_lateral_m <= 3))
     return "'fit_max_lateral_m' must be in [0, 3] m, got " + formatNumber(fit_max_lateral_m);
   if (!(fit_lateral_step_m > 0 && fit_lateral_step_m <= 1))

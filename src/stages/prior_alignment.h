@@ -30,6 +30,11 @@ struct PriorAlignmentOptions {
   double fit_max_forward_m = 5.0;   ///< its scan along the road, each side (GPS error; dashes tell it)
   double min_agreement = 0.6;  ///< drawn only when this share of the live lane paint agrees (F1) after it
   int min_live_lane_px = 400;  ///< and the live frame shows at least this much lane paint
+  /// A confirmed alignment from the poses, carried to the next frame by the frame-to-frame motion, is kept
+  /// instead of that frame's new one unless the new one, fitted, agrees with the live lanes better by at
+  /// least this much: each GPS fix is a few metres off in its own way, and the fit of a new fix can settle on
+  /// the wrong line a lane away. < 0: every frame's new one replaces it (no comparison).
+  double keep_carried_margin = -1;
 
   template <class V>
   void visit(V& v) {
@@ -45,6 +50,7 @@ struct PriorAlignmentOptions {
     v("fit_max_forward_m", fit_max_forward_m);
     v("min_agreement", min_agreement);
     v("min_live_lane_px", min_live_lane_px);
+    v("keep_carried_margin", keep_carried_margin);
   }
   /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;
