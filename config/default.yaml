@@ -95,6 +95,11 @@ search:
   pitch_range_deg: 5.0
   pitch_steps: 5
   min_inliers: 10
+  # where no metric pose is found (night, mixed weather), the views 2 and 4 m ahead of and behind the chosen
+  # one along the road are scored too: the grid's cells are 8-11 m apart (mixed weather: the chosen view was
+  # up to 7 m from the live camera)
+  along_steps: 2
+  along_step_m: 2.0
   parallel: true
 
 shared:
@@ -181,6 +186,11 @@ fusion:
   # to the live paint (lateral offset, yaw, pitch), or reject an alignment that contradicts it, so the result
   # is never worse than live-only detection
   enabled: true
+  # the live frame's stop lines, crosswalks, arrows and words count in the fit only within 20 px of the clear
+  # view's paint as projected: snow patches pass for stop lines and arrows and pulled the fit, a crosswalk
+  # under the headlights lies near the clear view's one (with search.along_steps and
+  # pipeline.live_markings_near_px: README "Per scenario")
+  markings_near_px: 20
 
 prior:
   # where no database view matches (fog hides the facades; rain and glare at night leave too few corners),
@@ -289,3 +299,9 @@ provider:
   retry_failed_s: 30.0
   max_consecutive_failures: 3
   pause_s: 60.0
+
+pipeline:
+  # with an alignment drawn, the live frame's markings other than lane lines are drawn only within 16 px of the
+  # projected paint (lane lines always): a snow patch the detector takes for a stop line is left out, a
+  # crosswalk under the headlights is kept (8 px lost night 0.001-0.005 on seeds 1-3)
+  live_markings_near_px: 16
