@@ -414,6 +414,13 @@ TEST_CASE("candidate search: along() scores the views ahead of and behind a view
     // From the view at the truth, none along the road is better: not ok, nothing replaced.
     const SearchResult again = search.along(live, *on.best, on.match.inliers, ViewRequest{}, views);
     CHECK_FALSE(again.ok);
+    // Views stored 12 m apart: every request along the road resolves to the view itself, nothing is scored.
+    KnownScoreProvider sparse(live, truth, 12.0, 1.0);
+    const SearchResult s12 = search.search(live, guess, ViewRequest{}, sparse);
+    REQUIRE(s12.ok);
+    const SearchResult none = search.along(live, *s12.best, s12.match.inliers, ViewRequest{}, sparse);
+    CHECK_FALSE(none.ok);
+    CHECK(none.log.empty());
     // Off (the paper): nothing scored.
     o.along_steps = 0;
     const SearchResult off =

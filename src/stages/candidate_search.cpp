@@ -314,7 +314,10 @@ SearchResult CandidateSearch::along(const Features& live, const PreparedView& be
   SearchResult out;
   out.reason = "no view along the road matches better than " + std::to_string(best_inliers) + " inliers";
   if (opt_.along_steps <= 0) return out;
-  const std::vector<ViewRequest> reqs = alongRequests(best.view, shape);
+  // Requests that resolve to `best` itself (views stored far apart) are not matched again.
+  std::vector<ViewRequest> reqs;
+  for (const ViewRequest& r : alongRequests(best.view, shape))
+    if (views.key(r) != best.view.key) reqs.push_back(r);
   if (reqs.empty()) return out;
   Scorer scorer(matcher_, live, views, opt_.parallel, out);
   scorer.score(reqs, "along");
