@@ -478,17 +478,11 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
   // never worse than live-only detection.
   if (draw && cfg_.pipeline.merge_live_lanes && (job.visibility.live_lanes_visible || !job.used) &&
       !job.live_lanes.marker_mask.empty()) {
-    cv::Mat live = job.live_lanes.marker_mask;
-    const double near_px = cfg_.pipeline.live_markings_near_px;
-    if (job.used && near_px >= 0 && !job.live_lanes.class_mask.empty() && !job.lanes.marker_mask.empty()) {
-      // Lane lines as they are; other markings only near the projected paint.
-      cv::Mat near_projection;
-      const int k = 2 * static_cast<int>(std::ceil(near_px)) + 1;
-      cv::dilate(job.lanes.marker_mask, near_projection,
-                 cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
-      cv::Mat lines = job.live_lanes.class_mask == static_cast<int>(MarkingClass::kLaneLine);
-      live = job.live_lanes.marker_mask & (lines | near_projection);
-    }
+    // With an alignment drawn, the live markings other than lane lines only near the projected paint.
+    const cv::Mat live =
+        job.used && !job.lanes.marker_mask.empty()
+            ? liveMarkingsNear(job.live_lanes, job.lanes.marker_mask, cfg_.pipeline.live_markings_near_px)
+            : job.live_lanes.marker_mask;
     if (job.lanes.marker_mask.empty()) {
       job.lanes.marker_mask = live.clone();
     } else {

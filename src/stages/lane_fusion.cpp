@@ -69,24 +69,19 @@ double chamfer(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, const 
 }
 
 /// The live pixels the fit uses: all the live paint, or with near_px >= 0 the lane lines and the other
-/// markings' pixels within near_px of the database paint projected by H (a detection without classes keeps
-/// its whole mask).
+/// markings' pixels within near_px of the database paint projected by H.
 cv::Mat livePixels(const LaneDetection& live, const cv::Mat& db_mask, const cv::Matx33d& H, double near_px) {
-  if (near_px < 0 || live.class_mask.empty() || live.class_mask.size() != live.marker_mask.size())
-    return live.marker_mask;
-  cv::Mat warped, near;
+  if (near_px < 0 || live.class_mask.empty()) return live.marker_mask;
+  cv::Mat warped;
   cv::warpPerspective(db_mask, warped, cv::Mat(H), live.marker_mask.size(), cv::INTER_NEAREST,
                       cv::BORDER_CONSTANT, 0);
-  const int k = 2 * static_cast<int>(std::ceil(near_px)) + 1;
-  cv::dilate(warped, near, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
-  const cv::Mat lines = live.class_mask == static_cast<int>(MarkingClass::kLaneLine);
-  return live.marker_mask & (lines | near);
+  return liveMarkingsNear(live, warped, near_px);
 }
 
-/// Paint pixels of `mask` within radius of the detection's fitted lane polylines.
-int paintOnLanes(const LaneDetection& d, const cv::Mat& mask, double radius) {
-  if (d.lanes.empty() || mask.empty()) return 0;
-  cv::Mat band = cv::Mat::zeros(mask.size(), CV_8U);
+/// Live paint pixels within radius of the live detection's fitted lane polylines.
+int paintOnLanes(const LaneDetection& d, double radius) {
+  if (d.lanes.empty() || d.marker_mask.empty()) return 0;
+  cv::Mat band = cv::Mat::zeros(d.marker_mask.size(), CV_8U);
   const int thickness = 2 * static_cast<int>(std::ceil(radius)) + 1;
   for (const LanePolyline& l : d.lanes) {
     std::vector<cv::Point> pts;
@@ -94,7 +89,7 @@ int paintOnLanes(const LaneDetection& d, const cv::Mat& mask, double radius) {
     for (const cv::Point2f& p : l.points) pts.emplace_back(cvRound(p.x), cvRound(p.y));
     if (pts.size() >= 2) cv::polylines(band, pts, false, cv::Scalar(255), thickness, cv::LINE_8);
   }
-  return cv::countNonZero(band & mask);
+  return cv::countNonZero(band & d.marker_mask);
 }
 
 /// How well the database lanes projected by H agree with the live lane pixels: the F1 of (share of live lane
@@ -133,6 +128,17 @@ double agreement(const cv::Mat& db_mask, const cv::Matx33d& H, const cv::Mat& li
 }
 
 }  // namespace
+
+cv::Mat liveMarkingsNear(const LaneDetection& live, const cv::Mat& projected_paint, double near_px) {
+  if (near_px < 0 || live.class_mask.empty() || live.class_mask.size() != live.marker_mask.size() ||
+      projected_paint.size() != live.marker_mask.size())
+    return live.marker_mask;
+  cv::Mat near;
+  const int k = 2 * static_cast<int>(std::ceil(near_px)) + 1;
+  cv::dilate(projected_paint, near, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+  const cv::Mat lines = live.class_mask == static_cast<int>(MarkingClass::kLaneLine);
+  return live.marker_mask & (lines | near);
+}
 
 const char* toString(FusionDecision d) {
   switch (d) {
@@ -301,7 +307,7 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
       r.decision = FusionDecision::kUnchecked;
       if (best_agreement < opt_.reject_agreement) {
         // Judged on all the live paint either way: the share on fitted lines tells lanes from clutter.
-        r.live_on_lane_px = paintOnLanes(live_lanes, live_lanes.marker_mask, opt_.agree_radius_px);
+        r.live_on_lane_px = paintOnLanes(live_lanes, opt_.agree_radius_px);
         if (r.live_on_lane_px >= opt_.reject_min_live_lane_px &&
             r.live_on_lane_px >= opt_.reject_min_on_lane_share * cv::countNonZero(live_lanes.marker_mask))
           r.decision = FusionDecision::kRejected;

@@ -105,6 +105,11 @@ struct LaneFusionResult {
   double time_ms = 0;
 };
 
+/// The live detection's paint with its markings other than lane lines (class_mask) kept only within near_px
+/// of `projected_paint` (the clear view's paint in live pixels, same size); lane lines are always kept. The
+/// whole marker mask when near_px < 0, or without classes. Never throws on valid masks.
+cv::Mat liveMarkingsNear(const LaneDetection& live, const cv::Mat& projected_paint, double near_px);
+
 class LaneFusion {
  public:
   /// Throws std::invalid_argument with check()'s message for invalid options.
