@@ -142,9 +142,11 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
 }
 
 void Pipeline::injectFault(Stage stage, std::uint64_t seq) const {
-  if (fault_stage_ != stage || cfg_.pipeline.inject_fault_frame < 0 ||
-      seq < static_cast<std::uint64_t>(cfg_.pipeline.inject_fault_frame))
-    return;
+  if (fault_stage_ != stage || cfg_.pipeline.inject_fault_frame < 0) return;
+  const auto first = static_cast<std::uint64_t>(cfg_.pipeline.inject_fault_frame);
+  // Lossless runs reach the named frame itself, but may relocalize two frames at once
+  // (lossless_reloc_concurrency): "at or after" would let whichever gets there first throw.
+  if (realtime ? seq < first : seq != first) return;
   if (fault_fired_.exchange(true)) return;
   throw std::runtime_error(std::string("injected fault (pipeline.inject_fault_stage=") + toString(stage) +
                            ")");

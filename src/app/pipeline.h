@@ -155,9 +155,10 @@ class Pipeline {
 
   /// Counts a drop (no string built or compared: the reasons are registered once).
   void drop(DropReason r) { stats_.drop(drop_keys_[static_cast<int>(r)]); }
-  /// Testing (pipeline.inject_fault_stage/_frame): throws std::runtime_error once, on the first frame at or
-  /// after inject_fault_frame that reaches the stage told to fail (in real time frame N itself may be
-  /// dropped before it, or the relocalizer busy). The drivers call it where each stage starts.
+  /// Testing (pipeline.inject_fault_stage/_frame): throws std::runtime_error once. Lossless: on frame
+  /// inject_fault_frame itself when it reaches the stage told to fail. Real time: on the first frame at or
+  /// after it that does (frame N itself may be dropped before it, or the relocalizer busy). The drivers
+  /// call it where each stage starts.
   void injectFault(Stage stage, std::uint64_t seq) const;
 
   /// Lossless policy: should this frame be relocalized? (deterministic: by order and pose).

@@ -15,8 +15,9 @@ struct PipelineOptions {
   double inject_render_delay_ms = 0;
   /// testing: extra time spent reading (decoding) each frame, inside the frame's latency
   double inject_read_delay_ms = 0;
-  /// testing: the stage that throws, once, on the first frame at or after inject_fault_frame to reach it:
-  /// capture (the frame source), pose, analyze, score, ecc or render; empty: none
+  /// testing: the stage that throws, once (lossless: on frame inject_fault_frame itself; real time: on the
+  /// first frame at or after it to reach the stage): capture (the frame source), pose, analyze, score, ecc
+  /// or render; empty: none
   std::string inject_fault_stage;
   int inject_fault_frame = -1;  ///< testing: the first frame (seq) inject_fault_stage may throw on; -1: none
   int lossless_reloc_concurrency = 2;  ///< lossless graph: frames relocalized at once
