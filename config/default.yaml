@@ -191,6 +191,15 @@ fusion:
   # under the headlights lies near the clear view's one (with search.along_steps and
   # pipeline.live_markings_near_px: README "Per scenario")
   markings_near_px: 20
+  # where no metric pose placed the live camera, the projection is shifted along the lane lines (up to 7 m
+  # towards the camera, 0.5 m away) until the clear view's dashes lie on the live ones: a homography of
+  # distant scenery leaves them where the database camera saw them, metres behind (real pairs 5 frames apart:
+  # the dashes sat in the gaps); also on dark frames that show 100 px of paint, too few for the lateral fit
+  # (test_real_pairs median F1 @5px at 5 frames 0.706 -> 0.756; fog seed 2 0.793 -> 0.802, night +0.001 to
+  # +0.005; README "Per scenario")
+  along_max_m: 7.0
+  along_max_ahead_m: 0.5
+  along_min_live_px: 100
 
 prior:
   # where no database view matches (fog hides the facades; rain and glare at night leave too few corners),

@@ -4,6 +4,7 @@
 
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "test_support.h"
@@ -87,6 +88,28 @@ TEST_CASE("align: a flat grey live frame has no alignment, and says why") {
   // Against one flat grey database image as well.
   r = f.align(f.good, "--db-image '" + grey.string() + "'");
   CHECK(r.exit_code == 3);
+  // ... where the live frame's own lanes are what SafeDrive draws (fusion on), as the pipeline does, so the
+  // result is never worse than live-only detection; the paper's config (no fusion) draws nothing.
+  CHECK(r.output.find("the live frame's own lanes drawn") != std::string::npos);
+  {
+    std::ifstream in2(f.dir / "out" / "result.json");
+    REQUIRE(in2.good());
+    const auto j2 = nlohmann::json::parse(in2);
+    CHECK(j2["ok"] == false);
+    CHECK(j2["lanes_from"] == "live");
+    CHECK(j2["lanes"].size() >= 2);  // solidWhiteRight shows both lines of its lane
+    const cv::Mat mask = cv::imread((f.dir / "out" / "lane_mask.png").string(), cv::IMREAD_GRAYSCALE);
+    REQUIRE_FALSE(mask.empty());
+    CHECK(cv::countNonZero(mask) > 500);
+  }
+  fs::remove_all(f.dir / "out");
+  r = f.align(f.good,
+              "--db-image '" + grey.string() + "' --config '" + SAFEDRIVE_SOURCE_DIR + "/config/paper.yaml'");
+  CHECK(r.exit_code == 3);
+  std::ifstream in3(f.dir / "out" / "result.json");
+  REQUIRE(in3.good());
+  CHECK(nlohmann::json::parse(in3)["lanes_from"] == "none");
+  CHECK_FALSE(fs::exists(f.dir / "out" / "lane_mask.png"));
 }
 
 TEST_CASE("align: no database image near the guess") {

@@ -291,6 +291,68 @@ TEST_CASE("the relocalizer draws with the road fit's start when the live lanes a
   }
 }
 
+namespace {
+
+// A solid line at x = 1.75 m and a dashed one at x = -1.75 m (3 m of paint, 9 m of gap, the period starting
+// at world z = 0) on a flat road, seen by a camera at world z = cam_z, pitched up by pitch_deg (unknown to
+// the fit, which assumes a level camera). The polylines carry the detector's style.
+LaneDetection dashedRoad(const CameraIntrinsics& K, double cam_z, double pitch_deg) {
+  LaneDetection d;
+  d.marker_mask = cv::Mat::zeros(K.height, K.width, CV_8U);
+  const double c = std::cos(pitch_deg * M_PI / 180), s = std::sin(pitch_deg * M_PI / 180);
+  auto project = [&](double x, double z) {  // camera: y down; pitched up: the road rises in the image
+    const double yc = c * kHeight + s * z, zc = -s * kHeight + c * z;
+    return cv::Point2d(K.fx * x / zc + K.cx, K.fy * yc / zc + K.cy);
+  };
+  for (double lx : {1.75, -1.75}) {
+    const bool dashed = lx < 0;
+    LanePolyline l;
+    l.style = dashed ? "dashed" : "solid";
+    std::vector<cv::Point> run;
+    auto flush = [&] {
+      if (run.size() >= 2) cv::polylines(d.marker_mask, run, false, cv::Scalar(255), 3, cv::LINE_8);
+      run.clear();
+    };
+    for (double z = 4.0; z <= 60.0; z += 0.25) {
+      const cv::Point2d p = project(lx, z);
+      l.points.emplace_back(static_cast<float>(p.x), static_cast<float>(p.y));
+      const double phase = std::fmod(cam_z + z, 12.0);
+      if (!dashed || phase < 3.0)
+        run.emplace_back(static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y)));
+      else
+        flush();
+    }
+    flush();
+    d.lanes.push_back(l);
+  }
+  return d;
+}
+
+}  // namespace
+
+TEST_CASE("LaneFusion shifts the projection along the road until its dashes lie on the live ones") {
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(60, 640, 480);
+  for (double pitch : {0.0, 2.0}) {
+    // The database camera 5 m behind the live one; the start alignment is identity (a homography of distant
+    // scenery leaves the dashes where the database camera saw them).
+    const LaneDetection db = dashedRoad(K, 0.0, pitch), live = dashedRoad(K, 5.0, pitch);
+    CAPTURE(pitch);
+    LaneFusionOptions o = enabled();
+    const LaneFusionResult off = LaneFusion(o).fuse(db, cv::Matx33d::eye(), live, K);
+    CHECK(off.along_m == 0.0);
+    CHECK(coverage(db.marker_mask, off.H, live.marker_mask, 2.0) < 0.85);  // the premise: dashes in the gaps
+    o.along_max_m = 7.0;
+    const LaneFusionResult r = LaneFusion(o).fuse(db, cv::Matx33d::eye(), live, K);
+    MESSAGE("pitch " << pitch << ": along " << r.along_m << " m, agreement " << r.agreement_before << " -> "
+                     << r.agreement_after);
+    CHECK(std::string(toString(r.decision)) == toString(FusionDecision::kConfirmed));
+    // The road came 5 m nearer; +7 m (a dash period the other way) would leave the near road uncovered.
+    CHECK(std::abs(r.along_m + 5.0) < 0.4);
+    CHECK(r.agreement_after > r.agreement_before + 0.1);
+    CHECK(coverage(db.marker_mask, r.H, live.marker_mask, 2.0) > 0.9);
+  }
+}
+
 TEST_CASE("LaneFusionOptions::check names the key at fault") {
   LaneFusionOptions o;
   CHECK(o.check().empty());
@@ -305,6 +367,11 @@ TEST_CASE("LaneFusionOptions::check names the key at fault") {
   o = LaneFusionOptions{};
   o.lateral_step_m = 0;
   CHECK(o.check().find("lateral_step_m") != std::string::npos);
+  o = LaneFusionOptions{};
+  o.along_max_m = -1;
+  CHECK(o.check().find("along_max_m") != std::string::npos);
+  o = LaneFusionOptions{};
+  o.lateral_step_m = 0;
   bool threw = false;
   try {
     const LaneFusion f(o);

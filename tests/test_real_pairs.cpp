@@ -191,12 +191,12 @@ TEST_CASE(
         const cv::Mat& db = frames.at(db_of.at(L * 100 + kOffsets[oi]));
         for (size_t di = 0; di < kDegradations.size(); ++di) {
           const AlignOutput a = reloc.alignDirect(live[L][di], db, "db");
-          PixelScore ps;  // no alignment (or nothing to project): no lanes drawn, F1 0
-          const bool drawn = a.ok && !a.lanes.marker_mask.empty();
-          if (drawn)
-            ps = scoreAgainstPolylines(a.lanes.marker_mask, t, kTolPx);
-          else
-            ++s.no_alignment;
+          // What SafeDrive draws: with no alignment, the live frame's own lanes where fusion is on
+          // (a.live_only, as the pipeline draws them), nothing with the paper's config (F1 0).
+          PixelScore ps;
+          const bool drawn = (a.ok || a.live_only) && !a.lanes.marker_mask.empty();
+          if (drawn) ps = scoreAgainstPolylines(a.lanes.marker_mask, t, kTolPx);
+          if (!a.ok) ++s.no_alignment;
           // SAFEDRIVE_REAL_PAIRS_DUMP=DIR: the projected lanes (green) and the hand-made truth (red) on the
           // degraded live frame, per pair and config, with the scores in the file name.
           if (const char* dump = std::getenv("SAFEDRIVE_REAL_PAIRS_DUMP")) {
@@ -226,7 +226,9 @@ TEST_CASE(
   // Under a sanitizer (test::kAssertStatistics false) the method runs on one live frame (default and
   // paper): the same code on 12 pairs instead of 168, and the floors below are asserted in the Release build.
   const std::set<int> default_frames = test::kAssertStatistics ? std::set<int>{} : std::set<int>{75};
-  const PairScores def = run("config/default.yaml", default_frames);
+  // SAFEDRIVE_REAL_PAIRS_CONFIG=FILE (relative to the source folder) measures another config in its place.
+  const char* other = std::getenv("SAFEDRIVE_REAL_PAIRS_CONFIG");
+  const PairScores def = run(other ? other : "config/default.yaml", default_frames);
   const std::size_t default_n = default_frames.empty() ? truth.items.size() : default_frames.size();
   // The paper's parameters take about 2 s per pair (full-size ECC): two live frames, far apart in the drive,
   // keep this test within its time; SAFEDRIVE_REAL_PAIRS_FULL=1 runs them on every annotated frame.
@@ -270,11 +272,11 @@ TEST_CASE(
   std::printf("%s\n", table.str().c_str());
 
   // Floors just under the figures measured (this table, printed above), so that a regression fails. The
-  // issue's target at 25 frames (0.70) is reached, not the one at 5 frames (0.85): fog at 25 frames gets no
-  // alignment at all (median 0), the blacked-out road at 25 frames lands the lanes off (0.33), the dark and
-  // blacked-out frames at 5 frames are about 0.64 (the feature homography and the road fit leave the dashes
-  // a few metres off along the road), and the clear-frame detector finds about 80 % of the hand-drawn paint
-  // (see the next test), which bounds every projected figure.
+  // issue's target at 25 frames (0.70) is reached, not the one at 5 frames (0.85): the blacked-out road gets
+  // the lanes a few metres off along the road (0.63 at 5 frames, 0.33 at 25: nothing live to place them
+  // by), the dark frames at 5 frames are about 0.72, and the clear-frame detector finds about 85 % of the
+  // hand-drawn paint (see the next test), which bounds every projected figure. A pair with no alignment
+  // scores what SafeDrive draws there: the live frame's own lanes (AlignOutput::live_only).
   REQUIRE(def.pairs == static_cast<int>(default_n * kOffsets.size() * kDegradations.size()));
   CHECK(def.no_alignment < def.pairs);  // on any subset, some pairs align and draw lanes
   if (!test::kAssertStatistics) return;
@@ -282,23 +284,24 @@ TEST_CASE(
     return median(s.f1[oi][static_cast<size_t>(std::find(kDegradations.begin(), kDegradations.end(), d) -
                                                kDegradations.begin())]);
   };
-  // default: over all degradations (measured 2026-12-22 with far_chains, the road also fitted from the
-  // database camera's own pose and dark frames scaled before lane detection: 0.706, 0.842, 0.781; without
-  // the scaling 0.688, 0.842, 0.781; far_chains only: 0.676, 0.816, 0.635; 2026-12-17: 0.672, 0.778, 0.635;
-  // at the start of issue 7 0.564, 0.660, 0.046). Issue 7 asks 0.70 at 25 frames.
-  CHECK(median(def.offsetAll(0)) >= 0.67);
-  CHECK(median(def.offsetAll(1)) >= 0.81);
-  CHECK(median(def.offsetAll(2)) >= 0.75);
-  // default, per degradation (measured 2026-12-22: 5 frames dark 0.655, blackout 0.632, fog 0.817, blur
-  // 0.772; 12 frames dark 0.844, blackout 0.779, blur 0.854; 25 frames dark 0.823, blur 0.833)
-  CHECK(cell(def, 0, Degradation::Dark) >= 0.62);
+  // default: over all degradations (measured 2026-12-24 with the shift along the road by the dashes
+  // (fusion.along_max_m) and the live lanes scored where no alignment is found: 0.756, 0.845, 0.825; before
+  // both, 2026-12-22: 0.706, 0.842, 0.781; 2026-12-17: 0.672, 0.778, 0.635; at the start of issue 7 0.564,
+  // 0.660, 0.046). Issue 7 asks 0.70 at 25 frames and 0.85 at 5 frames.
+  CHECK(median(def.offsetAll(0)) >= 0.74);
+  CHECK(median(def.offsetAll(1)) >= 0.83);
+  CHECK(median(def.offsetAll(2)) >= 0.80);
+  // default, per degradation (measured 2026-12-24: 5 frames dark 0.722, blackout 0.632, fog 0.871, blur
+  // 0.788; 12 frames dark 0.844, blackout 0.779, blur 0.857; 25 frames dark 0.823, fog 0.880, blur 0.836)
+  CHECK(cell(def, 0, Degradation::Dark) >= 0.69);
   CHECK(cell(def, 0, Degradation::Blackout) >= 0.60);
-  CHECK(cell(def, 0, Degradation::Fog) >= 0.79);
-  CHECK(cell(def, 0, Degradation::Blur) >= 0.74);
+  CHECK(cell(def, 0, Degradation::Fog) >= 0.85);
+  CHECK(cell(def, 0, Degradation::Blur) >= 0.76);
   CHECK(cell(def, 1, Degradation::Dark) >= 0.81);
   CHECK(cell(def, 1, Degradation::Blackout) >= 0.75);
   CHECK(cell(def, 1, Degradation::Blur) >= 0.82);
   CHECK(cell(def, 2, Degradation::Dark) >= 0.79);
+  CHECK(cell(def, 2, Degradation::Fog) >= 0.85);
   CHECK(cell(def, 2, Degradation::Blur) >= 0.80);
   CHECK(def.no_alignment <= 16);  // measured 13 of 168 (fog at 25 frames and a few others)
   // live-only detection (measured fog 0.883, blur 0.800, dark 0.638 with lanes.dark_mean (0.000 without:

@@ -88,14 +88,16 @@ int runAlign(const AlignArgs& a) {
   j["config"] = cfg.file.empty() ? nlohmann::json("<defaults>") : nlohmann::json(cfg.file);
   if (!a.guess.empty()) j["guess"] = toJson(parseGuess(a.guess));
   writeImageOrThrow((out / "overlay.png").string(), reloc.renderOverlay(live, result));
-  if (result.ok) {
+  if (result.ok)
     writeImageOrThrow((out / "difference.png").string(),
                       OverlayRenderer::differenceImage(live, result.db->view.image, result.H_refined));
+  // with no alignment and fusion on, the live frame's own lanes: what the pipeline draws
+  if (result.ok || result.live_only)
     writeImageOrThrow((out / "lane_mask.png").string(), result.lanes.marker_mask);
-  }
   writeJsonFile((out / "result.json").string(), j);
   if (!result.ok) {
-    std::fprintf(stderr, "safedrive align: no alignment: %s\n", result.reason.c_str());
+    std::fprintf(stderr, "safedrive align: no alignment: %s%s\n", result.reason.c_str(),
+                 result.live_only ? " (the live frame's own lanes drawn)" : "");
     return 3;
   }
   std::printf("aligned %s to %s: %d inliers (%s tier, %.1f ms), ECC %s, %zu lanes -> %s\n", a.live.c_str(),

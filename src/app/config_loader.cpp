@@ -14,8 +14,9 @@ std::string CameraOptions::check() const {
 extern const char* const kDefaultConfigYaml;  // config/default.yaml, compiled in
 
 SafeDriveConfig loadConfig(const std::string& path, const std::vector<std::string>& overrides) {
-  ConfigReader reader = path.empty() ? ConfigReader::fromText(kDefaultConfigYaml, "<built-in config/default.yaml>")
-                                     : ConfigReader(path);
+  ConfigReader reader = path.empty()
+                            ? ConfigReader::fromText(kDefaultConfigYaml, "<built-in config/default.yaml>")
+                            : ConfigReader(path);
   for (const auto& o : overrides) reader.addOverride(o);
   SafeDriveConfig cfg;
   cfg.file = path;

@@ -34,6 +34,7 @@ nlohmann::json toJson(const LaneFusionResult& f) {
           {"yaw_deg", f.yaw_deg},
           {"pitch_deg", f.pitch_deg},
           {"forward_m", f.forward_m},
+          {"along_m", f.along_m},
           {"live_lane_px", f.live_lane_px},
           {"live_on_lane_px", f.live_on_lane_px},
           {"time_ms", f.time_ms}};
@@ -90,6 +91,8 @@ nlohmann::json alignmentJson(const AlignOutput& a) {
       {"refined", a.road.refined}, {"ncc_start", a.road.ncc_start}, {"ncc_final", a.road.ncc_final}};
   if (!a.road.reason.empty()) j["road_plane"]["reason"] = a.road.reason;
   j["lanes"] = toJson(a.lanes.lanes);
+  // where the lanes come from: the database view (projected, maybe fused), or the live frame alone
+  j["lanes_from"] = a.ok ? "database" : (a.live_only ? "live" : "none");
   nlohmann::json t = nlohmann::json::object();
   double total = 0;
   for (const auto& [k, v] : a.timings_ms) {

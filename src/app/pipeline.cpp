@@ -344,7 +344,7 @@ void Pipeline::stepRefine(FrameJob& job) {
   road = reloc_.checkRoadAgainstLive(std::move(road), e.H, *a.db_lanes, job.live_lanes,
                                      CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height),
                                      job.pose.ok() ? job.pose.pose->pitch_deg : 0.0,
-                                     job.pose.ok() ? job.pose.pose->roll_deg : 0.0);
+                                     job.pose.ok() ? job.pose.pose->roll_deg : 0.0, nullptr, a.pose.ok);
   a.H = road.H;
   a.ecc_correlation = e.refined ? e.correlation : 0.0;
   a.confidence = e.refined ? std::clamp(e.correlation, 0.0, 1.0)
@@ -435,9 +435,9 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     if (job.carried_prior_fusion) {  // fitted already, when it was compared with this frame's own
       job.fusion = *job.carried_prior_fusion;
     } else {
-      job.fusion =
-          fusion.fuse(*current_->db_lanes, current_->H, job.live_lanes,
-                      CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height), pitch, roll);
+      job.fusion = fusion.fuse(*current_->db_lanes, current_->H, job.live_lanes,
+                               CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height), pitch,
+                               roll, current_->pose.ok);
     }
     // Dropped: an alignment that contradicts the live lanes, or one from the poses they do not confirm.
     std::string drop;

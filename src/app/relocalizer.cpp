@@ -62,7 +62,7 @@ AlignOutput Relocalizer::alignSearch(const cv::Mat& live_bgr, const GeoPose& gue
   out.timings_ms.emplace_back("search", sw.ms());
   if (!out.search.ok) {
     out.reason = out.search.reason;
-    return out;
+    return failed(live_bgr, std::move(out));
   }
   out.db = out.search.best;
   out.match = out.search.match;
@@ -98,9 +98,21 @@ AlignOutput Relocalizer::alignDirect(const cv::Mat& live_bgr, const cv::Mat& db_
   out.db = pv;
   if (!out.match.ok) {
     out.reason = "no match: " + out.match.reason;
-    return out;
+    return failed(live_bgr, std::move(out));
   }
   return finish(live_bgr, std::move(out), camera_fov_deg_);
+}
+
+AlignOutput Relocalizer::failed(const cv::Mat& live_bgr, AlignOutput out) const {
+  if (!fusion_.options().enabled) return out;
+  Stopwatch sw;
+  out.live_lanes = lanes_.detect(live_bgr);
+  out.lanes.marker_mask = out.live_lanes.marker_mask.clone();
+  out.lanes.paste_mask = cv::Mat::zeros(live_bgr.size(), CV_8U);
+  out.lanes.lanes = out.live_lanes.lanes;
+  out.live_only = true;
+  out.timings_ms.emplace_back("live_lanes", sw.ms());
+  return out;
 }
 
 AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out, double live_fov_deg) const {
@@ -124,9 +136,11 @@ AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out, double
     out.live_lanes = lanes_.detect(live_bgr);
     std::optional<LaneFusionResult> fused;
     out.road = checkRoadAgainstLive(std::move(out.road), out.H_refined, out.db_lanes, out.live_lanes,
-                                    live_camera, 0, 0, &fused);
+                                    live_camera, 0, 0, &fused, out.pose.ok);
     out.H_road = out.road.H;
-    out.fusion = fused ? *fused : fusion_.fuse(out.db_lanes, out.H_road, out.live_lanes, live_camera);
+    out.fusion = fused
+                     ? *fused
+                     : fusion_.fuse(out.db_lanes, out.H_road, out.live_lanes, live_camera, 0, 0, out.pose.ok);
     out.timings_ms.emplace_back("fusion", sw.ms());
     sw.reset();
     H_draw = out.fusion.H;
@@ -200,18 +214,16 @@ RoadPlaneResult Relocalizer::refineRoad(const View& db, const cv::Mat& live_bgr,
   return roadScore(near_pose) > roadScore(photometric) ? near_pose : photometric;
 }
 
-RoadPlaneResult Relocalizer::checkRoadAgainstLive(RoadPlaneResult road, const cv::Matx33d& H_start,
-                                                  const LaneDetection& db_lanes,
-                                                  const LaneDetection& live_lanes,
-                                                  const CameraIntrinsics& live_camera, double live_pitch_deg,
-                                                  double live_roll_deg,
-                                                  std::optional<LaneFusionResult>* fused) const {
+RoadPlaneResult Relocalizer::checkRoadAgainstLive(
+    RoadPlaneResult road, const cv::Matx33d& H_start, const LaneDetection& db_lanes,
+    const LaneDetection& live_lanes, const CameraIntrinsics& live_camera, double live_pitch_deg,
+    double live_roll_deg, std::optional<LaneFusionResult>* fused, bool metric_pose) const {
   if (!fusion_.options().enabled || road.H == H_start) return road;
   LaneFusionResult by_road =
-      fusion_.fuse(db_lanes, road.H, live_lanes, live_camera, live_pitch_deg, live_roll_deg);
+      fusion_.fuse(db_lanes, road.H, live_lanes, live_camera, live_pitch_deg, live_roll_deg, metric_pose);
   if (by_road.agreement_after >= 0) {  // else too little live paint to judge by
     LaneFusionResult by_start =
-        fusion_.fuse(db_lanes, H_start, live_lanes, live_camera, live_pitch_deg, live_roll_deg);
+        fusion_.fuse(db_lanes, H_start, live_lanes, live_camera, live_pitch_deg, live_roll_deg, metric_pose);
     if (by_start.agreement_after >= by_road.agreement_after + fusion_.options().prefer_start_margin) {
       RoadPlaneResult kept;
       kept.H = H_start;
@@ -309,7 +321,11 @@ bool Relocalizer::alongRoad(PreparedViewPtr& db, MatchResult& match, RelativePos
 }
 
 cv::Mat Relocalizer::renderOverlay(const cv::Mat& live_bgr, const AlignOutput& a) const {
-  if (!a.ok) return live_bgr.clone();
+  if (!a.ok) {  // the live frame's own lanes, when fusion gave them (live_only), else the frame as it is
+    cv::Mat out = live_bgr.clone();
+    if (a.live_only) overlay_.drawLines(out, a.lanes.lanes);
+    return out;
+  }
   return overlay_.render(live_bgr, a.db->view.image, a.H_draw, a.lanes);
 }
 

@@ -30,6 +30,9 @@ struct AlignOutput {
   LaneDetection live_lanes;                    ///< lanes the live frame shows itself (when fusion is on)
   LaneFusionResult fusion;                     ///< the projection checked against the live lanes
   cv::Matx33d H_draw = cv::Matx33d::eye();     ///< the homography the lanes are drawn with (H_road, fused)
+  /// No alignment (ok false) with fusion on: `lanes` are the live frame's own, as the pipeline draws them,
+  /// so the result is never worse than live-only detection (the paper, fusion off, draws nothing).
+  bool live_only = false;
   std::vector<std::pair<std::string, double>> timings_ms;  ///< per step, in order
 };
 
@@ -54,12 +57,14 @@ class Relocalizer {
   /// start H_start is drawn instead when its projection, fitted to them, agrees clearly better (by
   /// fusion.prefer_start_margin). `road` is returned as it is when fusion is off, when the live frame shows
   /// too little paint to judge by, or when the road fit did not move the start. `fused`, when given, receives
-  /// the fusion of the returned homography when it was computed here (else it is left empty).
+  /// the fusion of the returned homography when it was computed here (else it is left empty). metric_pose:
+  /// as LaneFusion::fuse.
   RoadPlaneResult checkRoadAgainstLive(RoadPlaneResult road, const cv::Matx33d& H_start,
                                        const LaneDetection& db_lanes, const LaneDetection& live_lanes,
                                        const CameraIntrinsics& live_camera, double live_pitch_deg = 0,
                                        double live_roll_deg = 0,
-                                       std::optional<LaneFusionResult>* fused = nullptr) const;
+                                       std::optional<LaneFusionResult>* fused = nullptr,
+                                       bool metric_pose = false) const;
   /// Metric pose of the live camera against `db`, triangulating with a neighbour view fetched from `views`.
   /// `match` (db -> live, optional) guides the robust-feature attempt (relative_pose.guide_radius_px).
   RelativePoseResult relativePose(const PreparedView& db, const Features& live, cv::Size live_size,
@@ -84,6 +89,8 @@ class Relocalizer {
 
  private:
   AlignOutput finish(const cv::Mat& live_bgr, AlignOutput out, double live_fov_deg) const;
+  /// A failed alignment's result: with fusion on, the live frame's lanes as `lanes` (live_only).
+  AlignOutput failed(const cv::Mat& live_bgr, AlignOutput out) const;
   RoadPlaneGeometry roadGeometry(const View& db, cv::Size live_size, double live_fov_deg) const;
 
   FeatureMatcher matcher_;

@@ -11,6 +11,12 @@ cv::Matx33d normalizeH(const cv::Matx33d& H) {
   return H * (1.0 / H(2, 2));
 }
 
+cv::Matx33d orientH(const cv::Matx33d& H, const cv::Point2d& p) {
+  const cv::Matx33d N = normalizeH(H);
+  const double w = N(2, 0) * p.x + N(2, 1) * p.y + N(2, 2);
+  return w < 0 ? N * -1.0 : N;
+}
+
 cv::Point2d applyH(const cv::Matx33d& H, const cv::Point2d& p) {
   const double x = H(0, 0) * p.x + H(0, 1) * p.y + H(0, 2);
   const double y = H(1, 0) * p.x + H(1, 1) * p.y + H(1, 2);

@@ -8,6 +8,11 @@ namespace sd {
 
 /// H scaled so that H(2,2) == 1 (unchanged when H(2,2) is ~0).
 cv::Matx33d normalizeH(const cv::Matx33d& H);
+/// The same homography (up to sign) scaled so that `p` maps with a positive third coordinate: the points on
+/// p's side of the line that H maps to infinity then have w > 0, the others w < 0. normalizeH() can flip that
+/// sign (H(2,2) < 0 when the image's corner lies beyond the road's horizon), so a test of "in front of the
+/// camera" by w > 0 needs this orientation, from a point known to be on the road.
+cv::Matx33d orientH(const cv::Matx33d& H, const cv::Point2d& p);
 /// Applies H to one point.
 cv::Point2d applyH(const cv::Matx33d& H, const cv::Point2d& p);
 /// True when every element is finite and the matrix is invertible.

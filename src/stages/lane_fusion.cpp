@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <stdexcept>
 #include <vector>
 
@@ -68,6 +69,27 @@ double chamfer(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, const 
   return pts.empty() ? trunc : sum / static_cast<double>(pts.size());
 }
 
+/// The same over the samples that H maps into the image (in front of the camera), when at least
+/// `min_share` of them do (else `trunc`): shifting the view along the road moves paint out of the frame,
+/// which is not a worse fit.
+double chamferInside(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, const cv::Mat& dist,
+                     double trunc, double min_share) {
+  double sum = 0;
+  std::size_t inside = 0;
+  for (const auto& p : pts) {
+    const double X = H(0, 0) * p.x + H(0, 1) * p.y + H(0, 2);
+    const double Y = H(1, 0) * p.x + H(1, 1) * p.y + H(1, 2);
+    const double Z = H(2, 0) * p.x + H(2, 1) * p.y + H(2, 2);
+    if (Z <= 1e-9) continue;
+    const int x = static_cast<int>(std::lround(X / Z)), y = static_cast<int>(std::lround(Y / Z));
+    if (x < 0 || y < 0 || x >= dist.cols || y >= dist.rows) continue;
+    sum += std::min<double>(trunc, dist.at<float>(y, x));
+    ++inside;
+  }
+  if (inside == 0 || static_cast<double>(inside) < min_share * static_cast<double>(pts.size())) return trunc;
+  return sum / static_cast<double>(inside);
+}
+
 /// The live pixels the fit uses: all the live paint, or with near_px >= 0 the lane lines and the other
 /// markings' pixels within near_px of the database paint projected by H.
 cv::Mat livePixels(const LaneDetection& live, const cv::Mat& db_mask, const cv::Matx33d& H, double near_px) {
@@ -125,6 +147,44 @@ double agreement(const cv::Mat& db_mask, const cv::Matx33d& H, const cv::Mat& li
   }
   const double precision = proj ? static_cast<double>(proj_ok) / static_cast<double>(proj) : 0.0;
   return precision + recall > 0 ? 2 * precision * recall / (precision + recall) : 0.0;
+}
+
+/// The database pixels of its dashed lane lines (the paint within `radius` of a dashed polyline).
+cv::Mat dashPixels(const LaneDetection& db, double radius) {
+  cv::Mat band = cv::Mat::zeros(db.marker_mask.size(), CV_8U);
+  const int thickness = 2 * static_cast<int>(std::ceil(radius)) + 1;
+  for (const LanePolyline& l : db.lanes) {
+    if (l.style != "dashed") continue;
+    std::vector<cv::Point> pts;
+    for (const cv::Point2f& p : l.points) pts.emplace_back(cvRound(p.x), cvRound(p.y));
+    if (pts.size() >= 2) cv::polylines(band, pts, false, cv::Scalar(255), thickness, cv::LINE_8);
+  }
+  return band & db.marker_mask;
+}
+
+/// The vanishing point (live pixels) of the database lane lines projected by H: the least-squares
+/// intersection of the lines through each polyline's bottom point and its middle one. Empty when fewer than
+/// two lines, or when they are near parallel.
+std::optional<cv::Point2d> vanishingPoint(const std::vector<LanePolyline>& lanes, const cv::Matx33d& H) {
+  Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
+  Eigen::Vector2d b = Eigen::Vector2d::Zero();
+  int n = 0;
+  for (const LanePolyline& l : lanes) {
+    if (l.points.size() < 2) continue;
+    const cv::Point2d p0 = applyH(H, l.points.front());
+    const cv::Point2d p1 = applyH(H, l.points[l.points.size() / 2]);
+    const Eigen::Vector3d line = Eigen::Vector3d(p0.x, p0.y, 1).cross(Eigen::Vector3d(p1.x, p1.y, 1));
+    const double norm = std::hypot(line.x(), line.y());
+    if (!std::isfinite(norm) || norm < 1e-9) continue;
+    const Eigen::Vector2d ab(line.x() / norm, line.y() / norm);
+    A += ab * ab.transpose();
+    b -= ab * (line.z() / norm);
+    ++n;
+  }
+  if (n < 2 || std::abs(A.determinant()) < 1e-3) return std::nullopt;
+  const Eigen::Vector2d v = A.ldlt().solve(b);
+  if (!v.allFinite()) return std::nullopt;
+  return cv::Point2d(v.x(), v.y());
 }
 
 }  // namespace
@@ -191,6 +251,24 @@ std::string LaneFusionOptions::check() const {
   if (!(prefer_start_margin >= 0 && prefer_start_margin <= 1))
     return "'prefer_start_margin' must be in [0, 1], got " + formatNumber(prefer_start_margin);
   if (max_samples < 10) return "'max_samples' must be >= 10, got " + formatNumber(max_samples);
+  if (!(along_max_m >= 0 && along_max_m <= 30))
+    return "'along_max_m' must be in [0, 30] m, got " + formatNumber(along_max_m);
+  if (!(along_step_m > 0 && along_step_m <= 5))
+    return "'along_step_m' must be in (0, 5] m, got " + formatNumber(along_step_m);
+  if (!(along_min_gain >= 0 && along_min_gain < 1))
+    return "'along_min_gain' must be in [0, 1), got " + formatNumber(along_min_gain);
+  if (!(along_penalty_px_per_m >= 0 && along_penalty_px_per_m <= 10))
+    return "'along_penalty_px_per_m' must be in [0, 10], got " + formatNumber(along_penalty_px_per_m);
+  if (along_min_dash_px < 1)
+    return "'along_min_dash_px' must be >= 1, got " + formatNumber(along_min_dash_px);
+  if (along_min_live_px < 0)
+    return "'along_min_live_px' must be >= 0, got " + formatNumber(along_min_live_px);
+  if (!(along_max_ahead_m >= 0 && along_max_ahead_m <= 30))
+    return "'along_max_ahead_m' must be in [0, 30] m, got " + formatNumber(along_max_ahead_m);
+  if (!(along_min_drop_px > 0 && along_min_drop_px <= truncate_px))
+    return "'along_min_drop_px' must be in (0, truncate_px], got " + formatNumber(along_min_drop_px);
+  if (!(along_min_miss_px >= 0 && along_min_miss_px <= truncate_px))
+    return "'along_min_miss_px' must be in [0, truncate_px], got " + formatNumber(along_min_miss_px);
   if (!(camera_height_m > 0.1 && camera_height_m < 10))
     return "'camera_height_m' must be in (0.1, 10) m, got " + formatNumber(camera_height_m);
   return {};
@@ -202,7 +280,7 @@ LaneFusion::LaneFusion(LaneFusionOptions options) : opt_(std::move(options)) {
 
 LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx33d& H,
                                   const LaneDetection& live_lanes, const CameraIntrinsics& live_camera,
-                                  double live_pitch_deg, double live_roll_deg) const {
+                                  double live_pitch_deg, double live_roll_deg, bool metric_pose) const {
   LaneFusionResult r;
   r.H = H;
   if (!opt_.enabled) return r;
@@ -215,7 +293,11 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
     const cv::Mat& db_mask = db_lanes.marker_mask;
     const cv::Mat live_mask = livePixels(live_lanes, db_mask, H, opt_.markings_near_px);
     r.live_lane_px = cv::countNonZero(live_mask);
-    if (r.live_lane_px < opt_.min_live_lane_px) return r;
+    // Too little paint to fit the lateral offset and turn by: maybe enough to place the dashes by.
+    const bool full_fit = r.live_lane_px >= opt_.min_live_lane_px;
+    const bool along = opt_.along_max_m > 0 && !metric_pose;
+    if (!full_fit && !(along && opt_.along_min_live_px > 0 && r.live_lane_px >= opt_.along_min_live_px))
+      return r;
 
     // The fit: database lane pixels against the distance to the nearest live lane pixel.
     cv::Mat dist;
@@ -235,21 +317,28 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
     C.n = roadNormalDownInCamera(live_pitch_deg, live_roll_deg);
     C.right = roadRightInCamera(C.n);
     C.h = opt_.camera_height_m;
+    // H oriented by the database view's bottom centre, which lies on the road: its road pixels then map with
+    // w > 0 (in front of the live camera), and a correction C (not normalised: its w is the depth of the
+    // moved point) keeps that meaning, so the samples it moves behind the camera count as misses.
+    // normalizeH() could flip the sign (H(2,2) < 0 when the image's corner lies beyond the road's horizon).
+    const cv::Point2d db_road(0.5 * (db_mask.cols - 1), db_mask.rows - 1.0);
+    const cv::Matx33d H_front = orientH(H, db_road);
     auto cost = [&](double lat, double yaw, double pitch, double fwd) {
-      return chamfer(db_pts, normalizeH(C(lat, yaw, pitch, fwd) * H), dist, opt_.truncate_px);
+      return chamfer(db_pts, C(lat, yaw, pitch, fwd) * H_front, dist, opt_.truncate_px);
     };
-    double best_lat = 0, best_yaw = 0, best_pitch = 0, best_fwd = 0, best = cost(0, 0, 0, 0);
-    for (double lat = -opt_.max_lateral_m; lat <= opt_.max_lateral_m + 1e-9; lat += opt_.lateral_step_m)
-      for (double yaw = -opt_.max_yaw_deg; yaw <= opt_.max_yaw_deg + 1e-9; yaw += opt_.yaw_step_deg) {
-        const double c = cost(lat, yaw, 0, 0);
-        if (c < best - 1e-9) {
-          best = c;
-          best_lat = lat;
-          best_yaw = yaw;
+    double best_lat = 0, best_yaw = 0, best_pitch = 0, best_fwd = 0, best = full_fit ? cost(0, 0, 0, 0) : 0;
+    if (full_fit)
+      for (double lat = -opt_.max_lateral_m; lat <= opt_.max_lateral_m + 1e-9; lat += opt_.lateral_step_m)
+        for (double yaw = -opt_.max_yaw_deg; yaw <= opt_.max_yaw_deg + 1e-9; yaw += opt_.yaw_step_deg) {
+          const double c = cost(lat, yaw, 0, 0);
+          if (c < best - 1e-9) {
+            best = c;
+            best_lat = lat;
+            best_yaw = yaw;
+          }
         }
-      }
     // Along the road only dashes and transverse paint tell (a solid line looks the same anywhere).
-    if (opt_.max_forward_m > 0)
+    if (full_fit && opt_.max_forward_m > 0)
       for (double f = -opt_.max_forward_m; f <= opt_.max_forward_m + 1e-9; f += opt_.forward_step_m) {
         const double c = cost(best_lat, best_yaw, 0, f);
         if (c < best - 1e-9) {
@@ -257,16 +346,17 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
           best_fwd = f;
         }
       }
-    for (double p = -opt_.max_pitch_deg; p <= opt_.max_pitch_deg + 1e-9; p += opt_.pitch_step_deg) {
-      const double c = cost(best_lat, best_yaw, p, best_fwd);
-      if (c < best - 1e-9) {
-        best = c;
-        best_pitch = p;
+    if (full_fit)
+      for (double p = -opt_.max_pitch_deg; p <= opt_.max_pitch_deg + 1e-9; p += opt_.pitch_step_deg) {
+        const double c = cost(best_lat, best_yaw, p, best_fwd);
+        if (c < best - 1e-9) {
+          best = c;
+          best_pitch = p;
+        }
       }
-    }
     // Local refinement, one parameter at a time, at a quarter of the scan steps.
     const int n_params = opt_.max_forward_m > 0 ? 4 : 3;
-    for (int round = 0; round < 3; ++round) {
+    for (int round = 0; full_fit && round < 3; ++round) {
       const double steps[4] = {opt_.lateral_step_m / 4, opt_.yaw_step_deg / 4, opt_.pitch_step_deg / 4,
                                opt_.forward_step_m / 4};
       for (int k = 0; k < n_params; ++k)
@@ -288,7 +378,7 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
         }
     }
     const cv::Matx33d H_fit = normalizeH(C(best_lat, best_yaw, best_pitch, best_fwd) * H);
-    const double after = isUsableH(H_fit) ? agree(H_fit) : -1.0;
+    double after = full_fit && isUsableH(H_fit) ? agree(H_fit) : -1.0;
     // The correction is used only when it makes the projection agree with the live lanes: a fit to a few
     // stray live pixels (snow, reflections) must not pull the lanes away.
     if (after >= opt_.min_agreement && after >= r.agreement_before + opt_.min_gain) {
@@ -300,8 +390,71 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
       r.pitch_deg = best_pitch;
       r.forward_m = best_fwd;
     }
+    if (along) {
+      // Along the lane lines, by their dashes: the lines' direction in the live camera (their vanishing
+      // point) and the road plane through it give the shift's homography.
+      // (oriented as H_front: not normalised)
+      const cv::Matx33d H_cur =
+          r.corrected ? C(r.lateral_m, r.yaw_deg, r.pitch_deg, r.forward_m) * H_front : H_front;
+      const std::vector<cv::Point2d> dash_pts = samplePixels(dashPixels(db_lanes, 2.0), opt_.max_samples);
+      const std::optional<cv::Point2d> vp = vanishingPoint(db_lanes.lanes, H_cur);
+      if (static_cast<int>(dash_pts.size()) >= std::min(opt_.along_min_dash_px, opt_.max_samples) && vp) {
+        Eigen::Vector3d dir = C.K_inv * Eigen::Vector3d(vp->x, vp->y, 1);
+        dir.normalize();
+        if (dir.z() < 0) dir = -dir;
+        // The road normal: the assumed one made perpendicular to the lines' direction.
+        Eigen::Vector3d n_road = C.n - dir * C.n.dot(dir);
+        if (n_road.norm() > 0.5) {
+          n_road.normalize();
+          auto shifted = [&](double a) {
+            const Eigen::Matrix3d S =
+                C.K * (Eigen::Matrix3d::Identity() + a * dir * n_road.transpose() / C.h) * C.K_inv;
+            cv::Matx33d m;
+            for (int i = 0; i < 3; ++i)
+              for (int j = 0; j < 3; ++j) m(i, j) = S(i, j);
+            return m * H_cur;
+          };
+          // The dash chamfer's local minima (dashes repeat: a shift and its alias a period away both put
+          // them on the live ones), the three lowest judged by the agreement of all the paint: the alias
+          // that moves the view the wrong way leaves the near road it should cover without paint.
+          const double c0 = chamferInside(dash_pts, H_cur, dist, opt_.truncate_px, 0.25);
+          std::vector<std::pair<double, double>> scan;  // (shift, cost)
+          if (c0 >= opt_.along_min_miss_px)
+            for (double a = -opt_.along_max_m; a <= std::min(opt_.along_max_ahead_m, opt_.along_max_m) + 1e-9;
+                 a += opt_.along_step_m)
+              scan.emplace_back(a, chamferInside(dash_pts, shifted(a), dist, opt_.truncate_px, 0.25) +
+                                       opt_.along_penalty_px_per_m * std::abs(a));
+          std::vector<std::pair<double, double>> minima;  // (cost, shift)
+          for (std::size_t i = 0; i < scan.size(); ++i) {
+            const double c = scan[i].second;
+            if ((i > 0 && scan[i - 1].second < c) || (i + 1 < scan.size() && scan[i + 1].second <= c))
+              continue;
+            // a shift that brings the dashes nearer the live paint by along_min_drop_px
+            if (c <= c0 - opt_.along_min_drop_px && std::abs(scan[i].first) > 1e-9)
+              minima.emplace_back(c, scan[i].first);
+          }
+          std::sort(minima.begin(), minima.end());
+          if (minima.size() > 3) minima.resize(3);
+          for (const auto& [c, a] : minima) {
+            const cv::Matx33d H_along = normalizeH(shifted(a));
+            const double along_agreement = isUsableH(H_along) ? agree(H_along) : -1.0;
+            if (along_agreement >= opt_.min_agreement &&
+                along_agreement >= r.agreement_after + opt_.along_min_gain) {
+              r.H = H_along;
+              r.corrected = true;
+              r.agreement_after = along_agreement;
+              r.along_m = a;
+              after = std::max(after, along_agreement);
+            }
+          }
+        }
+      }
+    }
     const double best_agreement = std::max(r.agreement_before, after);
-    if (r.agreement_after >= opt_.min_agreement) {
+    if (!full_fit) {
+      // Judged by little paint: confirmed only by the dashes placed, otherwise left as it is.
+      if (r.corrected) r.decision = FusionDecision::kConfirmed;
+    } else if (r.agreement_after >= opt_.min_agreement) {
       r.decision = FusionDecision::kConfirmed;
     } else {
       r.decision = FusionDecision::kUnchecked;

@@ -54,6 +54,32 @@ struct LaneFusionOptions {
   /// yaw), while a patch of snow, glare or a wet reflection that passes for a stop line mostly does not.
   /// < 0: all of them (no check).
   double markings_near_px = -1;
+  /// Along the road, the dashes (only where no metric pose placed the live camera): after the fit above,
+  /// the projection is shifted along the lane lines' direction (their vanishing point, so also with an
+  /// unknown camera pitch) by up to this much each way, scored by the database's dashed-line pixels alone
+  /// (a solid line looks the same anywhere along it), and the shift kept when it raises the agreement by
+  /// along_min_gain. A feature homography of distant scenery leaves the dashes where the database camera
+  /// saw them, metres behind. 0: off.
+  double along_max_m = 0;
+  /// ... but at most this much the other way, away from the live camera (a database view ahead of it): the
+  /// view behind shows the live camera's near road, one ahead cannot, and a shift away leaves the near road
+  /// without lanes (night: the headlights' pool hides the near paint, so the live lanes cannot tell).
+  double along_max_ahead_m = 0.5;
+  double along_step_m = 0.25;    ///< its scan step
+  double along_min_gain = 0.02;  ///< the agreement gain that keeps the shift
+  /// The shift nearest zero is preferred among near-equal ones (dashes repeat): this many pixels of dash
+  /// chamfer per metre of shift.
+  double along_penalty_px_per_m = 0.1;
+  int along_min_dash_px = 100;  ///< database dash pixels needed to try
+  /// ... and only when its dashes lie at least this far (mean truncated distance, px) from the live paint:
+  /// dashes already on the live ones are not moved for a slightly better score (the headlights light part of
+  /// a dash).
+  double along_min_miss_px = 3.0;
+  double along_min_drop_px = 1.0;  ///< a shift must bring them this much nearer (the same mean distance)
+  /// A live frame with less lane paint than min_live_lane_px but at least this much (a dark frame shows a
+  /// few dashes in the headlights) gets the shift along the road alone, confirmed only when it agrees.
+  /// 0: the shift needs min_live_lane_px too.
+  int along_min_live_px = 0;
 
   template <class V>
   void visit(V& v) {
@@ -78,6 +104,15 @@ struct LaneFusionOptions {
     v("camera_height_m", camera_height_m);
     v("prefer_start_margin", prefer_start_margin);
     v("markings_near_px", markings_near_px);
+    v("along_max_m", along_max_m);
+    v("along_max_ahead_m", along_max_ahead_m);
+    v("along_step_m", along_step_m);
+    v("along_min_gain", along_min_gain);
+    v("along_penalty_px_per_m", along_penalty_px_per_m);
+    v("along_min_dash_px", along_min_dash_px);
+    v("along_min_live_px", along_min_live_px);
+    v("along_min_miss_px", along_min_miss_px);
+    v("along_min_drop_px", along_min_drop_px);
   }
   /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;
@@ -100,7 +135,8 @@ struct LaneFusionResult {
   double agreement_after = -1;         ///< the same with H
   double lateral_m = 0, yaw_deg = 0, pitch_deg = 0;  ///< the correction applied
   double forward_m = 0;                              ///< ... and along the road
-  int live_lane_px = 0;                              ///< live lane pixels seen
+  double along_m = 0;  ///< the shift along the lane lines that put the dashes on the live ones (along_max_m)
+  int live_lane_px = 0;     ///< live lane pixels seen
   int live_on_lane_px = 0;  ///< of those, on the live detector's fitted lane polylines (rejection's evidence)
   double time_ms = 0;
 };
@@ -116,10 +152,11 @@ class LaneFusion {
   explicit LaneFusion(LaneFusionOptions options);
   /// db_lanes: detection on the database view; H: database -> live pixels of the road; live_lanes: detection
   /// on the live frame; live_camera: its intrinsics (its size is the live frame's); live_pitch_deg/roll_deg:
-  /// the live camera's attitude (gives the road normal). Never throws.
+  /// the live camera's attitude (gives the road normal); metric_pose: H comes from a metric pose of the live
+  /// camera (relative_pose), which places it along the road: no shift along the road is sought. Never throws.
   LaneFusionResult fuse(const LaneDetection& db_lanes, const cv::Matx33d& H, const LaneDetection& live_lanes,
                         const CameraIntrinsics& live_camera, double live_pitch_deg = 0,
-                        double live_roll_deg = 0) const;
+                        double live_roll_deg = 0, bool metric_pose = false) const;
   const LaneFusionOptions& options() const { return opt_; }
 
  private:

@@ -51,6 +51,9 @@ LaneFusionOptions PriorAlignmentOptions::fitOptions(const LaneFusionOptions& bas
   o.min_agreement = min_agreement;
   o.reject_agreement = std::min(o.reject_agreement, min_agreement);
   o.min_live_lane_px = min_live_lane_px;
+  // GPS is metres off sideways: the dashes alone (fusion.along_min_live_px) never confirm an alignment from
+  // the poses, only the full fit does.
+  o.along_min_live_px = 0;
   o.reject_min_live_lane_px = std::max(o.reject_min_live_lane_px, min_live_lane_px);
   o.camera_height_m = live_camera_height_m;
   return o;
