@@ -195,8 +195,8 @@ fusion:
   # towards the camera, 0.5 m away) until the clear view's dashes lie on the live ones: a homography of
   # distant scenery leaves them where the database camera saw them, metres behind (real pairs 5 frames apart:
   # the dashes sat in the gaps); also on dark frames that show 100 px of paint, too few for the lateral fit
-  # (test_real_pairs median F1 @5px at 5 frames 0.706 -> 0.756; fog seed 2 0.793 -> 0.802, night +0.001 to
-  # +0.005; README "Per scenario")
+  # (test_real_pairs median F1 @5px at 5 frames 0.706 -> 0.793; fog seed 2 0.793 -> 0.799, night +0.002 to
+  # +0.005 on seeds 1-2; README "Per scenario")
   along_max_m: 7.0
   along_max_ahead_m: 0.5
   along_min_live_px: 100

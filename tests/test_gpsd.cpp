@@ -87,14 +87,16 @@ TEST_CASE(
 
 TEST_CASE("gpsd source: gpsfake's fixes match the NMEA log, no-fix periods are marked") {
   const fs::path dir = tempDir("gpsd_fixes");
-  // A lead-in of 10 s without a fix (gpsd flushes the pty when it opens it and its packet sniffer needs a few
-  // sentences to lock on: what comes before the client is connected and gpsd synchronised is lost), then 20
-  // s of fixes, 4 s without, 10 s of fixes (one epoch a second of log time).
+  // A lead-in of kLead s without a fix (gpsd flushes the pty when it opens it and its packet sniffer needs a
+  // few sentences to lock on: what comes before the client is connected and gpsd synchronised is lost), then
+  // 20 s of fixes, 4 s without, 10 s of fixes (one epoch a second of log time). 10 s of lead-in (about 1 s of
+  // wall time at gpsfake's cycle) lost the first two fixes once on a loaded machine (CI at -j2): 30 s.
+  constexpr int kLead = 30;
   std::vector<NmeaEpoch> log;
-  for (int s = 0; s < 10; ++s) log.push_back({s, false});
-  for (const auto& e : nmeaDrive(10, 20, 37.7749, -122.4194)) log.push_back(e);
-  for (int s = 30; s < 34; ++s) log.push_back({s, false});
-  auto second = nmeaDrive(34, 10, 37.7749, -122.4194 + 0.01);
+  for (int s = 0; s < kLead; ++s) log.push_back({s, false});
+  for (const auto& e : nmeaDrive(kLead, 20, 37.7749, -122.4194)) log.push_back(e);
+  for (int s = kLead + 20; s < kLead + 24; ++s) log.push_back({s, false});
+  auto second = nmeaDrive(kLead + 24, 10, 37.7749, -122.4194 + 0.01);
   log.insert(log.end(), second.begin(), second.end());
   writeText(dir / "drive.nmea", nmeaLog(log));
   std::map<long, NmeaEpoch> fix_at;  // by UTC second
@@ -106,7 +108,7 @@ TEST_CASE("gpsd source: gpsfake's fixes match the NMEA log, no-fix periods are m
   GpsFake fake(dir / "drive.nmea", port, 0.05, dir / "gpsfake.log");
   const double last_t = nmeaEpochUtc(log.back());
   std::vector<GpsdEvent> ev = collect(
-      src, 15.0, [&](const GpsdEvent& e) { return e.kind == GpsdEventKind::kFix && e.sample.t_s >= last_t; },
+      src, 30.0, [&](const GpsdEvent& e) { return e.kind == GpsdEventKind::kFix && e.sample.t_s >= last_t; },
       &fake);
 
   int fixes = 0, connected = 0;
@@ -117,7 +119,8 @@ TEST_CASE("gpsd source: gpsfake's fixes match the NMEA log, no-fix periods are m
     if (e.kind == GpsdEventKind::kConnected) ++connected;
     if (e.kind == GpsdEventKind::kNoFix) {
       CHECK(e.mode < 2);
-      if (prev_fix_t >= nmeaEpochUtc({29}) - 0.5 && prev_fix_t < nmeaEpochUtc({34})) nofix_in_gap = true;
+      if (prev_fix_t >= nmeaEpochUtc({kLead + 19}) - 0.5 && prev_fix_t < nmeaEpochUtc({kLead + 24}))
+        nofix_in_gap = true;
     }
     if (e.kind != GpsdEventKind::kFix) continue;
     ++fixes;
@@ -153,7 +156,7 @@ TEST_CASE("gpsd source: gpsfake's fixes match the NMEA log, no-fix periods are m
   // before the first fix, but on a loaded machine (CI, the suite at -j2) the first epoch can still go by
   // before its packet sniffer has synchronised: at most the first of the log's fixes may be missing.
   REQUIRE(!seen.empty());
-  const long first_fix = std::lround(nmeaEpochUtc({10}));
+  const long first_fix = std::lround(nmeaEpochUtc({kLead}));
   CHECK(seen.begin()->first <= first_fix + 1);
   CHECK(seen.size() + static_cast<std::size_t>(seen.begin()->first - first_fix) == fix_at.size());
   for (const auto& [t, n] : seen) CHECK(n == 1);

@@ -274,7 +274,7 @@ TEST_CASE(
   // Floors just under the figures measured (this table, printed above), so that a regression fails. The
   // issue's target at 25 frames (0.70) is reached, not the one at 5 frames (0.85): the blacked-out road gets
   // the lanes a few metres off along the road (0.63 at 5 frames, 0.33 at 25: nothing live to place them
-  // by), the dark frames at 5 frames are about 0.72, and the clear-frame detector finds about 85 % of the
+  // by), the dark frames at 5 frames are about 0.79, and the clear-frame detector finds about 85 % of the
   // hand-drawn paint (see the next test), which bounds every projected figure. A pair with no alignment
   // scores what SafeDrive draws there: the live frame's own lanes (AlignOutput::live_only).
   REQUIRE(def.pairs == static_cast<int>(default_n * kOffsets.size() * kDegradations.size()));
@@ -285,18 +285,18 @@ TEST_CASE(
                                                kDegradations.begin())]);
   };
   // default: over all degradations (measured 2026-12-24 with the shift along the road by the dashes
-  // (fusion.along_max_m) and the live lanes scored where no alignment is found: 0.756, 0.845, 0.825; before
+  // (fusion.along_max_m) and the live lanes scored where no alignment is found: 0.793, 0.845, 0.826; before
   // both, 2026-12-22: 0.706, 0.842, 0.781; 2026-12-17: 0.672, 0.778, 0.635; at the start of issue 7 0.564,
   // 0.660, 0.046). Issue 7 asks 0.70 at 25 frames and 0.85 at 5 frames.
-  CHECK(median(def.offsetAll(0)) >= 0.74);
+  CHECK(median(def.offsetAll(0)) >= 0.77);
   CHECK(median(def.offsetAll(1)) >= 0.83);
   CHECK(median(def.offsetAll(2)) >= 0.80);
-  // default, per degradation (measured 2026-12-24: 5 frames dark 0.722, blackout 0.632, fog 0.871, blur
-  // 0.788; 12 frames dark 0.844, blackout 0.779, blur 0.857; 25 frames dark 0.823, fog 0.880, blur 0.836)
-  CHECK(cell(def, 0, Degradation::Dark) >= 0.69);
+  // default, per degradation (measured 2026-12-24: 5 frames dark 0.785, blackout 0.632, fog 0.875, blur
+  // 0.822; 12 frames dark 0.844, blackout 0.779, blur 0.857; 25 frames dark 0.824, fog 0.880, blur 0.836)
+  CHECK(cell(def, 0, Degradation::Dark) >= 0.75);
   CHECK(cell(def, 0, Degradation::Blackout) >= 0.60);
   CHECK(cell(def, 0, Degradation::Fog) >= 0.85);
-  CHECK(cell(def, 0, Degradation::Blur) >= 0.76);
+  CHECK(cell(def, 0, Degradation::Blur) >= 0.79);
   CHECK(cell(def, 1, Degradation::Dark) >= 0.81);
   CHECK(cell(def, 1, Degradation::Blackout) >= 0.75);
   CHECK(cell(def, 1, Degradation::Blur) >= 0.82);

@@ -69,11 +69,12 @@ double chamfer(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, const 
   return pts.empty() ? trunc : sum / static_cast<double>(pts.size());
 }
 
-/// The same over the samples that H maps into the image (in front of the camera), when at least
-/// `min_share` of them do (else `trunc`): shifting the view along the road moves paint out of the frame,
-/// which is not a worse fit.
+/// The same over the samples that H maps into the image (in front of the camera) on rows y_min..y_max
+/// (y_max < 0: the last row), when at least 50 and `min_share` of them do (else `trunc`): shifting the view
+/// along the road moves paint out of the frame, which is not a worse fit.
 double chamferInside(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, const cv::Mat& dist,
-                     double trunc, double min_share) {
+                     double trunc, double min_share, int y_min = 0, int y_max = -1) {
+  if (y_max < 0) y_max = dist.rows - 1;
   double sum = 0;
   std::size_t inside = 0;
   for (const auto& p : pts) {
@@ -82,11 +83,11 @@ double chamferInside(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, 
     const double Z = H(2, 0) * p.x + H(2, 1) * p.y + H(2, 2);
     if (Z <= 1e-9) continue;
     const int x = static_cast<int>(std::lround(X / Z)), y = static_cast<int>(std::lround(Y / Z));
-    if (x < 0 || y < 0 || x >= dist.cols || y >= dist.rows) continue;
+    if (x < 0 || y < y_min || x >= dist.cols || y > y_max) continue;
     sum += std::min<double>(trunc, dist.at<float>(y, x));
     ++inside;
   }
-  if (inside == 0 || static_cast<double>(inside) < min_share * static_cast<double>(pts.size())) return trunc;
+  if (inside < 50 || static_cast<double>(inside) < min_share * static_cast<double>(pts.size())) return trunc;
   return sum / static_cast<double>(inside);
 }
 
@@ -417,13 +418,26 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
           // The dash chamfer's local minima (dashes repeat: a shift and its alias a period away both put
           // them on the live ones), the three lowest judged by the agreement of all the paint: the alias
           // that moves the view the wrong way leaves the near road it should cover without paint.
-          const double c0 = chamferInside(dash_pts, H_cur, dist, opt_.truncate_px, 0.25);
+          // Only the rows where the live frame shows dashes of its own are evidence (fog hides the far ones).
+          int y_min = 0, y_max = dist.rows - 1;
+          std::vector<cv::Point> live_dash;
+          cv::findNonZero(dashPixels(live_lanes, 2.0), live_dash);
+          if (!live_dash.empty()) {
+            y_min = dist.rows;
+            y_max = -1;
+            for (const cv::Point& p : live_dash) {
+              y_min = std::min(y_min, p.y);
+              y_max = std::max(y_max, p.y);
+            }
+          }
+          const double c0 = chamferInside(dash_pts, H_cur, dist, opt_.truncate_px, 0.0, y_min, y_max);
           std::vector<std::pair<double, double>> scan;  // (shift, cost)
           if (c0 >= opt_.along_min_miss_px)
             for (double a = -opt_.along_max_m; a <= std::min(opt_.along_max_ahead_m, opt_.along_max_m) + 1e-9;
                  a += opt_.along_step_m)
-              scan.emplace_back(a, chamferInside(dash_pts, shifted(a), dist, opt_.truncate_px, 0.25) +
-                                       opt_.along_penalty_px_per_m * std::abs(a));
+              scan.emplace_back(
+                  a, chamferInside(dash_pts, shifted(a), dist, opt_.truncate_px, 0.0, y_min, y_max) +
+                         opt_.along_penalty_px_per_m * std::abs(a));
           std::vector<std::pair<double, double>> minima;  // (cost, shift)
           for (std::size_t i = 0; i < scan.size(); ++i) {
             const double c = scan[i].second;

@@ -57,7 +57,8 @@ struct LaneFusionOptions {
   /// Along the road, the dashes (only where no metric pose placed the live camera): after the fit above,
   /// the projection is shifted along the lane lines' direction (their vanishing point, so also with an
   /// unknown camera pitch) by up to this much each way, scored by the database's dashed-line pixels alone
-  /// (a solid line looks the same anywhere along it), and the shift kept when it raises the agreement by
+  /// (a solid line looks the same anywhere along it) on the rows where the live frame shows dashes (fog
+  /// hides the far ones), and the shift kept when it raises the agreement by
   /// along_min_gain. A feature homography of distant scenery leaves the dashes where the database camera
   /// saw them, metres behind. 0: off.
   double along_max_m = 0;
