@@ -54,7 +54,9 @@ TEST_CASE("trace: disabled records nothing and costs about nothing") {
     enabled_ns = std::min(enabled_ns, static_cast<double>(steadyNowNs() - t0) / kM);
   }
   MESSAGE("TraceScope: " << best_ns << " ns disabled, " << enabled_ns << " ns enabled (per scope)");
-  CHECK(best_ns < 100.0);
+  // A time, asserted in the Release build only: under AddressSanitizer every access is instrumented (101.7 ns
+  // measured once on a fresh-clone CI run, against a few ns in Release).
+  if (test::kAssertStatistics) CHECK(best_ns < 100.0);
   CHECK(tr.eventCount() == 20000);
 }
 
