@@ -207,6 +207,14 @@ prior:
   # the lane lines the live frame still shows (3 m sideways, 3 deg of yaw) and drawn only when they confirm it
   enabled: true
 
+gps_offset:
+  # The GPS error across the road (and of the heading), measured where a frame's drawn alignment places the
+  # camera and filtered over time, corrects the next frames' poses before their alignment from the poses.
+  # Off: measured on the 60-frame drives (2026-12-24), fog 0.739 / 0.838 / 0.824 against 0.756 / 0.799 /
+  # 0.832 without it, mixed 0.388 / 0.342 / 0.357 against 0.387 / 0.338 / 0.357 (seeds 1 / 2 / 3): no gain on
+  # every seed. The lane fit of the corrected pose settles as scattered as that of the raw one.
+  enabled: false
+
 relative_pose:
   # metric pose of the live camera: the chosen database view and a neighbour 4 m along the road triangulate
   # the facades; PnP places the live camera; the road plane at the camera height then gives the lanes, also

@@ -13,6 +13,7 @@
 #include "stages/candidate_search.h"
 #include "stages/ecc_refiner.h"
 #include "stages/feature_matcher.h"
+#include "stages/gps_offset.h"
 #include "stages/lane_detector.h"
 #include "stages/lane_fusion.h"
 #include "stages/lane_projector.h"
@@ -54,6 +55,7 @@ struct SafeDriveConfig {
   LaneDetectorOptions lanes;
   LaneFusionOptions fusion;
   PriorAlignmentOptions prior;
+  GpsOffsetOptions gps_offset;  ///< the GPS error measured by drawn alignments corrects the next poses
   LaneProjectorOptions projector;
   OverlayRendererOptions overlay;
   PoseInterpolatorOptions pose;
@@ -81,6 +83,7 @@ struct SafeDriveConfig {
     f("lanes", lanes);
     f("fusion", fusion);
     f("prior", prior);
+    f("gps_offset", gps_offset);
     f("projector", projector);
     f("overlay", overlay);
     f("pose", pose);

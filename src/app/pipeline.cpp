@@ -119,6 +119,7 @@ Pipeline::Pipeline(const SafeDriveConfig& cfg, PoseInterpolator poses,
       fusion_(cfg.fusion),
       prior_(cfg.prior),
       prior_fusion_(cfg.prior.fitOptions(cfg.fusion)),
+      gps_offset_(cfg.gps_offset),
       projector_(cfg.projector),
       overlay_(cfg.overlay),
       tracker_(cfg.track),
@@ -280,15 +281,21 @@ bool Pipeline::priorAlignment(FrameJob& job) {
   if (!prior_.options().enabled || !job.pose.ok()) return false;
   Stopwatch sw;
   std::string why;
-  const PreparedViewPtr db = provider_->get(requestAt(shape_, *job.pose.pose), &why);
-  if (!db) return false;
-  const cv::Size size = job.frame->image.size();
-  const PriorAlignmentResult r = prior_.align(
-      db->view, *job.pose.pose, CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height));
+  job.alignment = priorAt(job, *job.pose.pose, &why);
   job.latency_ms["prior"] = sw.ms();
+  if (!why.empty()) job.reloc_skip += "; prior alignment: " + why;
+  return false;  // nothing to refine: the live lanes confirm it or not, at rendering
+}
+
+std::optional<Alignment> Pipeline::priorAt(const FrameJob& job, const GeoPose& pose, std::string* why) const {
+  const PreparedViewPtr db = provider_->get(requestAt(shape_, pose), why);
+  if (!db) return std::nullopt;
+  const cv::Size size = job.frame->image.size();
+  const PriorAlignmentResult r =
+      prior_.align(db->view, pose, CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height));
   if (!r.ok) {
-    job.reloc_skip += "; prior alignment: " + r.reason;
-    return false;
+    if (why) *why = r.reason;
+    return std::nullopt;
   }
   Alignment a;
   a.seq = job.frame->seq;
@@ -299,8 +306,42 @@ bool Pipeline::priorAlignment(FrameJob& job) {
   a.from_prior = true;
   a.confidence = 0.5;
   a.age_at_start_ms = job.age_at_start_ms;
-  job.alignment = a;
-  return false;  // nothing to refine: the live lanes confirm it or not, at rendering
+  return a;
+}
+
+void Pipeline::correctPrior(FrameJob& job, double t_s) {
+  if (!gps_offset_.options().enabled || !prior_.options().enabled || !gps_offset_.active() || !job.pose.ok())
+    return;
+  // Only where this frame's own alignment would come from the poses: no database view matched it.
+  if (job.alignment ? !job.alignment->from_prior : !job.relocalize) return;
+  Stopwatch sw;
+  std::string why;
+  std::optional<Alignment> a = priorAt(job, gps_offset_.corrected(t_s, *job.pose.pose), &why);
+  job.latency_ms["gps_offset"] = sw.ms();
+  if (!a) return;
+  a->from_corrected_pose = true;
+  a->offset_sigma_m = gps_offset_.sigmaM(t_s);
+  job.alignment = std::move(a);
+}
+
+void Pipeline::measureGpsOffset(FrameJob& job, double t_s) {
+  const GpsOffsetOptions& o = gps_offset_.options();
+  if (!o.enabled || !job.pose.ok() || !current_ || current_->seq != job.frame->seq) return;
+  const FusionDecision d = job.fusion.decision;
+  // Measured on this frame: a database view's match the live lanes do not contradict, or an alignment from
+  // the poses they confirmed (an unconfirmed one drawn from the corrected pose is the estimate itself).
+  const bool confirmed = d == FusionDecision::kConfirmed;
+  if (d == FusionDecision::kRejected || (current_->from_prior && !confirmed)) return;
+  const cv::Size size = job.frame->image.size();
+  job.measured_pose = prior_.livePose(current_->db->view, job.fusion.H,
+                                      CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height));
+  LivePoseFromH& m = *job.measured_pose;
+  if (m.ok && std::abs(m.height_m - prior_.options().live_camera_height_m) > o.max_height_error_m) {
+    m.ok = false;
+    m.reason = "implied camera height " + formatNumber(m.height_m) + " m";
+  }
+  if (m.ok)
+    gps_offset_.measured(t_s, *job.pose.pose, m.pose, confirmed ? o.confirmed_sigma_m : o.unchecked_sigma_m);
 }
 
 void Pipeline::stepRefine(FrameJob& job) {
@@ -387,6 +428,7 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
   // A newer alignment (this frame's own, or one finished since on an earlier frame) replaces it. One measured
   // on a later frame (analysis runs ahead of rendering in real time) is in that frame's pixels, and the
   // motion back to this one is not known: it waits until its own frame is rendered.
+  correctPrior(job, t_s);
   std::optional<Alignment> fresh = job.alignment ? job.alignment : newest;
   if (fresh && fresh->seq > seq) fresh.reset();
   // A prior alignment (poses only) does not replace one measured from features.
@@ -441,7 +483,11 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     }
     // Dropped: an alignment that contradicts the live lanes, or one from the poses they do not confirm.
     std::string drop;
-    if (current_->from_prior && job.fusion.decision != FusionDecision::kConfirmed)
+    // One from the poses corrected by a recently measured GPS error may be drawn unconfirmed.
+    const bool corrected_recently = current_->from_corrected_pose &&
+                                    current_->offset_sigma_m < cfg_.gps_offset.draw_unconfirmed_below_m &&
+                                    job.fusion.decision == FusionDecision::kUnchecked;
+    if (current_->from_prior && job.fusion.decision != FusionDecision::kConfirmed && !corrected_recently)
       drop = "alignment from the poses not confirmed by the live lanes (" +
              std::string(toString(job.fusion.decision)) + ", agreement ";
     else if (job.fusion.decision == FusionDecision::kRejected)
@@ -456,7 +502,9 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     } else {
       if (job.fusion.corrected && job.fusion.decision == FusionDecision::kConfirmed)
         current_->H = job.fusion.H;  // measured on this frame: carried on from here
-      if (current_->from_prior) current_->prior_confirmed = true;  // (unconfirmed ones are dropped above)
+      if (current_->from_prior && job.fusion.decision == FusionDecision::kConfirmed)
+        current_->prior_confirmed = true;  // (unconfirmed ones are dropped above, or drawn as corrected)
+      measureGpsOffset(job, t_s);
       job.used = current_;
       job.lanes = projector_.project(*current_->db_lanes, job.fusion.H, size);
       job.overlay = overlay_.render(job.frame->image, current_->db->view.image, job.fusion.H, job.lanes);
@@ -502,6 +550,11 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
                               job.confidence >= cfg_.track.reloc_check_confidence,
                           std::memory_order_release);
     if (job.tracked) stats_.record("track", job.track.time_ms);
+  }
+  if (gps_offset_.options().enabled && gps_offset_.active()) {
+    job.gps_lateral_m = gps_offset_.lateralM(t_s);
+    job.gps_heading_deg = gps_offset_.headingDeg(t_s);
+    job.gps_sigma_m = gps_offset_.sigmaM(t_s);
   }
   job.latency_ms["render"] = sw.ms();
   stats_.record(latency_keys_[static_cast<int>(Stage::kRender)], job.latency_ms["render"]);

@@ -74,6 +74,10 @@ struct Alignment {
   bool from_prior = false;
   bool prior_confirmed =
       false;  ///< from the poses, and confirmed by the live lanes of a frame it was drawn on
+  /// From the poses corrected by the GPS error measured on earlier frames (gps_offset), with the corrected
+  /// position's standard deviation then (metres per axis).
+  bool from_corrected_pose = false;
+  double offset_sigma_m = 0;
   /// The search's view was replaced by the one just behind the live camera (relative_pose.reanchor_back_m).
   bool reanchored = false;
   /// The last frame the alignment was measured on (relocalized on `seq`, or tracked since).
@@ -112,6 +116,10 @@ struct FrameJob {
   TrackResult track;           ///< its result
   std::string reloc_decision;  ///< tracking on: why a relocalization result was accepted or refused
   LaneFusionResult fusion;     ///< the projection checked against (and fitted to) the live lanes
+  /// gps_offset on: the live pose the drawn alignment implies (measured_pose.ok: it measured the GPS error)
+  std::optional<LivePoseFromH> measured_pose;
+  /// the correction of the GPS pose after this frame: across the road, of the heading, its uncertainty
+  double gps_lateral_m = 0, gps_heading_deg = 0, gps_sigma_m = 0;
   cv::Mat overlay;
   std::map<std::string, double> latency_ms;       ///< per stage, plus "end_to_end"
   std::map<std::string, double> age_at_start_ms;  ///< real time: frame age when each costly stage started
@@ -181,6 +189,12 @@ class Pipeline {
  private:
   /// When no database view matched: the alignment of the nearest view from the poses alone (false: none).
   bool priorAlignment(FrameJob& job);
+  /// The alignment from the poses at `pose` (the frame's own, or corrected by gps_offset), or none (why).
+  std::optional<Alignment> priorAt(const FrameJob& job, const GeoPose& pose, std::string* why) const;
+  /// gps_offset: a prior alignment of this frame from its pose corrected by the GPS error measured so far.
+  void correctPrior(FrameJob& job, double t_s);
+  /// gps_offset: the drawn alignment, measured on this frame, as a measurement of the GPS error.
+  void measureGpsOffset(FrameJob& job, double t_s);
   SafeDriveConfig cfg_;
   Relocalizer reloc_;
   PoseInterpolator poses_;
@@ -194,6 +208,7 @@ class Pipeline {
   LaneFusion fusion_;
   PriorAligner prior_;
   LaneFusion prior_fusion_;  ///< the fit of a prior alignment to the live lanes (wider scan)
+  GpsOffset gps_offset_;     ///< the GPS error measured by drawn alignments (render stage only)
   LaneProjector projector_;
   OverlayRenderer overlay_;
   LatencyStats stats_;

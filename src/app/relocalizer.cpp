@@ -11,6 +11,16 @@
 namespace sd {
 
 namespace {
+/// The live frame's own lanes as the result (no alignment, or one the live paint contradicts): its marker
+/// mask, nothing pasted from the database view.
+ProjectedLanes liveOnly(const LaneDetection& live, cv::Size size) {
+  ProjectedLanes p;
+  p.marker_mask = live.marker_mask.clone();
+  p.paste_mask = cv::Mat::zeros(size, CV_8U);
+  p.lanes = live.lanes;
+  return p;
+}
+
 /// A request for the view `along_m` ahead of v0 and `right_m` to its right, looking the way v0 looks.
 ViewRequest requestBeside(const View& v0, double along_m, double right_m) {
   const LocalEnu enu(v0.pose.lat_deg, v0.pose.lon_deg);
@@ -107,9 +117,7 @@ AlignOutput Relocalizer::failed(const cv::Mat& live_bgr, AlignOutput out) const 
   if (!fusion_.options().enabled) return out;
   Stopwatch sw;
   out.live_lanes = lanes_.detect(live_bgr);
-  out.lanes.marker_mask = out.live_lanes.marker_mask.clone();
-  out.lanes.paste_mask = cv::Mat::zeros(live_bgr.size(), CV_8U);
-  out.lanes.lanes = out.live_lanes.lanes;
+  out.lanes = liveOnly(out.live_lanes, live_bgr.size());
   out.live_only = true;
   out.timings_ms.emplace_back("live_lanes", sw.ms());
   return out;
@@ -147,9 +155,7 @@ AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out, double
   }
   if (out.fusion.decision == FusionDecision::kRejected) {
     // The alignment contradicts the paint the live frame shows: only the live lanes are given.
-    out.lanes.marker_mask = out.live_lanes.marker_mask.clone();
-    out.lanes.paste_mask = cv::Mat::zeros(live_bgr.size(), CV_8U);
-    out.lanes.lanes = out.live_lanes.lanes;
+    out.lanes = liveOnly(out.live_lanes, live_bgr.size());
   } else {
     out.lanes = projector_.project(out.db_lanes, H_draw, live_bgr.size());
     if ((out.fusion.decision == FusionDecision::kConfirmed ||

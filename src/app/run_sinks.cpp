@@ -53,7 +53,7 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
     j["aligned_on_frame"] = a.seq;
     j["measured_on_frame"] = a.measured_seq;
     j["opacity"] = job.opacity;
-    j["aligned_by"] = a.from_prior ? "poses" : "features";
+    j["aligned_by"] = a.from_prior ? (a.from_corrected_pose ? "corrected poses" : "poses") : "features";
     j["reanchored"] = a.reanchored;
     j["H"] = toJson(job.fusion.H);  // as drawn: after the fit to the live lanes
     j["inliers"] = a.inliers;
@@ -76,6 +76,21 @@ nlohmann::json RunSinks::frameJson(const FrameJob& job, const std::string& mask_
   if (job.fusion.decision != FusionDecision::kDisabled) {
     j["fusion"] = toJson(job.fusion);
     j["fusion"].erase("time_ms");  // part of the render latency
+  }
+  if (job.gps_sigma_m > 0 || job.measured_pose) {
+    // The GPS error estimate after this frame, and what this frame's alignment measured.
+    nlohmann::json g = {
+        {"lateral_m", job.gps_lateral_m}, {"heading_deg", job.gps_heading_deg}, {"sigma_m", job.gps_sigma_m}};
+    if (job.measured_pose) {
+      g["measured"] = job.measured_pose->ok;
+      if (job.measured_pose->ok) {
+        g["implied_pose"] = toJson(job.measured_pose->pose);
+      } else {
+        g["reason"] = job.measured_pose->reason;
+      }
+      g["implied_height_m"] = job.measured_pose->height_m;
+    }
+    j["gps_offset"] = g;
   }
   j["live_lanes_visible"] = job.visibility.live_lanes_visible;
   j["live_marker_px"] = job.visibility.live_marker_px;

@@ -1,6 +1,7 @@
 #include "stages/prior_alignment.h"
 
 #include <Eigen/Geometry>
+#include <Eigen/SVD>
 #include <cmath>
 #include <stdexcept>
 
@@ -117,6 +118,83 @@ PriorAlignmentResult PriorAligner::align(const View& db, const GeoPose& live,
   } catch (const std::exception& e) {
     r = PriorAlignmentResult{};
     r.reason = std::string("prior alignment failed: ") + e.what();
+  }
+  return r;
+}
+
+LivePoseFromH PriorAligner::livePose(const View& db, const cv::Matx33d& H,
+                                     const CameraIntrinsics& live_camera, double max_skew) const {
+  LivePoseFromH r;
+  try {
+    if (db.image.empty() || !live_camera.check().empty() || !isUsableH(H)) {
+      r.reason = "no database image, live camera or usable homography";
+      return r;
+    }
+    const double h_db = db.camera_height_m > 0 ? db.camera_height_m : opt_.db_camera_height_m;
+    const CameraIntrinsics K_db =
+        CameraIntrinsics::fromFov(db.fov_deg > 0 ? db.fov_deg : 60.0, db.image.cols, db.image.rows);
+    const cv::Matx33d Mc = live_camera.K().inv() * H * K_db.K();
+    Eigen::Matrix3d M;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) M(i, j) = Mc(i, j);
+    // M = s (R + t n^T / h_db): directions in the road plane (n^T v = 0) are only rotated and scaled.
+    const Eigen::Vector3d n = roadNormalDownInCamera(db.pose.pitch_deg, db.pose.roll_deg);
+    const Eigen::Vector3d right = roadRightInCamera(n);
+    const Eigen::Vector3d fwd = right.cross(n);
+    Eigen::Vector3d a = M * right, b = M * fwd;
+    if (b.z() < 0) {  // H is known up to its sign: the road ahead stays ahead of the live camera
+      M = -M;
+      a = -a;
+      b = -b;
+    }
+    const double la = a.norm(), lb = b.norm();
+    if (!(la > 1e-12 && lb > 1e-12)) {
+      r.reason = "homography collapses the road plane";
+      return r;
+    }
+    const double ratio = la / lb, cosang = a.dot(b) / (la * lb);
+    if (std::abs(ratio - 1.0) > max_skew || std::abs(cosang) > max_skew) {
+      r.reason = "not the road homography of a camera over the road (axis ratio " + formatNumber(ratio) +
+                 ", cosine " + formatNumber(cosang) + ")";
+      return r;
+    }
+    const double s = std::sqrt(la * lb);
+    // The nearest rotation taking (right, fwd, n) to the images of right and fwd (SVD of the pair).
+    Eigen::Matrix3d A;
+    A.col(0) = a / la;
+    A.col(1) = b / lb;
+    A.col(2) = (a / la).cross(b / lb).normalized();
+    Eigen::Matrix3d B;
+    B.col(0) = right;
+    B.col(1) = fwd;
+    B.col(2) = right.cross(fwd);
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(A * B.transpose(), Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Eigen::Matrix3d R = svd.matrixU() * svd.matrixV().transpose();
+    if (R.determinant() < 0) {
+      Eigen::Matrix3d U = svd.matrixU();
+      U.col(2) = -U.col(2);
+      R = U * svd.matrixV().transpose();
+    }
+    const Eigen::Vector3d t = h_db * (M * n / s - R * n);
+    const Eigen::Matrix3d C_db = cameraToEnu(db.pose.heading_deg, db.pose.pitch_deg, db.pose.roll_deg);
+    const Eigen::Matrix3d C_live = C_db * R.transpose();
+    const Eigen::Vector3d p_db(0, 0, h_db);
+    const Eigen::Vector3d p_live = p_db - C_live * t;
+    const LocalEnu enu(db.pose.lat_deg, db.pose.lon_deg);
+    const LatLon ll = enu.toGeo(Eigen::Vector3d(p_live.x(), p_live.y(), 0.0));
+    r.pose.lat_deg = ll.lat_deg;
+    r.pose.lon_deg = ll.lon_deg;
+    enuToHeadingPitchRoll(C_live, r.pose.heading_deg, r.pose.pitch_deg, r.pose.roll_deg);
+    r.height_m = p_live.z();
+    r.pose.alt_m = r.height_m;
+    const Eigen::Vector3d d_db = C_db.transpose() * (p_live - p_db);
+    r.lateral_m = d_db.dot(right);
+    r.forward_m = d_db.dot(fwd);
+    r.ok = std::isfinite(r.pose.lat_deg) && std::isfinite(r.pose.lon_deg) && std::isfinite(r.height_m);
+    if (!r.ok) r.reason = "pose from the homography is not finite";
+  } catch (const std::exception& e) {
+    r = LivePoseFromH{};
+    r.reason = std::string("pose from the homography failed: ") + e.what();
   }
   return r;
 }

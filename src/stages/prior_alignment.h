@@ -67,12 +67,29 @@ struct PriorAlignmentResult {
   double heading_diff_deg = 0;          ///< live heading minus the database view's
 };
 
+/// The live camera's pose implied by a road-plane homography (PriorAligner::livePose): where the drawn lanes
+/// say the camera is.
+struct LivePoseFromH {
+  bool ok = false;
+  std::string reason;   ///< why there is none
+  GeoPose pose;         ///< lat, lon and heading, pitch, roll of the live camera (alt_m: its height)
+  double height_m = 0;  ///< its height above the road plane (the configured live height when H is right)
+  double lateral_m = 0, forward_m = 0;  ///< in the database camera's road axes, as in PriorAlignmentResult
+};
+
 class PriorAligner {
  public:
   /// Throws std::invalid_argument with check()'s message for invalid options.
   explicit PriorAligner(PriorAlignmentOptions options);
   /// The road homography from the database view's pose to the live pose. Never throws.
   PriorAlignmentResult align(const View& db, const GeoPose& live, const CameraIntrinsics& live_camera) const;
+  /// The inverse of align(): the live camera's pose for which H (database -> live pixels) is the road
+  /// plane's homography, given the database view's pose. Any homography whose road part is that of a camera
+  /// over the plane qualifies (a rotation about the database camera's centre too). ok = false when H is not
+  /// one (the road's two in-plane axes mapped to directions of unequal length or not at right angles by more
+  /// than max_skew). Never throws.
+  LivePoseFromH livePose(const View& db, const cv::Matx33d& H, const CameraIntrinsics& live_camera,
+                         double max_skew = 0.15) const;
   const PriorAlignmentOptions& options() const { return opt_; }
 
  private:

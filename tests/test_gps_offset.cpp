@@ -1,0 +1,177 @@
+// The GPS error as a temporal state: PriorAligner::livePose (the live pose a road homography implies, the
+// inverse of PriorAligner::align) and GpsOffset (the filtered error across the road and of the heading).
+#include <doctest/doctest.h>
+
+#include <cmath>
+
+#include "core/camera.h"
+#include "core/geodesy.h"
+#include "stages/gps_offset.h"
+#include "stages/prior_alignment.h"
+
+using namespace sd;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+View databaseView(double lat, double lon, double heading_deg) {
+  View db;
+  db.pose.lat_deg = lat;
+  db.pose.lon_deg = lon;
+  db.pose.heading_deg = heading_deg;
+  db.pose.pitch_deg = 1.0;
+  db.fov_deg = 75;
+  db.camera_height_m = 1.6;
+  db.image = cv::Mat(480, 640, CV_8UC3, cv::Scalar::all(0));
+  return db;
+}
+
+/// The pose `right_m` to the right and `ahead_m` ahead of (lat, lon) along heading_deg.
+GeoPose beside(double lat, double lon, double heading_deg, double ahead_m, double right_m) {
+  const double a = heading_deg * kPi / 180;
+  const LatLon p = LocalEnu(lat, lon).toGeo(Eigen::Vector3d(
+      ahead_m * std::sin(a) + right_m * std::cos(a), ahead_m * std::cos(a) - right_m * std::sin(a), 0));
+  GeoPose g;
+  g.lat_deg = p.lat_deg;
+  g.lon_deg = p.lon_deg;
+  g.heading_deg = heading_deg;
+  return g;
+}
+
+/// Metres ahead and to the right of `from` (along its heading) to `to`.
+void offsetOf(const GeoPose& from, const GeoPose& to, double& ahead_m, double& right_m) {
+  const Eigen::Vector3d d = LocalEnu(from.lat_deg, from.lon_deg).toEnu(to.lat_deg, to.lon_deg);
+  const double a = from.heading_deg * kPi / 180;
+  ahead_m = d.x() * std::sin(a) + d.y() * std::cos(a);
+  right_m = d.x() * std::cos(a) - d.y() * std::sin(a);
+}
+
+}  // namespace
+
+TEST_CASE("livePose inverts the road homography of the poses: position, heading and camera height") {
+  const double lat0 = 60.1699, lon0 = 24.9384;
+  const View db = databaseView(lat0, lon0, 30);
+  PriorAlignmentOptions o;
+  o.enabled = true;
+  o.live_camera_height_m = 1.3;
+  const PriorAligner aligner(o);
+  const CameraIntrinsics K_live = CameraIntrinsics::fromFov(60, 640, 480);
+  for (const auto& [ahead, right, turn, pitch, roll] :
+       {std::tuple{6.0, 0.8, 3.0, -1.0, 0.5}, std::tuple{-4.0, -2.5, -4.0, 0.5, -1.0},
+        std::tuple{0.0, 3.4, 0.0, 0.0, 0.0}}) {
+    CAPTURE(ahead);
+    CAPTURE(right);
+    GeoPose live = beside(lat0, lon0, 30, ahead, right);
+    live.heading_deg = 30 + turn;
+    live.pitch_deg = pitch;
+    live.roll_deg = roll;
+    const PriorAlignmentResult r = aligner.align(db, live, K_live);
+    REQUIRE_MESSAGE(r.ok, r.reason);
+    // H is known only up to scale and sign: the pose must not depend on either.
+    for (double scale : {1.0, -2.5}) {
+      const LivePoseFromH p = aligner.livePose(db, r.H * scale, K_live);
+      REQUIRE_MESSAGE(p.ok, p.reason);
+      double da = 0, dr = 0;
+      offsetOf(live, p.pose, da, dr);
+      CHECK(std::hypot(da, dr) < 0.01);
+      CHECK(angleDiffDeg(p.pose.heading_deg, live.heading_deg) == doctest::Approx(0.0).epsilon(1e-3));
+      CHECK(p.pose.pitch_deg == doctest::Approx(pitch).epsilon(1e-3));
+      CHECK(p.pose.roll_deg == doctest::Approx(roll).epsilon(1e-3));
+      CHECK(p.height_m == doctest::Approx(1.3).epsilon(1e-4));
+      CHECK(p.lateral_m == doctest::Approx(r.lateral_m).epsilon(1e-3));
+    }
+  }
+}
+
+TEST_CASE("livePose: a rotation about the database camera leaves the camera there, a stretched image is none") {
+  const View db = databaseView(45.0, 7.0, 200);
+  PriorAlignmentOptions o;
+  o.enabled = true;
+  const PriorAligner aligner(o);
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(75, 640, 480);
+  // The same camera turned 2 deg right: H = K R K^-1, a homography of distant scenery.
+  const double a = 2 * kPi / 180;
+  const cv::Matx33d R(std::cos(a), 0, -std::sin(a), 0, 1, 0, std::sin(a), 0, std::cos(a));
+  const LivePoseFromH p = aligner.livePose(db, K.K() * R * K.K().inv(), K);
+  REQUIRE_MESSAGE(p.ok, p.reason);
+  double da = 0, dr = 0;
+  offsetOf(db.pose, p.pose, da, dr);
+  CHECK(std::hypot(da, dr) < 0.01);
+  CHECK(p.height_m == doctest::Approx(1.6).epsilon(1e-4));
+  CHECK(std::abs(angleDiffDeg(p.pose.heading_deg, 202.0)) < 0.01);
+  // A fit that squashed the image to half its height about the centre (as a wrong photometric road fit can)
+  // leaves the road's directions alone: it is a camera over the road, at another height (the pipeline
+  // refuses it by gps_offset.max_height_error_m).
+  const cv::Matx33d squash(1, 0, 0, 0, 0.5, 120, 0, 0, 1);
+  const LivePoseFromH q = aligner.livePose(db, squash, K);
+  REQUIRE_MESSAGE(q.ok, q.reason);
+  CHECK(std::abs(q.height_m - 1.6) > 0.5);
+  // One that stretches the image sideways maps the road's axes to unequal lengths: no camera over the road.
+  const cv::Matx33d stretch(1.5, 0, -160, 0, 1, 0, 0, 0, 1);
+  const LivePoseFromH w = aligner.livePose(db, stretch, K);
+  CHECK_FALSE(w.ok);
+  CHECK(w.reason.find("not the road homography") != std::string::npos);
+}
+
+TEST_CASE("GpsOffset: a measured error across the road corrects the next poses, and fades as time passes") {
+  GpsOffsetOptions o;
+  o.enabled = true;
+  o.correlation_s = 10;
+  o.sigma_m = 5;
+  const double lat0 = 44.97, lon0 = -93.27, heading = 218;
+  GpsOffset f(o);
+  const GeoPose gps = beside(lat0, lon0, heading, 0, 0);
+  CHECK_FALSE(f.active());
+  CHECK(f.sigmaM(0) == doctest::Approx(5.0));
+  double da = 0, dr = 0;
+  offsetOf(gps, f.corrected(0, gps), da, dr);
+  CHECK(std::hypot(da, dr) < 1e-6);  // nothing measured: the pose as it is
+  // The alignment puts the camera 3 m to the right and 4 m ahead of its GPS fix, turned 2 deg right: only
+  // the error across the road (as the measured camera looks) and of the heading is taken.
+  const double turn = 2 * kPi / 180;
+  GeoPose m = beside(lat0, lon0, heading, 4, 3);
+  m.heading_deg = heading + 2;
+  f.measured(1.0, gps, m, 0.1);
+  REQUIRE(f.active());
+  const double across = 3.0 * std::cos(turn) - 4.0 * std::sin(turn);
+  CHECK(f.lateralM(1.0) == doctest::Approx(across).epsilon(0.01));
+  CHECK(f.headingDeg(1.0) == doctest::Approx(2.0).epsilon(0.02));
+  CHECK(f.sigmaM(1.0) < 0.11);
+  // The next frame's fix, 7 m further on: corrected by the same error, across the corrected heading, and
+  // nothing along the road.
+  const GeoPose next = beside(lat0, lon0, heading, 7, 0);
+  const GeoPose c = f.corrected(1.1, next);
+  offsetOf(next, c, da, dr);
+  CHECK(dr == doctest::Approx(across * std::cos(turn)).epsilon(0.02));
+  CHECK(da == doctest::Approx(-across * std::sin(turn)).epsilon(0.1));
+  // (the heading error decorrelates within heading_correlation_s, 1 s by default)
+  CHECK(angleDiffDeg(heading, c.heading_deg) == doctest::Approx(2.0 * std::exp(-0.1)).epsilon(0.03));
+  // With no further measurement the correction relaxes (correlation time 10 s) and its uncertainty grows
+  // back towards the GPS's own.
+  CHECK(f.lateralM(11.0) == doctest::Approx(f.lateralM(1.0) * std::exp(-1.0)).epsilon(0.01));
+  CHECK(f.sigmaM(3.0) > f.sigmaM(1.5));
+  CHECK(f.sigmaM(100.0) == doctest::Approx(5.0).epsilon(0.01));
+  // A second measurement is weighed against the prediction: with equal uncertainties, halfway.
+  GpsOffset g(o);
+  g.measured(0.0, gps, beside(lat0, lon0, heading, 0, 1.0), 1.0);
+  const double prior_var = std::pow(g.sigmaM(0.0), 2);
+  g.measured(0.0, gps, beside(lat0, lon0, heading, 0, 2.0), std::sqrt(prior_var));
+  CHECK(g.lateralM(0.0) == doctest::Approx(1.0 + 0.5 * (2.0 - 1.0) * 1.0).epsilon(0.05));
+  g.reset();
+  CHECK_FALSE(g.active());
+}
+
+TEST_CASE("GpsOffset options: every bad value names its key") {
+  GpsOffsetOptions o;
+  CHECK(o.check().empty());
+  o.correlation_s = 0;
+  CHECK(o.check().find("'correlation_s'") != std::string::npos);
+  CHECK_THROWS_WITH_AS(GpsOffset{o}, doctest::Contains("gps_offset: 'correlation_s'"), std::invalid_argument);
+  o = {};
+  o.max_height_error_m = -1;
+  CHECK(o.check().find("'max_height_error_m'") != std::string::npos);
+  o = {};
+  o.draw_unconfirmed_below_m = -0.5;
+  CHECK(o.check().find("'draw_unconfirmed_below_m'") != std::string::npos);
+}
