@@ -84,7 +84,8 @@ TEST_CASE("livePose inverts the road homography of the poses: position, heading 
   }
 }
 
-TEST_CASE("livePose: a rotation about the database camera leaves the camera there, a stretched image is none") {
+TEST_CASE(
+    "livePose: a rotation about the database camera leaves the camera there, a stretched image is none") {
   const View db = databaseView(45.0, 7.0, 200);
   PriorAlignmentOptions o;
   o.enabled = true;
