@@ -51,19 +51,23 @@ std::vector<cv::Point2d> samplePixels(const cv::Mat& mask, int max_n) {
   return out;
 }
 
+/// The pixel H maps p to, when in front of the camera (w > 0 of the unnormalised H).
+std::optional<cv::Point> mapPixel(const cv::Matx33d& H, const cv::Point2d& p) {
+  const double X = H(0, 0) * p.x + H(0, 1) * p.y + H(0, 2);
+  const double Y = H(1, 0) * p.x + H(1, 1) * p.y + H(1, 2);
+  const double Z = H(2, 0) * p.x + H(2, 1) * p.y + H(2, 2);
+  if (!(Z > 1e-9)) return std::nullopt;
+  return cv::Point(static_cast<int>(std::lround(X / Z)), static_cast<int>(std::lround(Y / Z)));
+}
+
 /// Mean truncated distance of the samples, mapped by H, to the nearest live lane pixel.
 double chamfer(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, const cv::Mat& dist, double trunc) {
   double sum = 0;
   for (const auto& p : pts) {
-    const double X = H(0, 0) * p.x + H(0, 1) * p.y + H(0, 2);
-    const double Y = H(1, 0) * p.x + H(1, 1) * p.y + H(1, 2);
-    const double Z = H(2, 0) * p.x + H(2, 1) * p.y + H(2, 2);
     double d = trunc;
-    if (Z > 1e-9) {
-      const int x = static_cast<int>(std::lround(X / Z)), y = static_cast<int>(std::lround(Y / Z));
-      if (x >= 0 && y >= 0 && x < dist.cols && y < dist.rows)
-        d = std::min<double>(trunc, dist.at<float>(y, x));
-    }
+    if (const std::optional<cv::Point> q = mapPixel(H, p))
+      if (q->x >= 0 && q->y >= 0 && q->x < dist.cols && q->y < dist.rows)
+        d = std::min<double>(trunc, dist.at<float>(q->y, q->x));
     sum += d;
   }
   return pts.empty() ? trunc : sum / static_cast<double>(pts.size());
@@ -78,13 +82,9 @@ double chamferInside(const std::vector<cv::Point2d>& pts, const cv::Matx33d& H, 
   double sum = 0;
   std::size_t inside = 0;
   for (const auto& p : pts) {
-    const double X = H(0, 0) * p.x + H(0, 1) * p.y + H(0, 2);
-    const double Y = H(1, 0) * p.x + H(1, 1) * p.y + H(1, 2);
-    const double Z = H(2, 0) * p.x + H(2, 1) * p.y + H(2, 2);
-    if (Z <= 1e-9) continue;
-    const int x = static_cast<int>(std::lround(X / Z)), y = static_cast<int>(std::lround(Y / Z));
-    if (x < 0 || y < y_min || x >= dist.cols || y > y_max) continue;
-    sum += std::min<double>(trunc, dist.at<float>(y, x));
+    const std::optional<cv::Point> q = mapPixel(H, p);
+    if (!q || q->x < 0 || q->y < y_min || q->x >= dist.cols || q->y > y_max) continue;
+    sum += std::min<double>(trunc, dist.at<float>(q->y, q->x));
     ++inside;
   }
   if (inside < 50 || static_cast<double>(inside) < min_share * static_cast<double>(pts.size())) return trunc;
@@ -101,18 +101,24 @@ cv::Mat livePixels(const LaneDetection& live, const cv::Mat& db_mask, const cv::
   return liveMarkingsNear(live, warped, near_px);
 }
 
-/// Live paint pixels within radius of the live detection's fitted lane polylines.
-int paintOnLanes(const LaneDetection& d, double radius) {
-  if (d.lanes.empty() || d.marker_mask.empty()) return 0;
+/// The band within `radius` of a detection's fitted lane polylines (only its dashed ones with dashed_only).
+cv::Mat laneBand(const LaneDetection& d, double radius, bool dashed_only) {
   cv::Mat band = cv::Mat::zeros(d.marker_mask.size(), CV_8U);
   const int thickness = 2 * static_cast<int>(std::ceil(radius)) + 1;
   for (const LanePolyline& l : d.lanes) {
+    if (dashed_only && l.style != "dashed") continue;
     std::vector<cv::Point> pts;
     pts.reserve(l.points.size());
     for (const cv::Point2f& p : l.points) pts.emplace_back(cvRound(p.x), cvRound(p.y));
     if (pts.size() >= 2) cv::polylines(band, pts, false, cv::Scalar(255), thickness, cv::LINE_8);
   }
-  return cv::countNonZero(band & d.marker_mask);
+  return band;
+}
+
+/// Live paint pixels within radius of the live detection's fitted lane polylines.
+int paintOnLanes(const LaneDetection& d, double radius) {
+  if (d.lanes.empty() || d.marker_mask.empty()) return 0;
+  return cv::countNonZero(laneBand(d, radius, false) & d.marker_mask);
 }
 
 /// How well the database lanes projected by H agree with the live lane pixels: the F1 of (share of live lane
@@ -152,15 +158,7 @@ double agreement(const cv::Mat& db_mask, const cv::Matx33d& H, const cv::Mat& li
 
 /// The database pixels of its dashed lane lines (the paint within `radius` of a dashed polyline).
 cv::Mat dashPixels(const LaneDetection& db, double radius) {
-  cv::Mat band = cv::Mat::zeros(db.marker_mask.size(), CV_8U);
-  const int thickness = 2 * static_cast<int>(std::ceil(radius)) + 1;
-  for (const LanePolyline& l : db.lanes) {
-    if (l.style != "dashed") continue;
-    std::vector<cv::Point> pts;
-    for (const cv::Point2f& p : l.points) pts.emplace_back(cvRound(p.x), cvRound(p.y));
-    if (pts.size() >= 2) cv::polylines(band, pts, false, cv::Scalar(255), thickness, cv::LINE_8);
-  }
-  return band & db.marker_mask;
+  return laneBand(db, radius, true) & db.marker_mask;
 }
 
 /// The vanishing point (live pixels) of the database lane lines projected by H: the least-squares
@@ -186,6 +184,84 @@ std::optional<cv::Point2d> vanishingPoint(const std::vector<LanePolyline>& lanes
   const Eigen::Vector2d v = A.ldlt().solve(b);
   if (!v.allFinite()) return std::nullopt;
   return cv::Point2d(v.x(), v.y());
+}
+
+/// The shift along the lane lines that puts the database view's dashes on the live ones.
+struct AlongShift {
+  cv::Matx33d H;         ///< the shifted homography (normalised)
+  double agreement = 0;  ///< its agreement with the live paint
+  double along_m = 0;    ///< the shift (metres, negative: towards the camera)
+};
+
+/// Along the lane lines, by their dashes: the lines' direction in the live camera (their vanishing point) and
+/// the road plane through it give the shift's homography. H_cur: the current homography, oriented as
+/// H_front (not normalised); dist: distance to the live paint; agreement_now: the agreement to beat (by
+/// o.along_min_gain, and at least o.min_agreement). None when no shift does.
+template <class Agree>
+std::optional<AlongShift> shiftAlongLanes(const LaneDetection& db_lanes, const LaneDetection& live_lanes,
+                                          const cv::Matx33d& H_cur, const Correction& C, const cv::Mat& dist,
+                                          const LaneFusionOptions& o, double agreement_now, Agree&& agree) {
+  const std::vector<cv::Point2d> dash_pts = samplePixels(dashPixels(db_lanes, 2.0), o.max_samples);
+  const std::optional<cv::Point2d> vp = vanishingPoint(db_lanes.lanes, H_cur);
+  if (static_cast<int>(dash_pts.size()) < std::min(o.along_min_dash_px, o.max_samples) || !vp)
+    return std::nullopt;
+  Eigen::Vector3d dir = C.K_inv * Eigen::Vector3d(vp->x, vp->y, 1);
+  dir.normalize();
+  if (dir.z() < 0) dir = -dir;
+  // The road normal: the assumed one made perpendicular to the lines' direction.
+  Eigen::Vector3d n_road = C.n - dir * C.n.dot(dir);
+  if (n_road.norm() <= 0.5) return std::nullopt;
+  n_road.normalize();
+  auto shifted = [&](double a) {
+    const Eigen::Matrix3d S =
+        C.K * (Eigen::Matrix3d::Identity() + a * dir * n_road.transpose() / C.h) * C.K_inv;
+    cv::Matx33d m;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) m(i, j) = S(i, j);
+    return m * H_cur;
+  };
+  // The dash chamfer's local minima (dashes repeat: a shift and its alias a period away both put them on the
+  // live ones), the three lowest judged by the agreement of all the paint: the alias that moves the view the
+  // wrong way leaves the near road it should cover without paint.
+  // Only the rows where the live frame shows dashes of its own are evidence (fog hides the far ones).
+  int y_min = 0, y_max = dist.rows - 1;
+  std::vector<cv::Point> live_dash;
+  cv::findNonZero(dashPixels(live_lanes, 2.0), live_dash);
+  if (!live_dash.empty()) {
+    y_min = dist.rows;
+    y_max = -1;
+    for (const cv::Point& p : live_dash) {
+      y_min = std::min(y_min, p.y);
+      y_max = std::max(y_max, p.y);
+    }
+  }
+  const double c0 = chamferInside(dash_pts, H_cur, dist, o.truncate_px, 0.0, y_min, y_max);
+  std::vector<std::pair<double, double>> scan;  // (shift, cost)
+  if (c0 >= o.along_min_miss_px)
+    for (double a = -o.along_max_m; a <= std::min(o.along_max_ahead_m, o.along_max_m) + 1e-9;
+         a += o.along_step_m)
+      scan.emplace_back(a, chamferInside(dash_pts, shifted(a), dist, o.truncate_px, 0.0, y_min, y_max) +
+                               o.along_penalty_px_per_m * std::abs(a));
+  std::vector<std::pair<double, double>> minima;  // (cost, shift)
+  for (std::size_t i = 0; i < scan.size(); ++i) {
+    const double c = scan[i].second;
+    if ((i > 0 && scan[i - 1].second < c) || (i + 1 < scan.size() && scan[i + 1].second <= c)) continue;
+    // a shift that brings the dashes nearer the live paint by along_min_drop_px
+    if (c <= c0 - o.along_min_drop_px && std::abs(scan[i].first) > 1e-9)
+      minima.emplace_back(c, scan[i].first);
+  }
+  std::sort(minima.begin(), minima.end());
+  if (minima.size() > 3) minima.resize(3);
+  std::optional<AlongShift> best;
+  for (const auto& [c, a] : minima) {
+    const cv::Matx33d H_along = normalizeH(shifted(a));
+    const double along_agreement = isUsableH(H_along) ? agree(H_along) : -1.0;
+    if (along_agreement >= o.min_agreement && along_agreement >= agreement_now + o.along_min_gain) {
+      best = AlongShift{H_along, along_agreement, a};
+      agreement_now = along_agreement;
+    }
+  }
+  return best;
 }
 
 }  // namespace
@@ -392,76 +468,16 @@ LaneFusionResult LaneFusion::fuse(const LaneDetection& db_lanes, const cv::Matx3
       r.forward_m = best_fwd;
     }
     if (along) {
-      // Along the lane lines, by their dashes: the lines' direction in the live camera (their vanishing
-      // point) and the road plane through it give the shift's homography.
       // (oriented as H_front: not normalised)
       const cv::Matx33d H_cur =
           r.corrected ? C(r.lateral_m, r.yaw_deg, r.pitch_deg, r.forward_m) * H_front : H_front;
-      const std::vector<cv::Point2d> dash_pts = samplePixels(dashPixels(db_lanes, 2.0), opt_.max_samples);
-      const std::optional<cv::Point2d> vp = vanishingPoint(db_lanes.lanes, H_cur);
-      if (static_cast<int>(dash_pts.size()) >= std::min(opt_.along_min_dash_px, opt_.max_samples) && vp) {
-        Eigen::Vector3d dir = C.K_inv * Eigen::Vector3d(vp->x, vp->y, 1);
-        dir.normalize();
-        if (dir.z() < 0) dir = -dir;
-        // The road normal: the assumed one made perpendicular to the lines' direction.
-        Eigen::Vector3d n_road = C.n - dir * C.n.dot(dir);
-        if (n_road.norm() > 0.5) {
-          n_road.normalize();
-          auto shifted = [&](double a) {
-            const Eigen::Matrix3d S =
-                C.K * (Eigen::Matrix3d::Identity() + a * dir * n_road.transpose() / C.h) * C.K_inv;
-            cv::Matx33d m;
-            for (int i = 0; i < 3; ++i)
-              for (int j = 0; j < 3; ++j) m(i, j) = S(i, j);
-            return m * H_cur;
-          };
-          // The dash chamfer's local minima (dashes repeat: a shift and its alias a period away both put
-          // them on the live ones), the three lowest judged by the agreement of all the paint: the alias
-          // that moves the view the wrong way leaves the near road it should cover without paint.
-          // Only the rows where the live frame shows dashes of its own are evidence (fog hides the far ones).
-          int y_min = 0, y_max = dist.rows - 1;
-          std::vector<cv::Point> live_dash;
-          cv::findNonZero(dashPixels(live_lanes, 2.0), live_dash);
-          if (!live_dash.empty()) {
-            y_min = dist.rows;
-            y_max = -1;
-            for (const cv::Point& p : live_dash) {
-              y_min = std::min(y_min, p.y);
-              y_max = std::max(y_max, p.y);
-            }
-          }
-          const double c0 = chamferInside(dash_pts, H_cur, dist, opt_.truncate_px, 0.0, y_min, y_max);
-          std::vector<std::pair<double, double>> scan;  // (shift, cost)
-          if (c0 >= opt_.along_min_miss_px)
-            for (double a = -opt_.along_max_m; a <= std::min(opt_.along_max_ahead_m, opt_.along_max_m) + 1e-9;
-                 a += opt_.along_step_m)
-              scan.emplace_back(
-                  a, chamferInside(dash_pts, shifted(a), dist, opt_.truncate_px, 0.0, y_min, y_max) +
-                         opt_.along_penalty_px_per_m * std::abs(a));
-          std::vector<std::pair<double, double>> minima;  // (cost, shift)
-          for (std::size_t i = 0; i < scan.size(); ++i) {
-            const double c = scan[i].second;
-            if ((i > 0 && scan[i - 1].second < c) || (i + 1 < scan.size() && scan[i + 1].second <= c))
-              continue;
-            // a shift that brings the dashes nearer the live paint by along_min_drop_px
-            if (c <= c0 - opt_.along_min_drop_px && std::abs(scan[i].first) > 1e-9)
-              minima.emplace_back(c, scan[i].first);
-          }
-          std::sort(minima.begin(), minima.end());
-          if (minima.size() > 3) minima.resize(3);
-          for (const auto& [c, a] : minima) {
-            const cv::Matx33d H_along = normalizeH(shifted(a));
-            const double along_agreement = isUsableH(H_along) ? agree(H_along) : -1.0;
-            if (along_agreement >= opt_.min_agreement &&
-                along_agreement >= r.agreement_after + opt_.along_min_gain) {
-              r.H = H_along;
-              r.corrected = true;
-              r.agreement_after = along_agreement;
-              r.along_m = a;
-              after = std::max(after, along_agreement);
-            }
-          }
-        }
+      if (const std::optional<AlongShift> s =
+              shiftAlongLanes(db_lanes, live_lanes, H_cur, C, dist, opt_, r.agreement_after, agree)) {
+        r.H = s->H;
+        r.corrected = true;
+        r.agreement_after = s->agreement;
+        r.along_m = s->along_m;
+        after = std::max(after, s->agreement);
       }
     }
     const double best_agreement = std::max(r.agreement_before, after);
