@@ -1,15 +1,24 @@
-// The GPS error as a temporal state: PriorAligner::livePose (the live pose a road homography implies, the
-// inverse of PriorAligner::align) and GpsOffset (the filtered error across the road and of the heading).
+// The GPS error as a temporal state (gps_offset, off by default: no gain on every seed, README "Figures"):
+// PriorAligner::livePose (the live pose a road homography implies, the inverse of PriorAligner::align),
+// GpsOffset (the filtered error across the road and of the heading), and the two through `safedrive replay`.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
 
 #include "core/camera.h"
 #include "core/geodesy.h"
 #include "stages/gps_offset.h"
 #include "stages/prior_alignment.h"
+#include "test_support.h"
 
 using namespace sd;
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -175,4 +184,81 @@ TEST_CASE("GpsOffset options: every bad value names its key") {
   o = {};
   o.draw_unconfirmed_below_m = -0.5;
   CHECK(o.check().find("'draw_unconfirmed_below_m'") != std::string::npos);
+}
+
+namespace {
+
+std::vector<nlohmann::json> readJsonl(const fs::path& p) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(p);
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty()) out.push_back(nlohmann::json::parse(line));
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE(
+    "gps_offset through replay: drawn alignments measure the GPS error, the next priors start corrected") {
+  // A fog drive: fog hides the facades, so the alignments come from the poses and the lane fit; the truth
+  // gives the live camera's exact pose to score the measurements against.
+  const fs::path dir = test::tempDir("gps-offset");
+  const int frames = test::fullOr(30, 8);
+  const test::RunResult s =
+      test::runSafedrive("synth --scenario fog --seed 1 --frames " + std::to_string(frames) + " --out '" +
+                         (dir / "drive").string() + "' --set panoramas.enabled=false --quiet");
+  INFO(s.output);
+  REQUIRE(s.exit_code == 0);
+  const std::string d = "'" + (dir / "drive").string() + "'";
+  const auto replay = [&](const std::string& name, const std::string& on) {
+    const test::RunResult r = test::runSafedrive(
+        "replay --video " + d + "/live/video.mp4 --frames-csv " + d + "/live/frame_times.csv --poses " + d +
+        "/live/gps.csv --imu " + d + "/live/imu.csv --db-dir " + d + "/db --fov 75 --no-progress --out '" +
+        (dir / name).string() + "' --set gps_offset.enabled=" + on);
+    INFO(r.output);
+    REQUIRE(r.exit_code == 0);
+    return readJsonl(dir / name / "frames.jsonl");
+  };
+  const std::vector<nlohmann::json> truth = readJsonl(dir / "drive" / "truth" / "live.jsonl");
+  const std::vector<nlohmann::json> off = replay("off", "false");
+  for (const nlohmann::json& f : off) {
+    CHECK_FALSE(f.contains("gps_offset"));
+    CHECK(f.value("aligned_by", "") != "corrected poses");
+  }
+  const std::vector<nlohmann::json> on = replay("on", "true");
+  REQUIRE(on.size() == truth.size());
+  std::vector<double> across;  // measured across-road error of the live camera against the truth (m)
+  int corrected = 0;
+  bool measured_before = false;
+  for (std::size_t i = 0; i < on.size(); ++i) {
+    const nlohmann::json& f = on[i];
+    if (f.value("aligned_by", "") == "corrected poses") {
+      CHECK(measured_before);  // only ever from an error measured on an earlier frame
+      ++corrected;
+    }
+    if (!f.contains("gps_offset") || !f["gps_offset"].value("measured", false)) continue;
+    const nlohmann::json& m = f["gps_offset"];
+    CHECK(m["implied_height_m"].get<double>() == doctest::Approx(1.4).epsilon(0.2));
+    const nlohmann::json& t = truth[i]["pose"];
+    GeoPose tp;
+    tp.lat_deg = t["lat"].get<double>();
+    tp.lon_deg = t["lon"].get<double>();
+    tp.heading_deg = t["heading_deg"].get<double>();
+    GeoPose mp;
+    mp.lat_deg = m["implied_pose"]["lat"].get<double>();
+    mp.lon_deg = m["implied_pose"]["lon"].get<double>();
+    double da = 0, dr = 0;
+    offsetOf(tp, mp, da, dr);
+    across.push_back(std::abs(dr));
+    measured_before = true;
+  }
+  std::sort(across.begin(), across.end());
+  REQUIRE(!across.empty());
+  const double median = across[across.size() / 2];
+  MESSAGE("fog seed 1, " << frames << " frames: " << across.size() << " frames measured the GPS error, "
+                         << corrected << " aligned from corrected poses; measured camera across the road "
+                         << median << " m from the truth (median)");
+  CHECK(median < 0.5);
+  CHECK(corrected > 0);
+  fs::remove_all(dir);
 }
