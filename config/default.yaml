@@ -216,10 +216,16 @@ gps_offset:
   enabled: false
 
 relative_pose:
-  # metric pose of the live camera: the chosen database view and a neighbour 4 m along the road triangulate
+  # metric pose of the live camera: the chosen database view and a neighbour 2 m along the road triangulate
   # the facades; PnP places the live camera; the road plane at the camera height then gives the lanes, also
   # where the road shows no texture (snow) and when the database view is far ahead or behind
   enabled: true
+  # the neighbour: the next stored view (`db build --every-m 2`). With 4 m the epipolar search along a
+  # facade's row of windows is twice as long, repeated windows give wrong depths, and the pose of a live
+  # camera just ahead of the view collapsed onto it (snow seed 1: 0.64 m off sideways, lanes F1 0.03).
+  # 60-frame drives, seeds 1/2/3, F1@3px 4 m -> 2 m: snow 0.673/0.760/0.762 -> 0.862/0.767/0.781, worn
+  # 0.944/0.944/0.941 -> 0.964/0.954/0.945; clear, night, fog, mixed unchanged; 3 m: snow 0.750/0.746/0.791
+  baseline_m: 2.0
   # a view ahead of the live camera starts beyond its near road (the nearest lanes are lost); the search picks
   # the best-matching view, often 1-2 m ahead: the view 1 m behind the live camera (by the pose) replaces it
   # when it matches (worn seeds 1/2, with road_best_of_starts: F1@3px 0.835/0.748 -> 0.896/0.907)
