@@ -4,7 +4,7 @@
 // issue's own floor where that is higher and reached (worn 0.85, night 0.80 and snow 0.70 are reached; fog
 // 0.80 and mixed 0.50 are not yet, README "Figures"), and SafeDrive is never below the live frame's own
 // detector on the same drive.
-// Label "long" (about 8 minutes on 2 cores): run on purpose, `ctest -L long`.
+// Label "long" (about 5 minutes on 2 cores): run on purpose, `ctest -L long`.
 #include <doctest/doctest.h>
 
 #include <filesystem>
