@@ -235,11 +235,11 @@ relative_pose:
   road_best_of_starts: true
   # night: too few ORB corners match the structure; with robust_features the SIFT features (already
   # computed by the search's robust tier, kept with each view) are triangulated and matched too, near where
-  # the view's homography puts them (20 px), in one PnP that needs 16 inliers. Off: in mixed weather the
-  # poses it gives are often a metre off sideways (60-frame drives, seeds 1/2, on: night F1@3px 0.809/0.786
-  # -> 0.879/0.884, mixed 0.177/0.167 -> 0.216/0.129; test_robust_matching's mixed seeds 3/4: 0.32 -> 0.25,
-  # below its floor of 0.28, also with 20 inliers)
-  robust_features: false
+  # the view's homography puts them (20 px), in one PnP that needs 16 inliers. With the 4 m neighbour its
+  # poses were often a metre off sideways in mixed weather (off then); with the 2 m one, 60-frame drives,
+  # seeds 1/2/3, F1@3px off -> on: night 0.826/0.817/0.833 -> 0.895/0.905/0.909, mixed 0.387/0.338/0.357 ->
+  # 0.414/0.354/0.353, worn 0.964/0.954/0.945 -> 0.968/0.954/0.949, clear, snow and fog unchanged
+  robust_features: true
   guide_radius_px: 20
   robust_min_inliers: 16
 

@@ -63,8 +63,8 @@ void acceptance(const std::string& scenario, double floor) {
 
 }  // namespace
 
-TEST_CASE("scenarios: worn, 60 frames, seeds 1-3 (issue 7: 0.85)") { acceptance("worn", 0.925); }
-TEST_CASE("scenarios: night, 60 frames, seeds 1-3 (issue 7: 0.80)") { acceptance("night", 0.80); }
+TEST_CASE("scenarios: worn, 60 frames, seeds 1-3 (issue 7: 0.85)") { acceptance("worn", 0.929); }
+TEST_CASE("scenarios: night, 60 frames, seeds 1-3 (issue 7: 0.80)") { acceptance("night", 0.875); }
 TEST_CASE("scenarios: snow, 60 frames, seeds 1-3 (issue 7: 0.70)") { acceptance("snow", 0.745); }
 TEST_CASE("scenarios: fog, 60 frames, seeds 1-3 (issue 7: 0.80, not reached)") { acceptance("fog", 0.735); }
 TEST_CASE("scenarios: mixed, 60 frames, seeds 1-3 (issue 7: 0.50, not reached)") {

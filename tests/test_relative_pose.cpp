@@ -139,17 +139,16 @@ TEST_CASE(
   CHECK(mean(ours.f1_3) >= mean(one_start.f1_3));
 }
 
-TEST_CASE(
-    "relative pose: at night the robust tier's features give the metric pose the corners cannot (option)") {
+TEST_CASE("relative pose: at night the robust tier's features give the metric pose the corners cannot") {
   // Night: headlights, street lights, noise and blur leave too few ORB corners matching the triangulated
   // structure; the SIFT features the search computed anyway are pooled in. Scored against the exact truth.
   const fs::path drive = test::synthAlignDrive("pose-night", "night", test::fullOr(32, 17), 9, 70, 45);
   const sim::TruthSet truth = sim::TruthSet::load(drive.string());
   // Under a sanitizer frames 0 and 16 (of 17 rendered, the database from 10 m to 45 m), the statistics
   // asserted in the Release build only.
-  const PoseScores ours =
-      run(drive, truth, "default", {"relative_pose.robust_features=true"}, test::fullOr(4, 16));
-  const PoseScores corners = run(drive, truth, "default", {}, test::fullOr(4, 16));
+  const PoseScores ours = run(drive, truth, "default", {}, test::fullOr(4, 16));  // on by default
+  const PoseScores corners =
+      run(drive, truth, "default", {"relative_pose.robust_features=false"}, test::fullOr(4, 16));
   fs::remove_all(drive);
   MESSAGE("night, robust_features on: metric pose on "
           << ours.with_pose << "/" << ours.frames << " frames, lateral error median "

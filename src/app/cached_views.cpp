@@ -268,6 +268,7 @@ ViewPrefetcher::Prepared prepareView(View&& view, const FeatureMatcher& matcher,
       std::string why;
       if (decodeFeatures(*bytes, &pv->features.points, &pv->features.descriptors, &why)) {
         pv->features.image_size = pv->view.image.size();
+        matcher.attachRobust(pv->features, pv->view.image);  // the robust tier is computed on need
         have_features = true;
         ++g_features_loaded;
         g_load_us += usSince(t0);

@@ -463,6 +463,28 @@ cv::Mat FeatureMatcher::detectionMask(cv::Size size) const {
   return m;
 }
 
+std::shared_ptr<RobustFeatures> FeatureMatcher::robustState(const cv::Mat& normalised) const {
+  auto rf = std::make_shared<RobustFeatures>();
+  rf->scale = opt_.robust_working_scale;
+  if (rf->scale < 1.0)
+    cv::resize(normalised, rf->image, cv::Size(), rf->scale, rf->scale, cv::INTER_AREA);
+  else
+    rf->image = normalised.clone();
+  rf->mask = detectionMask(rf->image.size());
+  return rf;
+}
+
+void FeatureMatcher::attachRobust(Features& f, const cv::Mat& image) const {
+  if (opt_.robust_tier == "none" || f.robust) return;
+  try {
+    const cv::Mat grey = grey8(image);
+    if (grey.empty()) return;
+    f.robust = robustState(normalise(grey));
+  } catch (const std::exception&) {
+    f.robust.reset();
+  }
+}
+
 Features FeatureMatcher::extract(const cv::Mat& image) const {
   Features f;
   try {
@@ -471,16 +493,7 @@ Features FeatureMatcher::extract(const cv::Mat& image) const {
     f.image_size = grey.size();
     const cv::Mat normalised = normalise(grey);
     if (opt_.fast_tier_normalised) grey = normalised;
-    if (opt_.robust_tier != "none") {
-      auto rf = std::make_shared<RobustFeatures>();
-      rf->scale = opt_.robust_working_scale;
-      if (rf->scale < 1.0)
-        cv::resize(normalised, rf->image, cv::Size(), rf->scale, rf->scale, cv::INTER_AREA);
-      else
-        rf->image = normalised.clone();
-      rf->mask = detectionMask(rf->image.size());
-      f.robust = std::move(rf);
-    }
+    if (opt_.robust_tier != "none") f.robust = robustState(normalised);
     cv::Mat work = grey;
     if (opt_.working_scale < 1.0)
       cv::resize(grey, work, cv::Size(), opt_.working_scale, opt_.working_scale, cv::INTER_AREA);

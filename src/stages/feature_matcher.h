@@ -201,6 +201,10 @@ class FeatureMatcher {
   /// Computes the robust tier's features of `f` now unless they are already (thread-safe, once per image).
   /// False when `f` has none (the tier is off) or none were found. Never throws.
   bool ensureRobust(const Features& f) const;
+  /// Features whose fast tier was loaded (an imagery store's cache) get the robust tier's state extract()
+  /// gives, computed on first need as there: without it a stored view never reaches the robust tier. No-op
+  /// when the tier is off or `f` has it already. Never throws.
+  void attachRobust(Features& f, const cv::Mat& image) const;
   /// The photometric normalisation extract() applies (grey CV_8U in, grey CV_8U out; input untouched).
   cv::Mat normalise(const cv::Mat& grey) const;
   /// The detection mask (255 = features allowed) for an image of this size; empty when the mask is off.
@@ -211,6 +215,8 @@ class FeatureMatcher {
   MatchResult matchFast(const Features& db, const Features& live) const;
   MatchResult matchRobust(const Features& db, const Features& live) const;
   void computeRobust(RobustFeatures& rf) const;
+  /// The robust tier's lazy state of a normalised grey image (computed by computeRobust on first need).
+  std::shared_ptr<RobustFeatures> robustState(const cv::Mat& normalised) const;
   FeatureMatcherOptions opt_;
 };
 
