@@ -484,9 +484,10 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
     // Dropped: an alignment that contradicts the live lanes, or one from the poses they do not confirm.
     std::string drop;
     // One from the poses corrected by a recently measured GPS error may be drawn unconfirmed.
-    const bool corrected_recently = current_->from_corrected_pose &&
-                                    current_->offset_sigma_m < cfg_.gps_offset.draw_unconfirmed_below_m &&
-                                    job.fusion.decision == FusionDecision::kUnchecked;
+    const bool corrected_recently =
+        current_->from_corrected_pose &&
+        current_->offset_sigma_m < gps_offset_.options().draw_unconfirmed_below_m &&
+        job.fusion.decision == FusionDecision::kUnchecked;
     if (current_->from_prior && job.fusion.decision != FusionDecision::kConfirmed && !corrected_recently)
       drop = "alignment from the poses not confirmed by the live lanes (" +
              std::string(toString(job.fusion.decision)) + ", agreement ";

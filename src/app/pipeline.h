@@ -75,7 +75,7 @@ struct Alignment {
   bool prior_confirmed =
       false;  ///< from the poses, and confirmed by the live lanes of a frame it was drawn on
   /// From the poses corrected by the GPS error measured on earlier frames (gps_offset), with the corrected
-  /// position's standard deviation then (metres per axis).
+  /// position's standard deviation across the road then (metres).
   bool from_corrected_pose = false;
   double offset_sigma_m = 0;
   /// The search's view was replaced by the one just behind the live camera (relative_pose.reanchor_back_m).
