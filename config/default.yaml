@@ -172,6 +172,18 @@ lanes:
   # beige concrete and dry grass are inside the paper's yellow range, but far less saturated than yellow
   # paint (real udacity-advanced test1/test5: precision 0.90 -> 0.97 against the hand-made truth)
   yellow_min_chroma: 0.25
+  # far thin paint is blurred below white_lo (solidWhiteRight's dashes one and two lanes out peak at 170-186
+  # on a road at 95): it is white paint too when every channel is at least 160, it stands 50 grey levels out
+  # of a window 3 line widths across (not a patch of concrete), it is not warm (red at most 10 above blue:
+  # sunlit concrete and barriers are) and it makes most of its blob (not the blurred rim of bright paint);
+  # such paint is only ever a lane piece, and a far chain of it holds two dashes (not specks along a verge).
+  # test_real_pairs' hand-made truth of 22 clear frames: median F1 @5px 0.884 -> 0.915, precision at least
+  # 0.959 (140 instead of 160: 0.893 on test6); real pairs at 5 / 12 / 25 frames 0.793 / 0.845 / 0.826 ->
+  # 0.863 / 0.883 / 0.875; 60-frame drives, seeds 1/2/3, F1@3px: fog 0.756/0.799/0.832 -> 0.773/0.816/0.843,
+  # night +0.003/+0.001/+0.002, mixed 0.414/0.354/0.353 -> 0.407/0.362/0.355, clear, worn and snow unchanged
+  white_strong_lo: 160
+  strong_contrast: 50
+  strong_window_lines: 3
   # a dark frame (mean grey below 50) is scaled to the exposure a camera's gain would give before detection:
   # the paint thresholds are absolute (test_real_pairs, live frame at 0.3 of the light: live-only F1 @5px
   # 0.000 -> 0.638; scenario mixed, seeds 1-3: 0.162 / 0.180 / 0.174 -> 0.316 / 0.309 / 0.325; night

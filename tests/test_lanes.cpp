@@ -380,6 +380,67 @@ TEST_CASE(
   CHECK(chains(LaneDetector(no_edges).detect(blobs)) == 0);
 }
 
+// Far thin paint is blurred below white_lo: solidWhiteRight's dashes two lanes out peak at 170-186 on a road
+// at 95, and the hand-made truth has them. With white_strong_lo they are lane paint when they stand out of a
+// window a few line widths across and are not warm; a patch of bright concrete or a warm (sunlit concrete,
+// barrier) line of the same brightness is not.
+TEST_CASE("lanes: white_strong_lo: faint far dashes are lane paint, bright concrete and warm lines are not") {
+  auto road = [] {
+    cv::Mat im(480, 640, CV_8UC3, cv::Scalar(95, 95, 95));
+    cv::Mat noise(im.size(), CV_8UC3);
+    cv::theRNG().state = 11;
+    cv::randn(noise, cv::Scalar::all(0), cv::Scalar::all(4));
+    im += noise;
+    // The ego lane's solid lines (bright, as near paint is) show the vanishing point (320, 240).
+    for (const double xb : {40.0, 600.0}) {
+      const double xt = 320 + (xb - 320) * 12 / 239;
+      const std::vector<cv::Point> wedge = {cv::Point(cvRound(xt), 252), cv::Point(cvRound(xb - 6), 479),
+                                            cv::Point(cvRound(xb + 6), 479)};
+      cv::fillConvexPoly(im, wedge, cv::Scalar(235, 235, 235), cv::LINE_AA);
+    }
+    return im;
+  };
+  // Dashes 2 px thick along the ray from the vanishing point to (-500, 440), one lane out on the left: 30 px
+  // of paint every 70 px, in the given colour (BGR).
+  const cv::Point2d vp(320, 240), to(-500, 440), d = (to - vp) / cv::norm(to - vp);
+  auto dashes = [&](cv::Mat& im, const cv::Scalar& bgr) {
+    for (double s = 40; s + 30 < cv::norm(to - vp); s += 70)
+      cv::line(im, vp + d * s, vp + d * (s + 30), bgr, 2, cv::LINE_AA);
+  };
+  cv::Mat truth = cv::Mat::zeros(480, 640, CV_8UC3);
+  dashes(truth, cv::Scalar::all(255));
+  cv::Mat truth1;
+  cv::extractChannel(truth, truth1, 0);
+  truth1.rowRange(0, 250).setTo(0);  // paint next to the horizon is not asked for
+
+  LaneDetectorOptions on = defaultLanes(), off = on;
+  REQUIRE(on.white_strong_lo > 0);
+  off.white_strong_lo = 0;
+  auto laneMask = [](const LaneDetection& det) {
+    return cv::Mat(det.class_mask == static_cast<int>(MarkingClass::kLaneLine));
+  };
+  auto recall = [&](const LaneDetection& det) { return scoreLanePixels(laneMask(det), truth1, 2.0).recall; };
+
+  // Neutral white at 175, below white_lo (180, 180, 190): found only with the tier.
+  cv::Mat faint = road();
+  dashes(faint, cv::Scalar(178, 175, 174));
+  const double r_on = recall(LaneDetector(on).detect(faint)), r_off = recall(LaneDetector(off).detect(faint));
+  MESSAGE("faint dashes: recall " << r_on << " with white_strong_lo, " << r_off << " without");
+  CHECK(r_off < 0.2);
+  CHECK(r_on >= 0.6);
+
+  // The same dashes warm (red 30 above blue, as sunlit concrete): not paint.
+  cv::Mat warm = road();
+  dashes(warm, cv::Scalar(160, 175, 190));
+  CHECK(recall(LaneDetector(on).detect(warm)) < 0.2);
+
+  // A patch of bright neutral concrete (175) on the left of the road: nothing of it is marker paint.
+  cv::Mat patch = road();
+  cv::rectangle(patch, cv::Rect(120, 330, 90, 60), cv::Scalar(175, 175, 175), cv::FILLED);
+  const LaneDetection dp = LaneDetector(on).detect(patch);
+  CHECK(cv::countNonZero(dp.marker_mask(cv::Rect(120, 330, 90, 60))) < 0.02 * 90 * 60);
+}
+
 TEST_CASE("lanes: odd inputs give empty detections, never exceptions") {
   LaneDetector det{defaultLanes()};
   LaneDetection d = det.detect(cv::Mat());

@@ -271,12 +271,12 @@ TEST_CASE(
   MESSAGE(table.str());
   std::printf("%s\n", table.str().c_str());
 
-  // Floors just under the figures measured (this table, printed above), so that a regression fails. The
-  // issue's target at 25 frames (0.70) is reached, not the one at 5 frames (0.85): the blacked-out road gets
-  // the lanes a few metres off along the road (0.63 at 5 frames, 0.33 at 25: nothing live to place them
-  // by), the dark frames at 5 frames are about 0.79, and the clear-frame detector finds about 85 % of the
-  // hand-drawn paint (see the next test), which bounds every projected figure. A pair with no alignment
-  // scores what SafeDrive draws there: the live frame's own lanes (AlignOutput::live_only).
+  // Floors just under the figures measured (this table, printed above), so that a regression fails. Both of
+  // the issue's targets are reached (0.85 at 5 frames, 0.70 at 25) since the detector finds the faint far
+  // dashes of the outer lanes (lanes.white_strong_lo): the clear-frame detector's recall bounds every
+  // projected figure. The blacked-out road stays the weakest (0.65 at 5 frames, 0.37 at 25): nothing live
+  // places the dashes along the road. A pair with no alignment scores what SafeDrive draws there: the live
+  // frame's own lanes (AlignOutput::live_only).
   REQUIRE(def.pairs == static_cast<int>(default_n * kOffsets.size() * kDegradations.size()));
   CHECK(def.no_alignment < def.pairs);  // on any subset, some pairs align and draw lanes
   if (!test::kAssertStatistics) return;
@@ -284,31 +284,34 @@ TEST_CASE(
     return median(s.f1[oi][static_cast<size_t>(std::find(kDegradations.begin(), kDegradations.end(), d) -
                                                kDegradations.begin())]);
   };
-  // default: over all degradations (measured 2026-12-24 with the shift along the road by the dashes
-  // (fusion.along_max_m) and the live lanes scored where no alignment is found: 0.793, 0.845, 0.826; before
-  // both, 2026-12-22: 0.706, 0.842, 0.781; 2026-12-17: 0.672, 0.778, 0.635; at the start of issue 7 0.564,
-  // 0.660, 0.046). Issue 7 asks 0.70 at 25 frames and 0.85 at 5 frames.
-  CHECK(median(def.offsetAll(0)) >= 0.77);
-  CHECK(median(def.offsetAll(1)) >= 0.83);
-  CHECK(median(def.offsetAll(2)) >= 0.80);
-  // default, per degradation (measured 2026-12-24: 5 frames dark 0.785, blackout 0.632, fog 0.875, blur
-  // 0.822; 12 frames dark 0.844, blackout 0.779, blur 0.857; 25 frames dark 0.824, fog 0.880, blur 0.836)
-  CHECK(cell(def, 0, Degradation::Dark) >= 0.75);
-  CHECK(cell(def, 0, Degradation::Blackout) >= 0.60);
+  // default: over all degradations (measured 2026-12-24, third session, with lanes.white_strong_lo: 0.863,
+  // 0.883, 0.875; earlier that day with the shift along the road by the dashes (fusion.along_max_m) and the
+  // live lanes scored where no alignment is found: 0.793, 0.845, 0.826; before both, 2026-12-22: 0.706,
+  // 0.842, 0.781; 2026-12-17: 0.672, 0.778, 0.635; at the start of issue 7 0.564, 0.660, 0.046). Issue 7
+  // asks 0.70 at 25 frames and 0.85 at 5 frames.
+  CHECK(median(def.offsetAll(0)) >= 0.85);
+  CHECK(median(def.offsetAll(1)) >= 0.86);
+  CHECK(median(def.offsetAll(2)) >= 0.85);
+  // default, per degradation (measured with white_strong_lo: 5 frames dark 0.835, blackout 0.648, fog 0.878,
+  // blur 0.891; 12 frames dark 0.897, blackout 0.823, blur 0.908; 25 frames dark 0.899, fog 0.875, blur
+  // 0.910; without it: 0.785, 0.632, 0.875, 0.822; 0.844, 0.779, 0.857; 0.824, 0.880, 0.836)
+  CHECK(cell(def, 0, Degradation::Dark) >= 0.81);
+  CHECK(cell(def, 0, Degradation::Blackout) >= 0.62);
   CHECK(cell(def, 0, Degradation::Fog) >= 0.85);
-  CHECK(cell(def, 0, Degradation::Blur) >= 0.79);
-  CHECK(cell(def, 1, Degradation::Dark) >= 0.81);
-  CHECK(cell(def, 1, Degradation::Blackout) >= 0.75);
-  CHECK(cell(def, 1, Degradation::Blur) >= 0.82);
-  CHECK(cell(def, 2, Degradation::Dark) >= 0.79);
+  CHECK(cell(def, 0, Degradation::Blur) >= 0.87);
+  CHECK(cell(def, 1, Degradation::Dark) >= 0.87);
+  CHECK(cell(def, 1, Degradation::Blackout) >= 0.80);
+  CHECK(cell(def, 1, Degradation::Blur) >= 0.88);
+  CHECK(cell(def, 2, Degradation::Dark) >= 0.87);
   CHECK(cell(def, 2, Degradation::Fog) >= 0.85);
-  CHECK(cell(def, 2, Degradation::Blur) >= 0.80);
+  CHECK(cell(def, 2, Degradation::Blur) >= 0.89);
   CHECK(def.no_alignment <= 16);  // measured 13 of 168 (fog at 25 frames and a few others)
-  // live-only detection (measured fog 0.883, blur 0.800, dark 0.638 with lanes.dark_mean (0.000 without:
-  // the paint thresholds are absolute), 0.143 on the blacked-out road: far dashes above the black area)
+  // live-only detection (measured with white_strong_lo fog 0.866, blur 0.894, dark 0.767, blackout 0.249;
+  // without it fog 0.883, blur 0.800, dark 0.638 with lanes.dark_mean (0.000 without: the paint thresholds
+  // are absolute), 0.143 on the blacked-out road: far dashes above the black area)
   CHECK(cell(live_only, 0, Degradation::Fog) >= 0.85);
-  CHECK(cell(live_only, 0, Degradation::Dark) >= 0.60);
-  CHECK(cell(live_only, 0, Degradation::Blur) >= 0.77);
+  CHECK(cell(live_only, 0, Degradation::Dark) >= 0.74);
+  CHECK(cell(live_only, 0, Degradation::Blur) >= 0.87);
   // the paper's parameters, frames 75 and 180 (measured 0.131 and 0.187 over all degradations at 5 and 12
   // frames)
   if (!full) {
@@ -369,13 +372,15 @@ TEST_CASE("the default lane detector on the clear annotated frames, against the 
   table << buf;
   MESSAGE(table.str());
   std::printf("%s\n", table.str().c_str());
-  // Floors just under the figures measured on 2026-12-22 with far_chains: median F1 @3px 0.869, @5px 0.884,
-  // worst @5px 0.770 (solidWhiteRight #45); precision at least 0.960 everywhere (test6; 0.607 on test4
-  // before a chain had to be thin across its direction and to lie inside a single solid edge line: the top of
-  // the barrier and the rails, number plates and wheels). Without far_chains (2026-12-17): 0.791, 0.796,
-  // worst 0.662 (test3), precision 0.965; recall about 0.65 (far dashes and far ends of the lines missed).
-  CHECK(median(f3) >= 0.85);
-  CHECK(median(f5) >= 0.87);
+  // Floors just under the figures measured on 2026-12-24 (third session) with white_strong_lo: median F1
+  // @3px 0.899, @5px 0.915, worst @5px 0.763 (test5), precision at least 0.959 (test6).
+  // On 2026-12-22 with far_chains: median F1 @3px 0.869, @5px 0.884, worst @5px 0.770 (solidWhiteRight #45);
+  // precision at least 0.960 everywhere (test6; 0.607 on test4 before a chain had to be thin across its
+  // direction and to lie inside a single solid edge line: the top of the barrier and the rails, number plates
+  // and wheels). Without far_chains (2026-12-17): 0.791, 0.796, worst 0.662 (test3), precision 0.965; recall
+  // about 0.65 (far dashes and far ends of the lines missed).
+  CHECK(median(f3) >= 0.88);
+  CHECK(median(f5) >= 0.90);
   CHECK(*std::min_element(f5.begin(), f5.end()) >= 0.75);
   CHECK(min_precision >= 0.95);
 }

@@ -33,6 +33,7 @@ struct Blob {
   long area = 0;
   double sx = 0, sy = 0, sxx = 0, sxy = 0, syy = 0;
   long boundary = 0, outlined = 0, yellow = 0;
+  long faint = 0;                // pixels white by the strong-contrast tier only (white_strong_lo)
   double length = 0, width = 0;  // main-axis extent and area / length, pixels
   double from_vertical_deg = 0;  // angle of the main axis from the image vertical
   double dxdy = 0;               // slope of the main axis, dx per dy (large: near horizontal)
@@ -266,6 +267,7 @@ cv::Mat rowTophat(const cv::Mat& src, const LaneDetectorOptions& o, const RowSca
 // The paint of the road region: colour masks (each cleaned by the top-hat when enabled) and Canny outlines.
 struct Paint {
   cv::Mat white, yellow, edges;
+  cv::Mat faint;  // white by the strong-contrast tier only (empty when it is off)
 };
 
 Paint findPaint(const cv::Mat& roi, const LaneDetectorOptions& o, const RowScale& rs, int y0) {
@@ -298,6 +300,39 @@ Paint findPaint(const cv::Mat& roi, const LaneDetectorOptions& o, const RowScale
   }
   if (o.tophat_width > 0 && o.tophat_per_row) {
     p.white &= rowTophat(gray, o, rs, y0, w) >= o.min_contrast;
+    if (o.white_strong_lo > 0) {
+      // Thin far paint blurred below white_lo: bright, standing out of a window a few line widths across
+      // (not a patch of concrete), and not warm (sunlit concrete and barriers are).
+      cv::Mat strong, warm;
+      cv::inRange(roi, cv::Scalar::all(o.white_strong_lo), cv::Scalar::all(255), strong);
+      LaneDetectorOptions thin = o;
+      thin.tophat_width = o.strong_window_lines * o.line_width;
+      thin.tophat_square = true;
+      strong &= rowTophat(gray, thin, rs, y0, w) >= o.strong_contrast;
+      cv::Mat ch[3];
+      cv::split(roi, ch);
+      cv::subtract(ch[2], ch[0], warm);  // red above blue; 0 for bluish paint
+      strong &= warm <= o.strong_max_warmth;
+      // Only paint that is mostly faint: a faint rim around bright paint (a blurred edge) would change the
+      // bright paint's shape, and with it what it is classified as; a far dash may have a few bright pixels.
+      p.faint = strong & ~p.white;
+      cv::Mat lab;
+      const int nl = cv::connectedComponents(strong | p.white, lab, 8, CV_32S);
+      std::vector<long> faint_n(static_cast<size_t>(nl), 0), bright_n(static_cast<size_t>(nl), 0);
+      for (int y = 0; y < lab.rows; ++y) {
+        const int* L = lab.ptr<int>(y);
+        const uchar* F = p.faint.ptr<uchar>(y);
+        for (int x = 0; x < lab.cols; ++x)
+          if (L[x] > 0) ++(F[x] ? faint_n : bright_n)[static_cast<size_t>(L[x])];
+      }
+      for (int y = 0; y < lab.rows; ++y) {
+        const int* L = lab.ptr<int>(y);
+        uchar* F = p.faint.ptr<uchar>(y);
+        for (int x = 0; x < lab.cols; ++x)
+          if (F[x] && faint_n[static_cast<size_t>(L[x])] <= bright_n[static_cast<size_t>(L[x])]) F[x] = 0;
+      }
+      p.white |= p.faint;
+    }
     p.yellow &= rowTophat(yellowness, o, rs, y0, w) >= o.min_contrast;
   } else if (o.tophat_width > 0) {
     const int len = std::max(3, static_cast<int>(std::lround(o.tophat_width * w)) | 1);
@@ -360,10 +395,12 @@ Blobs measureBlobs(const Paint& p, const LaneDetectorOptions& o) {
     const uchar* I = inner.ptr<uchar>(y);
     const uchar* E = near_edge.ptr<uchar>(y);
     const uchar* Y = p.yellow.ptr<uchar>(y);
+    const uchar* F = p.faint.empty() ? nullptr : p.faint.ptr<uchar>(y);
     for (int x = 0; x < w; ++x) {
       if (L[x] == 0) continue;
       Blob& b = r.blobs[static_cast<size_t>(L[x])];
       ++b.area;
+      if (F != nullptr && F[x]) ++b.faint;
       b.minx = std::min(b.minx, x);
       b.maxx = std::max(b.maxx, x);
       b.miny = std::min(b.miny, y);
@@ -489,6 +526,16 @@ std::vector<MarkingGroup> classifyBlobs(Blobs& b, const std::vector<std::vector<
     const double nw = bl.width / scale[l];
     // A stop line is thin across (0.3-0.6 m seen at a grazing angle); a car or a kerb in the sun is not.
     const double nlen = bl.length / scale[l];
+    // Paint found mostly by the strong-contrast tier is a far, thin lane piece or nothing: a car's bumper
+    // would pass for a stop line.
+    if (bl.faint > 0) {
+      if (elong < o.min_elongation || !longitudinal || bl.from_vertical_deg > o.max_lane_angle_deg ||
+          nw > o.max_line_width_ratio) {
+        bl.keep = false;
+        bl.small = true;
+      }
+      continue;
+    }
     // Stop lines are white (a yellow transverse line is the centre line of a crossing street), and judged
     // away from the horizon, where a sign or a car looks as flat as paint.
     if (elong >= 3 && !longitudinal && nw <= 3.0 && nlen >= 8 && bl.yellow * 2 < bl.area &&
@@ -785,8 +832,12 @@ RoadEdges roadEdges(const Fitter& f, const std::vector<Track>& tracks, double xv
     any_k.push_back(k);
     const double span = t.ymax - t.ymin + 1;
     if (t.alone || span < o.min_lane_span * roi_h) continue;
-    lines.push_back(
-        {k, trackWidth(t, rs), static_cast<double>(rowsWithPaint(t)) >= o.dashed_max_coverage * span});
+    // A single yellow line is an edge too, solid or broken (worn, or its far paint faint): yellow lies left
+    // of the traffic, at the carriageway's edge or as the centre line, which is double where lanes lie beyond
+    // it.
+    const bool yellow = t.yellow * 2 > t.area;
+    lines.push_back({k, trackWidth(t, rs),
+                     yellow || static_cast<double>(rowsWithPaint(t)) >= o.dashed_max_coverage * span});
   }
   RoadEdges e;
   if (lines.empty()) return e;
@@ -923,7 +974,8 @@ void farChains(const Fitter& f, Blobs& blobs, const std::vector<std::vector<Run>
     if (edges.beyond(d.x / d.y)) return Line{};
     // Paint covers a share of the line it makes (dashes 3 m in 12 m, a far line's steps almost all of
     // it); dots strewn by chance along a ray are far apart.
-    double lo = 1e18, hi = -1e18, covered = 0;
+    double lo = 1e18, hi = -1e18, covered = 0, faint_area = 0;
+    int dashes = 0;  // dots that are dashes: long along the line (a speck of gravel or grass is not)
     for (size_t j : m) {
       double a = 1e18, c = -1e18;
       for (const Run& r : runs[static_cast<size_t>(dots[j].label)])
@@ -934,8 +986,14 @@ void farChains(const Fitter& f, Blobs& blobs, const std::vector<std::vector<Run>
       lo = std::min(lo, a), hi = std::max(hi, c);
       covered += c - a + 1;
       best.score += dots[j].area;
+      const Blob& bl = blobs.blobs[static_cast<size_t>(dots[j].label)];
+      if (bl.faint > 0) faint_area += dots[j].area;
+      if (c - a + 1 >= o.faint_chain_dash_lw * dots[j].lw) ++dashes;
     }
     if (hi - lo < 0.03 * w || covered < 0.15 * (hi - lo + 1)) return Line{};
+    // A chain mostly of faint paint (white_strong_lo) holds at least two dashes: faint specks strewn along a
+    // verge or a shoulder's edge line up to the vanishing point too.
+    if (faint_area * 2 > best.score && dashes < 2) return Line{};
     return best;
   };
   while (tracks.size() < static_cast<size_t>(o.max_lanes)) {
@@ -1021,6 +1079,14 @@ std::string LaneDetectorOptions::check() const {
     return "far_chain_min_dots must be >= 3, got " + std::to_string(far_chain_min_dots);
   if (!(dashed_max_coverage >= 0 && dashed_max_coverage <= 1))
     return "dashed_max_coverage must be in [0, 1], got " + formatNumber(dashed_max_coverage);
+  if (!(white_strong_lo >= 0 && white_strong_lo <= 255))
+    return "white_strong_lo must be in [0, 255] (0 = off), got " + std::to_string(white_strong_lo);
+  if (!(strong_contrast > 0 && strong_contrast <= 255))
+    return "strong_contrast must be in (0, 255], got " + formatNumber(strong_contrast);
+  if (!(strong_window_lines >= 1 && strong_window_lines <= 20))
+    return "strong_window_lines must be in [1, 20], got " + formatNumber(strong_window_lines);
+  if (!(strong_max_warmth >= 0 && strong_max_warmth <= 255))
+    return "strong_max_warmth must be in [0, 255], got " + formatNumber(strong_max_warmth);
   if (!(min_contrast >= 0 && min_contrast <= 255))
     return "min_contrast must be in [0, 255], got " + formatNumber(min_contrast);
   if (support_radius_px < 0 || support_radius_px > 20)

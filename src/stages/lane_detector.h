@@ -76,6 +76,19 @@ struct LaneDetectorOptions {
   bool far_chain_solid_edges = false;
   double dashed_max_coverage = 0.8;  ///< a lane whose paint covers less of its rows than this is dashed
   double min_contrast = 20;          ///< by at least this much: grey level for white, min(R,G)-B for yellow
+  /// Thin paint far away is blurred below white_lo (solidWhiteRight's outer dashes peak at 170-186 on a road
+  /// at 95): it is white paint too when every channel is at least this and it stands out of the road by
+  /// strong_contrast in grey level (with tophat_per_row; 0 = off, as in the paper).
+  int white_strong_lo = 0;
+  double strong_contrast = 50;  ///< the grey-level contrast that tier needs
+  /// ... within a square top-hat window of this many lane-line widths at its row: thin paint, not a patch of
+  /// bright concrete or a barrier's face, which the wide window of tophat_width lets through
+  double strong_window_lines = 3;
+  /// ... and neutral or bluish white (red at most this above blue): sunlit concrete and barriers are warm
+  double strong_max_warmth = 10;
+  /// A far chain mostly of such paint holds two dots at least this many lane-line widths (at their row) long
+  /// along it: dashes, not specks of gravel or grass along a verge
+  double faint_chain_dash_lw = 2.5;
   int support_radius_px = 2;  ///< a blob boundary pixel counts as outlined within this distance of an edge
   double min_edge_support = 0.4;   ///< keep a blob when this share of its boundary is outlined (0 = keep all)
   int min_component_px = 20;       ///< paint blobs smaller than this are noise (0 = keep all)
@@ -129,6 +142,11 @@ struct LaneDetectorOptions {
     v("far_chain_solid_edges", far_chain_solid_edges);
     v("dashed_max_coverage", dashed_max_coverage);
     v("min_contrast", min_contrast);
+    v("white_strong_lo", white_strong_lo);
+    v("strong_contrast", strong_contrast);
+    v("strong_window_lines", strong_window_lines);
+    v("strong_max_warmth", strong_max_warmth);
+    v("faint_chain_dash_lw", faint_chain_dash_lw);
     v("support_radius_px", support_radius_px);
     v("min_edge_support", min_edge_support);
     v("min_component_px", min_component_px);
