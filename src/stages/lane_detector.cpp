@@ -1087,6 +1087,8 @@ std::string LaneDetectorOptions::check() const {
     return "strong_window_lines must be in [1, 20], got " + formatNumber(strong_window_lines);
   if (!(strong_max_warmth >= 0 && strong_max_warmth <= 255))
     return "strong_max_warmth must be in [0, 255], got " + formatNumber(strong_max_warmth);
+  if (!(faint_chain_dash_lw >= 0 && faint_chain_dash_lw <= 20))
+    return "faint_chain_dash_lw must be in [0, 20], got " + formatNumber(faint_chain_dash_lw);
   if (!(min_contrast >= 0 && min_contrast <= 255))
     return "min_contrast must be in [0, 255], got " + formatNumber(min_contrast);
   if (support_radius_px < 0 || support_radius_px > 20)

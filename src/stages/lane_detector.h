@@ -71,8 +71,9 @@ struct LaneDetectorOptions {
   /// of their own (with classify_markings; drawn only where its dots are).
   bool far_chains = false;
   int far_chain_min_dots = 4;  ///< blobs a chain holds at least (each on its own rows)
-  /// No far chain beyond the outermost long line on its side when that line is solid (the road's edge:
-  /// beyond it a barrier's top edge, rails and the other carriageway run to the vanishing point too).
+  /// No far chain beyond the outermost long line on its side when that line is solid or a single yellow line
+  /// (the road's edge: beyond it a barrier's top edge, rails and the other carriageway run to the vanishing
+  /// point too; yellow lies left of the traffic, double where lanes lie beyond it).
   bool far_chain_solid_edges = false;
   double dashed_max_coverage = 0.8;  ///< a lane whose paint covers less of its rows than this is dashed
   double min_contrast = 20;          ///< by at least this much: grey level for white, min(R,G)-B for yellow
