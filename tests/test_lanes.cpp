@@ -43,6 +43,16 @@ cv::Mat load(const std::string& relative) {
   return im;
 }
 
+// A 640x480 road of one grey level with the camera's noise (seeded: the same image every run).
+cv::Mat noisyRoad(int grey, double sigma, std::uint64_t seed) {
+  cv::Mat im(480, 640, CV_8UC3, cv::Scalar::all(grey));
+  cv::Mat noise(im.size(), CV_8UC3);
+  cv::theRNG().state = seed;
+  cv::randn(noise, cv::Scalar::all(0), cv::Scalar::all(sigma));
+  im += noise;
+  return im;
+}
+
 // A lane line on the left of the ego lane runs from the bottom left up to the right; one on the right mirrors
 // it.
 struct LaneSides {
@@ -253,14 +263,7 @@ TEST_CASE("lanes: paper settings against ours under a known homography (turned v
 // its own: far_chains makes one lane line of them when they run to the vanishing point; as many dots strewn
 // at random make none, and neither does the same line turned away from the vanishing point.
 TEST_CASE("lanes: far_chains: a line of dots to the vanishing point is a lane line, strewn dots are not") {
-  auto road = [](std::uint64_t seed) {
-    cv::Mat im(480, 640, CV_8UC3, cv::Scalar(80, 80, 80));
-    cv::Mat noise(im.size(), CV_8UC3);
-    cv::theRNG().state = seed;
-    cv::randn(noise, cv::Scalar::all(0), cv::Scalar::all(6));
-    im += noise;
-    return im;
-  };
+  auto road = [](std::uint64_t seed) { return noisyRoad(80, 6, seed); };
   // Dashes 6 px long every 12 px along the line from the vanishing point (320, 240) to (0, 300).
   auto dashes = [](cv::Mat& im, cv::Point2d from, cv::Point2d to) {
     const cv::Point2d d = (to - from) / cv::norm(to - from);
@@ -309,14 +312,7 @@ TEST_CASE("lanes: far_chains: a line of dots to the vanishing point is a lane li
 // along a lane). Beyond a double line (a centre line) the other direction's lanes are kept.
 TEST_CASE(
     "lanes: far_chains: none beyond a single solid edge line or of thick blobs, lanes beyond a double line") {
-  auto road = [] {
-    cv::Mat im(480, 640, CV_8UC3, cv::Scalar(80, 80, 80));
-    cv::Mat noise(im.size(), CV_8UC3);
-    cv::theRNG().state = 7;
-    cv::randn(noise, cv::Scalar::all(0), cv::Scalar::all(6));
-    im += noise;
-    return im;
-  };
+  auto road = [] { return noisyRoad(80, 6, 7); };
   const cv::Point2d vp(320, 240);
   // A solid line on the ray from the vanishing point to (x_bottom, 479), from 12 rows below the horizon (the
   // lines do not touch) to the bottom, as wide as it is far: 12 px at the bottom.
@@ -386,11 +382,7 @@ TEST_CASE(
 // barrier) line of the same brightness is not.
 TEST_CASE("lanes: white_strong_lo: faint far dashes are lane paint, bright concrete and warm lines are not") {
   auto road = [] {
-    cv::Mat im(480, 640, CV_8UC3, cv::Scalar(95, 95, 95));
-    cv::Mat noise(im.size(), CV_8UC3);
-    cv::theRNG().state = 11;
-    cv::randn(noise, cv::Scalar::all(0), cv::Scalar::all(4));
-    im += noise;
+    cv::Mat im = noisyRoad(95, 4, 11);
     // The ego lane's solid lines (bright, as near paint is) show the vanishing point (320, 240).
     for (const double xb : {40.0, 600.0}) {
       const double xt = 320 + (xb - 320) * 12 / 239;
