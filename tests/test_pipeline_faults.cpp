@@ -100,7 +100,10 @@ std::vector<std::string> faultArgs(const std::string& stage, int frame) {
           "pipeline.inject_fault_frame=" + std::to_string(frame)};
 }
 
-constexpr int kFrames = 24;          // real time: the scorer may be busy or the frame stale from frame 4 on
+// Real time: the scorer may be busy or the frame stale from frame 4 on, and a process's first relocalization
+// pays its cold costs (under ThreadSanitizer in CI 3.5 s against a 0.3 s median: with 24 frames at the
+// machine's pace the drive ended before a second one reached any frame), so the drive outlasts it.
+constexpr int kFrames = 40;
 constexpr int kLosslessFrames = 16;  // lossless and sequential: frame 4 is reached exactly
 constexpr int kFaultFrame = 4;
 constexpr double kLimitS = 20;  // a run of this drive takes a few seconds; a deadlock never ends
