@@ -242,12 +242,15 @@ double onLineCost(const Fitter& f, const Track& t, double tw, const std::vector<
 }
 
 // Grey level minus its opening by a window whose size follows the row (bands of rows share one size, within
-// 25%): what is brighter than the road within the window.
-cv::Mat rowTophat(const cv::Mat& src, const LaneDetectorOptions& o, const RowScale& rs, int y0, int w) {
+// 25%): what is brighter than the road within the window. With `need`, only its non-zero pixels are asked
+// for: a band without any is skipped and the others are opened on the columns that hold them plus the
+// window's reach (the same values there as on whole rows; 0 elsewhere).
+cv::Mat rowTophat(const cv::Mat& src, const LaneDetectorOptions& o, const RowScale& rs, int y0, int w,
+                  const cv::Mat* need = nullptr) {
   auto lenAt = [&](int r) {
     return std::max(o.tophat_min_px, static_cast<int>(std::lround(o.tophat_width * w * rs.at(y0 + r)))) | 1;
   };
-  cv::Mat out(src.size(), CV_8U), open;
+  cv::Mat out(src.size(), CV_8U, cv::Scalar(0)), open;
   for (int a = 0; a < src.rows;) {
     const int la = lenAt(a);
     int c = a + 1;
@@ -255,13 +258,59 @@ cv::Mat rowTophat(const cv::Mat& src, const LaneDetectorOptions& o, const RowSca
     const int len = lenAt(c - 1);
     const int ext = o.tophat_square ? len / 2 : 0;
     const int ra = std::max(0, a - ext), rc = std::min(src.rows, c + ext);
+    int ca = 0, cc = src.cols;
+    if (need) {
+      const cv::Rect box = cv::boundingRect(need->rowRange(a, c));
+      if (box.area() == 0) {
+        a = c;
+        continue;
+      }
+      ca = std::max(0, box.x - len);
+      cc = std::min(src.cols, box.x + box.width + len);
+    }
     const cv::Mat k = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(len, o.tophat_square ? len : 1));
-    cv::morphologyEx(src.rowRange(ra, rc), open, cv::MORPH_OPEN, k);
-    cv::Mat dst = out.rowRange(a, c);
-    cv::subtract(src.rowRange(a, c), open.rowRange(a - ra, c - ra), dst);
+    cv::morphologyEx(src(cv::Range(ra, rc), cv::Range(ca, cc)), open, cv::MORPH_OPEN, k);
+    cv::Mat dst = out(cv::Range(a, c), cv::Range(ca, cc));
+    cv::subtract(src(cv::Range(a, c), cv::Range(ca, cc)), open.rowRange(a - ra, c - ra), dst);
     a = c;
   }
   return out;
+}
+
+// Thin far paint blurred below white_lo (the white_strong_lo tier): every channel at least white_strong_lo,
+// standing strong_contrast out of a square window strong_window_lines line widths across (not a patch of
+// concrete), and not warm (sunlit concrete and barriers are: red at most strong_max_warmth above blue). Only
+// blobs (with the bright paint `white`) that are mostly faint keep it: a faint rim around bright paint (a
+// blurred edge) would change the bright paint's shape, and with it what it is classified as; a far dash may
+// have a few bright pixels. Returns the faint pixels kept (never any of `white`). ch: roi's B, G, R planes.
+cv::Mat faintPaint(const cv::Mat& roi, const cv::Mat (&ch)[3], const cv::Mat& gray, const cv::Mat& white,
+                   const LaneDetectorOptions& o, const RowScale& rs, int y0) {
+  cv::Mat faint, warm;
+  cv::inRange(roi, cv::Scalar::all(o.white_strong_lo), cv::Scalar::all(255), faint);
+  cv::subtract(ch[2], ch[0], warm);  // red above blue; 0 for bluish paint
+  faint &= (warm <= o.strong_max_warmth) & ~white;
+  if (cv::countNonZero(faint) == 0) return faint;
+  LaneDetectorOptions thin = o;
+  thin.tophat_width = o.strong_window_lines * o.line_width;
+  thin.tophat_square = true;
+  faint &= rowTophat(gray, thin, rs, y0, roi.cols, &faint) >= o.strong_contrast;
+  if (cv::countNonZero(faint) == 0) return faint;
+  cv::Mat lab;
+  const int nl = cv::connectedComponents(faint | white, lab, 8, CV_32S);
+  std::vector<long> faint_n(static_cast<size_t>(nl), 0), bright_n(static_cast<size_t>(nl), 0);
+  for (int y = 0; y < lab.rows; ++y) {
+    const int* L = lab.ptr<int>(y);
+    const uchar* F = faint.ptr<uchar>(y);
+    for (int x = 0; x < lab.cols; ++x)
+      if (L[x] > 0) ++(F[x] ? faint_n : bright_n)[static_cast<size_t>(L[x])];
+  }
+  for (int y = 0; y < lab.rows; ++y) {
+    const int* L = lab.ptr<int>(y);
+    uchar* F = faint.ptr<uchar>(y);
+    for (int x = 0; x < lab.cols; ++x)
+      if (F[x] && faint_n[static_cast<size_t>(L[x])] <= bright_n[static_cast<size_t>(L[x])]) F[x] = 0;
+  }
+  return faint;
 }
 
 // The paint of the road region: colour masks (each cleaned by the top-hat when enabled) and Canny outlines.
@@ -291,49 +340,20 @@ Paint findPaint(const cv::Mat& roi, const LaneDetectorOptions& o, const RowScale
   }
   // White paint stands out in grey level, yellow paint in min(G, R) - B, which also separates it from beige
   // concrete and dry grass (both inside the paper's yellow range).
-  cv::Mat gray, yellowness;
+  cv::Mat gray, yellowness, ch[3];
   if (o.canny_input == "gray" || o.tophat_width > 0) {
     cv::cvtColor(roi, gray, cv::COLOR_BGR2GRAY);
-    cv::Mat ch[3];
     cv::split(roi, ch);
     cv::subtract(cv::min(ch[1], ch[2]), ch[0], yellowness);
   }
   if (o.tophat_width > 0 && o.tophat_per_row) {
-    p.white &= rowTophat(gray, o, rs, y0, w) >= o.min_contrast;
+    // Only the colour masks' pixels are asked for: the top-hat only ever removes paint.
+    p.white &= rowTophat(gray, o, rs, y0, w, &p.white) >= o.min_contrast;
     if (o.white_strong_lo > 0) {
-      // Thin far paint blurred below white_lo: bright, standing out of a window a few line widths across
-      // (not a patch of concrete), and not warm (sunlit concrete and barriers are).
-      cv::Mat strong, warm;
-      cv::inRange(roi, cv::Scalar::all(o.white_strong_lo), cv::Scalar::all(255), strong);
-      LaneDetectorOptions thin = o;
-      thin.tophat_width = o.strong_window_lines * o.line_width;
-      thin.tophat_square = true;
-      strong &= rowTophat(gray, thin, rs, y0, w) >= o.strong_contrast;
-      cv::Mat ch[3];
-      cv::split(roi, ch);
-      cv::subtract(ch[2], ch[0], warm);  // red above blue; 0 for bluish paint
-      strong &= warm <= o.strong_max_warmth;
-      // Only paint that is mostly faint: a faint rim around bright paint (a blurred edge) would change the
-      // bright paint's shape, and with it what it is classified as; a far dash may have a few bright pixels.
-      p.faint = strong & ~p.white;
-      cv::Mat lab;
-      const int nl = cv::connectedComponents(strong | p.white, lab, 8, CV_32S);
-      std::vector<long> faint_n(static_cast<size_t>(nl), 0), bright_n(static_cast<size_t>(nl), 0);
-      for (int y = 0; y < lab.rows; ++y) {
-        const int* L = lab.ptr<int>(y);
-        const uchar* F = p.faint.ptr<uchar>(y);
-        for (int x = 0; x < lab.cols; ++x)
-          if (L[x] > 0) ++(F[x] ? faint_n : bright_n)[static_cast<size_t>(L[x])];
-      }
-      for (int y = 0; y < lab.rows; ++y) {
-        const int* L = lab.ptr<int>(y);
-        uchar* F = p.faint.ptr<uchar>(y);
-        for (int x = 0; x < lab.cols; ++x)
-          if (F[x] && faint_n[static_cast<size_t>(L[x])] <= bright_n[static_cast<size_t>(L[x])]) F[x] = 0;
-      }
+      p.faint = faintPaint(roi, ch, gray, p.white, o, rs, y0);
       p.white |= p.faint;
     }
-    p.yellow &= rowTophat(yellowness, o, rs, y0, w) >= o.min_contrast;
+    p.yellow &= rowTophat(yellowness, o, rs, y0, w, &p.yellow) >= o.min_contrast;
   } else if (o.tophat_width > 0) {
     const int len = std::max(3, static_cast<int>(std::lround(o.tophat_width * w)) | 1);
     const cv::Mat k = cv::getStructuringElement(cv::MORPH_RECT, cv::Size(len, o.tophat_square ? len : 1));
