@@ -3,6 +3,8 @@
 // `safedrive align`'s own bad inputs are in test_align_errors.cpp.
 #include <doctest/doctest.h>
 
+#include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <opencv2/core.hpp>
 #include <opencv2/videoio.hpp>
@@ -169,6 +171,52 @@ TEST_CASE(
   // The same drive with its real logs runs (the cases above fail for the reason they name).
   const RunResult ok = replay(video.string(), gps.string(), imu.string());
   CHECK(ok.exit_code == 0);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("cli: replay --imu reads an orientation quaternion log as the attitude log it encodes") {
+  // The drive's attitude log (t_s,pitch_deg,roll_deg) written as quaternions body FRD -> NED with yaw 0
+  // (io/imu_input.h): both runs must give every frame the same pitch and roll.
+  const Drive d = makeWornDrive("cli-imu-quat", 6);
+  const fs::path dir = d.dir.parent_path();
+  const fs::path quat = dir / "imu-quaternion.csv";
+  {
+    std::ifstream in(d.dir / "live" / "imu.csv");
+    std::ofstream o(quat);
+    std::string line;
+    std::getline(in, line);
+    REQUIRE(line == "t_s,pitch_deg,roll_deg");
+    o << "t_s,qw,qx,qy,qz\n";
+    o.precision(12);
+    while (std::getline(in, line)) {
+      double t = 0, p = 0, r = 0;
+      REQUIRE(std::sscanf(line.c_str(), "%lf,%lf,%lf", &t, &p, &r) == 3);
+      const double hp = 0.5 * p * M_PI / 180.0, hr = 0.5 * r * M_PI / 180.0;
+      o << t << "," << std::cos(hp) * std::cos(hr) << "," << std::cos(hp) * std::sin(hr) << ","
+        << std::sin(hp) * std::cos(hr) << "," << -std::sin(hp) * std::sin(hr) << "\n";
+    }
+  }
+  auto run = [&](const fs::path& imu, const std::string& name) {
+    const fs::path out = dir / name;
+    const RunResult r = runSafedrive("replay --no-progress --video " + q(d.dir / "live" / "video.mp4") +
+                                     " --poses " + q(d.dir / "live" / "gps.csv") + " --db-dir " +
+                                     q(d.dir / "db") + " --imu " + q(imu) + " --out " + q(out));
+    REQUIRE_MESSAGE(r.exit_code == 0, r.output);
+    return readJsonl(out / "frames.jsonl");
+  };
+  const std::vector<json> att = run(d.dir / "live" / "imu.csv", "att"), qua = run(quat, "quat");
+  REQUIRE(att.size() == qua.size());
+  REQUIRE(att.size() >= 6);
+  double max_pitch = 0;
+  for (size_t i = 0; i < att.size(); ++i) {
+    CAPTURE(i);
+    const double pa = att[i]["pose"]["pitch_deg"].get<double>(),
+                 ra = att[i]["pose"]["roll_deg"].get<double>();
+    CHECK(std::abs(qua[i]["pose"]["pitch_deg"].get<double>() - pa) < 1e-3);
+    CHECK(std::abs(qua[i]["pose"]["roll_deg"].get<double>() - ra) < 1e-3);
+    max_pitch = std::max(max_pitch, std::abs(pa));
+  }
+  CHECK(max_pitch > 0.1);  // the premise: the log's attitude is not zero, so a reader that ignored it fails
   fs::remove_all(dir);
 }
 

@@ -17,6 +17,7 @@
 #include "core/time.h"
 #include "io/csv.h"
 #include "io/imagery_store.h"
+#include "io/imu_input.h"
 #include "io/mapillary_provider.h"
 #include "io/pose_log.h"
 #include "io/poses/registry.h"
@@ -93,7 +94,11 @@ DbBuildSummary runDbBuild(const DbBuildArgs& a) {
   Stopwatch clock;
   const SafeDriveConfig cfg = loadConfig(a.config);
   VideoFrameSource video(a.video, a.frames_csv);
-  PoseInterpolator interp(cfg.pose, readPoseLog(a.poses), a.imu.empty() ? ImuLog{} : readImuLog(a.imu));
+  PoseLog poses = readPoseLog(a.poses);
+  ImuInputOptions imu_opt;  // any layout of io/imu_input.h; an accelerometer's forward acceleration taken out
+  imu_opt.speed_log = &poses;
+  ImuLog imu = a.imu.empty() ? ImuLog{} : readImuInput(a.imu, imu_opt);
+  PoseInterpolator interp(cfg.pose, std::move(poses), std::move(imu));
   const double fov = a.fov_deg > 0 ? a.fov_deg : cfg.camera.hfov_deg;
   const std::string source = a.source.empty() ? "drive:" + fs::path(a.video).filename().string() : a.source;
   if (!fs::path(a.out).parent_path().empty()) fs::create_directories(fs::path(a.out).parent_path());
@@ -412,7 +417,8 @@ void addDbCommand(CLI::App& app) {
   build->add_option("--video", b->video, "video of the drive")->required()->check(CLI::ExistingFile);
   build->add_option("--frames-csv", b->frames_csv, "per-frame time stamps (frame_index,pts_time_s)");
   build->add_option("--poses", b->poses, "pose log CSV (t_s,lat,lon[,heading_deg,...])")->required();
-  build->add_option("--imu", b->imu, "IMU log CSV (t_s,pitch_deg,roll_deg)");
+  build->add_option("--imu", b->imu,
+                    "IMU log CSV: t_s,pitch_deg,roll_deg or t_s,qw,qx,qy,qz or t_s,ax,ay,az");
   build->add_option("--out", b->out, "the store (.sqlite): created, or resumed without duplicates")
       ->required();
   build->add_option("--every-m", b->every_m, "distance between stored frames in metres")

@@ -9,6 +9,7 @@
 #include "app/display_sink.h"
 #include "app/json_out.h"
 #include "core/camera.h"
+#include "io/imu_input.h"
 #include "io/pose_log.h"
 #include "io/poses/registry.h"
 #include "io/store_view_source.h"
@@ -79,8 +80,11 @@ RunSummary runReplay(const ReplayArgs& a) {
   PoseReadResult read = readPoses(a.poses, a.poses_format, read_opt);
   if (read.bad_lines > 0 || read.no_fix > 0)
     std::fprintf(stderr, "%s: %s\n", a.poses.c_str(), read.summary().c_str());
-  // An IMU log given on the command line wins over the orientation the pose format carries.
-  ImuLog imu = a.imu.empty() ? std::move(read.imu) : readImuLog(a.imu);
+  // An IMU log given on the command line (any layout of io/imu_input.h; an accelerometer's forward
+  // acceleration taken out with the fixes' speeds) wins over the orientation the pose format carries.
+  ImuInputOptions imu_opt;
+  imu_opt.speed_log = &read.poses;
+  ImuLog imu = a.imu.empty() ? std::move(read.imu) : readImuInput(a.imu, imu_opt);
   PoseInterpolator interp(cfg.pose, std::move(read.poses), std::move(imu));
   std::shared_ptr<ProviderViewSource> filled;  // set when a network provider fills the store
   std::shared_ptr<const ViewSource> views = openDatabase(a.db_dir, cfg, &filled);
@@ -160,7 +164,7 @@ void addReplayCommand(CLI::App& app) {
       ->check(CLI::IsMember({"causal", "smooth"}));
   cmd->add_option("--pose-bad-lines", a->pose_bad_lines, "a bad line of the pose log: stop (default) or skip")
       ->check(CLI::IsMember({"stop", "skip"}));
-  cmd->add_option("--imu", a->imu, "IMU log CSV (t_s,pitch_deg,roll_deg)");
+  cmd->add_option("--imu", a->imu, "IMU log CSV: t_s,pitch_deg,roll_deg or t_s,qw,qx,qy,qz or t_s,ax,ay,az");
   cmd->add_option("--db,--db-dir", a->db_dir,
                   "database: an imagery store (.sqlite) or a folder with poses.csv")
       ->required();
