@@ -47,7 +47,7 @@ struct Drives {
         clear.string());
     sim::synthesize(sim::loadScenario(scen + "worn.yaml",
                                       {"live.frames=" + std::to_string(test::fullOr(50, 16)),
-                                       "live.video=false", "panoramas.enabled=false", "database.end_m=4"},
+                                       "panoramas.enabled=false", "database.end_m=4"},
                                       1),
                     worn.string());
   }
@@ -147,7 +147,8 @@ TEST_CASE("db build: killed with SIGKILL mid-batch, the store keeps every commit
   fs::remove_all(dir);
 }
 
-TEST_CASE("db build + align --db store.sqlite: the same alignment as the folder of the same views") {
+TEST_CASE(
+    "db build + align and replay --db store.sqlite: the same alignment as the folder of the same views") {
   const Drives& d = drives();
   const fs::path dir = test::tempDir("store-align");
   const fs::path store = dir / "clear.sqlite";
@@ -230,6 +231,42 @@ TEST_CASE("db build + align --db store.sqlite: the same alignment as the folder 
   CHECK(aligned == frames);
   if (test::kAssertStatistics)
     CHECK(f1_store >= 0.85);  // floor just under the 0.873 measured on 2026-12-17 (README "Imagery store")
+
+  // `replay` of the whole worn drive against the built store and against the folder of the same views: the
+  // same frames.jsonl (apart from timings and the view's name) and so the same accuracy against the truth.
+  std::vector<std::vector<nlohmann::json>> runs;
+  for (const std::string& db : {std::string("--db"), std::string("--db-dir")}) {
+    const fs::path out = dir / ("replay" + std::to_string(runs.size()));
+    const std::string source = runs.empty() ? store.string() : folder.string();
+    const auto run = test::runSafedrive(test::shellJoin(
+        {"replay", "--video", (d.worn / "live" / "video.mp4").string(), "--frames-csv",
+         (d.worn / "live" / "frame_times.csv").string(), "--poses", (d.worn / "live" / "gps.csv").string(),
+         "--imu", (d.worn / "live" / "imu.csv").string(), db, source, "--fov", "75", "--no-progress", "--out",
+         out.string()}));
+    REQUIRE_MESSAGE(run.exit_code == 0, run.output);
+    runs.push_back(test::readJsonl(out / "frames.jsonl"));
+  }
+  REQUIRE(runs[0].size() == truth.live().size());
+  REQUIRE(runs[1].size() == runs[0].size());
+  int relocalized = 0;
+  for (std::size_t i = 0; i < runs[0].size(); ++i) {
+    CAPTURE(i);
+    nlohmann::json a = test::withoutTimings(runs[0][i]), b = test::withoutTimings(runs[1][i]);
+    for (nlohmann::json* j : {&a, &b})
+      if (j->contains("candidate")) {
+        (*j)["candidate"].erase("file");  // "STORE#ID" against "FOLDER/000ID.jpg"
+        (*j)["candidate"].erase("key");
+      }
+    CHECK(a == b);
+    relocalized += runs[0][i].value("source", "") == "relocalized" ? 1 : 0;
+  }
+  const test::RunF1 r_store = test::meanLaneF1(truth, dir / "replay0", runs[0]),
+                    r_folder = test::meanLaneF1(truth, dir / "replay1", runs[1]);
+  MESSAGE("replay of the worn drive against the built store: lane F1 @3px "
+          << r_store.at3 << " @5px " << r_store.at5 << " (folder " << r_folder.at3 << " / " << r_folder.at5
+          << "), " << relocalized << "/" << runs[0].size() << " frames relocalized");
+  CHECK(r_store.at5 == r_folder.at5);
+  CHECK(relocalized >= static_cast<int>(runs[0].size()) / 2);  // aligned frames are compared, not only misses
   fs::remove_all(dir);
 }
 
