@@ -6,6 +6,7 @@
 // URL, never the key) and a run that goes on without imagery.
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -147,6 +148,101 @@ std::vector<std::string> replayAgainst(const Drive& d, const fs::path& out, cons
   return args;
 }
 
+// Mapillary v4 over the drive's world: an image every 5 m along the database lane looking along it, in the
+// database drive's clear conditions, 640x480 at the live camera's 75 deg fov (camera_parameters' focal is
+// relative to the larger side), its thumbnail on the same server.
+const char* const kMapillaryToken = "MLY|storefetch|7e1d2c3b4a59";
+
+struct DriveMapillary {
+  sim::SynthConfig cfg;
+  std::shared_ptr<const sim::World> world;
+  sim::Scene scene;
+  sim::Renderer renderer;
+  std::string base;  // the server's, for the thumbnail URLs
+  double spacing_m = 5;
+  std::mutex mu;
+  std::map<std::string, int> thumbs;  // image id -> times its thumbnail was requested
+  int searches = 0;
+
+  explicit DriveMapillary(const fs::path& synth_dir)
+      : cfg(sim::loadScenario((synth_dir / "scenario.yaml").string(), {}, 1)),
+        world(std::make_shared<const sim::World>(cfg.world, cfg.seed)),
+        scene(world, sim::hashCombine(cfg.seed, sim::hashName("db"))),
+        renderer(scene) {}
+
+  GeoPose image(int k) const {
+    return world->poseOnRoad(spacing_m * k, cfg.database.lateral_m, cfg.database.camera_height_m, 0, 0, 0);
+  }
+  static HttpTestReply json(const nlohmann::json& j, int status = 200) {
+    HttpTestReply r;
+    r.status = status;
+    r.body = j.dump();
+    return r;
+  }
+  HttpTestReply operator()(const HttpTestRequest& q) {
+    const double focal = 0.5 / std::tan(37.5 * M_PI / 180.0);  // 75 deg across the larger side
+    if (q.path == "/images") {
+      if (!q.params.count("access_token") || q.params.at("access_token") != kMapillaryToken)
+        return json({{"error", {{"message", "Invalid OAuth access token."}, {"code", 190}}}}, 401);
+      double x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+      if (std::sscanf(q.params.at("bbox").c_str(), "%lf,%lf,%lf,%lf", &x0, &y0, &x1, &y1) != 4)
+        return json({{"error", "bbox"}}, 400);
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        ++searches;
+      }
+      nlohmann::json data = nlohmann::json::array();
+      for (int k = 0; spacing_m * k <= world->road().length(); ++k) {
+        const GeoPose p = image(k);
+        if (p.lon_deg < x0 || p.lon_deg > x1 || p.lat_deg < y0 || p.lat_deg > y1) continue;
+        data.push_back({{"id", "77" + std::to_string(k)},
+                        {"computed_geometry", {{"type", "Point"}, {"coordinates", {p.lon_deg, p.lat_deg}}}},
+                        {"computed_compass_angle", p.heading_deg},
+                        {"captured_at", 1700000000000LL},
+                        {"is_pano", false},
+                        {"camera_parameters", {focal, 0.0, 0.0}},
+                        {"thumb_1024_url", base + "/thumb/77" + std::to_string(k) + "?stp=expiring"}});
+      }
+      return json({{"data", data}});
+    }
+    int k = -1;
+    if (std::sscanf(q.path.c_str(), "/thumb/77%d", &k) != 1 || k < 0)
+      return json({{"error", "not found"}}, 404);
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      ++thumbs["77" + std::to_string(k)];
+    }
+    const cv::Mat img = renderer
+                            .render(image(k), CameraIntrinsics::fromFov(75, 640, 480), cfg.db_conditions,
+                                    sim::hashCombine(cfg.seed, static_cast<std::uint64_t>(k)))
+                            .image;
+    std::vector<unsigned char> buf;
+    REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 92}));
+    HttpTestReply r;
+    r.content_type = "image/jpeg";
+    r.body.assign(buf.begin(), buf.end());
+    return r;
+  }
+  int thumbRequests() {
+    std::lock_guard<std::mutex> lock(mu);
+    int n = 0;
+    for (const auto& [id, c] : thumbs) n += c;
+    return n;
+  }
+};
+
+std::vector<std::string> replayAgainstMapillary(const Drive& d, const fs::path& out, const std::string& db,
+                                                const std::string& base_url) {
+  std::vector<std::string> args =
+      d.replayArgs(out, {"--set", "provider.service=mapillary", "--set", "mapillary.base_url=" + base_url,
+                         "--set", "mapillary.retries=1", "--set", "mapillary.backoff_s=0.01", "--set",
+                         "mapillary.backoff_max_s=0.02", "--set", "mapillary.total_timeout_s=5"});
+  const auto it = std::find(args.begin(), args.end(), "--db-dir");
+  REQUIRE(it != args.end());
+  *(it + 1) = db;
+  return args;
+}
+
 int relocalizedFrames(const fs::path& out) {
   int n = 0;
   for (const auto& l : readJsonl(out / "frames.jsonl")) n += l.value("source", "") == "relocalized" ? 1 : 0;
@@ -224,6 +320,73 @@ TEST_CASE("replay: a store in front of Street View: each view requested once acr
       const std::string text = readAll(e.path());
       CHECK(text.find(kKey) == std::string::npos);
       CHECK(text.find(HttpClient::escape(kKey)) == std::string::npos);
+    }
+  fs::remove_all(root);
+}
+
+TEST_CASE(
+    "replay: a store in front of Mapillary: each image fetched once across two replays, the token nowhere") {
+  EnvVar tok("SAFEDRIVE_MAPILLARY_TOKEN", kMapillaryToken);
+  const Drive d = makeWornDrive("store-fetch-mly", 24);
+  const fs::path root = d.dir.parent_path();
+  DriveMapillary fake(d.dir);
+  HttpTestServer server([&](const HttpTestRequest& q) { return fake(q); });
+  fake.base = server.base();
+  const fs::path store = root / "mly.sqlite";
+
+  const RunResult r1 =
+      runSafedrive(shellJoin(replayAgainstMapillary(d, root / "run1", store.string(), server.base())));
+  INFO(r1.output);
+  REQUIRE(r1.exit_code == 0);
+  const int thumbs1 = fake.thumbRequests(), searches1 = fake.searches;
+  std::int64_t stored = 0;
+  {
+    ImageryStore s(store.string());
+    stored = s.count();
+    CHECK(s.check().problems.empty());
+    for (const auto& v : s.all()) {
+      CHECK(v.source == "mapillary");
+      CHECK(v.source_key.find("expiring") == std::string::npos);  // the image id, never the expiring URL
+      CHECK(v.width == 640);
+    }
+  }
+  CHECK(stored >= 3);
+  CHECK(thumbs1 == stored);  // every image fetched is stored
+  const json p1 = readJson(root / "run1" / "summary.json")["provider"];
+  CHECK(p1["views_stored"].get<std::int64_t>() == stored);
+  CHECK(p1["failed"] == 0);
+
+  const RunResult r2 =
+      runSafedrive(shellJoin(replayAgainstMapillary(d, root / "run2", store.string(), server.base())));
+  INFO(r2.output);
+  REQUIRE(r2.exit_code == 0);
+  CHECK(fake.thumbRequests() == thumbs1);
+  CHECK(fake.searches == searches1);
+  for (const auto& [id, n] : fake.thumbs) {
+    CAPTURE(id);
+    CHECK(n == 1);
+  }
+  const json p2 = readJson(root / "run2" / "summary.json")["provider"];
+  CHECK(p2["asked"] == 0);
+  CHECK(p2["views_stored"] == 0);
+
+  // The stored images are used: the second replay relocalizes against them.
+  const int reloc2 = relocalizedFrames(root / "run2");
+  CHECK(reloc2 >= 8);
+  const sim::TruthSet truth = sim::TruthSet::load(d.dir.string());
+  const RunF1 f2 = meanLaneF1(truth, root / "run2", readJsonl(root / "run2" / "frames.jsonl"));
+  MESSAGE("store in front of Mapillary, 24 frames: " << stored << " images fetched (" << searches1
+                                                     << " searches); filled: relocalized " << reloc2
+                                                     << ", lane F1 @3px/@5px " << f2.at3 << "/" << f2.at5);
+
+  for (const std::string& out : {r1.output, r2.output}) CHECK(out.find(kMapillaryToken) == std::string::npos);
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file() && (e.path().extension() == ".json" || e.path().extension() == ".jsonl" ||
+                                e.path().extension() == ".sqlite")) {
+      CAPTURE(e.path().string());
+      const std::string text = readAll(e.path());
+      CHECK(text.find(kMapillaryToken) == std::string::npos);
+      CHECK(text.find(HttpClient::escape(kMapillaryToken)) == std::string::npos);
     }
   fs::remove_all(root);
 }
