@@ -67,6 +67,8 @@ const char* toString(DropReason r) {
       return "stale_at_render";
     case DropReason::kNoMatch:
       return "no_match";
+    case DropReason::kNoImagery:
+      return "no_imagery";
     case DropReason::kRunFailed:
       return "run_failed";
   }
@@ -261,8 +263,10 @@ bool Pipeline::stepScore(FrameJob& job) {
   job.latency_ms["score"] = sw.ms();
   stats_.record(latency_keys_[static_cast<int>(Stage::kScore)], job.latency_ms["score"]);
   if (!s.ok) {
-    job.reloc_skip = s.reason;
-    drop(DropReason::kNoMatch);
+    // No view at all near the pose (a road the store does not cover) is not a failed match: said so.
+    const bool no_imagery = s.requests > 0 && s.views_scored == 0;
+    job.reloc_skip = no_imagery ? "no imagery: " + s.reason : s.reason;
+    drop(no_imagery ? DropReason::kNoImagery : DropReason::kNoMatch);
     return priorAlignment(job);
   }
   Alignment a;

@@ -53,10 +53,11 @@ enum class DropReason {
   kStaleAtScore,   ///< older than max_age_ms before scoring
   kStaleAtEcc,     ///< older than max_age_ms before ECC
   kStaleAtRender,  ///< older than max_age_ms before rendering
-  kNoMatch,        ///< the candidate search found no database view
+  kNoMatch,        ///< the candidate search found database views, none matching the frame
+  kNoImagery,      ///< the candidate search found no database view at all near the frame's pose
   kRunFailed,      ///< in flight when another frame's stage failed: the run ended without it
 };
-constexpr int kDropReasons = 7;
+constexpr int kDropReasons = 8;
 const char* toString(DropReason r);
 
 /// The newest alignment of database imagery to a live frame.
