@@ -46,35 +46,56 @@ std::string readAll(const fs::path& p) {
   return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
 }
 
-// Street View over the drive's world (scenario.yaml of the synth run): a panorama every 5 m along the
-// database lane, rendered in the database drive's clear conditions at the requested angles.
-struct DriveStreetView {
+// The drive's world (scenario.yaml of the synth run) as a service sees it: a view every spacing_m metres
+// along the database lane, rendered in the database drive's clear conditions. The fake services below derive
+// from it.
+struct DriveWorld {
   sim::SynthConfig cfg;
   std::shared_ptr<const sim::World> world;
   sim::Scene scene;
   sim::Renderer renderer;
   double spacing_m = 5;
-  bool down = false;  // every request answered 500
   std::mutex mu;
-  std::map<std::string, int> images;  // image request (pano, angles, size) -> times requested
-  int metadata = 0;
 
-  explicit DriveStreetView(const fs::path& synth_dir)
+  explicit DriveWorld(const fs::path& synth_dir)
       : cfg(sim::loadScenario((synth_dir / "scenario.yaml").string(), {}, 1)),
         world(std::make_shared<const sim::World>(cfg.world, cfg.seed)),
         scene(world, sim::hashCombine(cfg.seed, sim::hashName("db"))),
         renderer(scene) {}
 
-  GeoPose pano(int k) const {
+  /// The k-th view's pose, looking along the road.
+  GeoPose viewPose(int k) const {
     return world->poseOnRoad(spacing_m * k, cfg.database.lateral_m, cfg.database.camera_height_m, 0, 0, 0);
   }
-
-  HttpTestReply json(const nlohmann::json& j, int status = 200) {
+  static HttpTestReply json(const nlohmann::json& j, int status = 200) {
     HttpTestReply r;
     r.status = status;
     r.body = j.dump();
     return r;
   }
+  /// View k rendered at `pose` (its angles) with a camera of that fov and size, as a JPEG reply.
+  HttpTestReply jpeg(int k, const GeoPose& pose, double fov_deg, int w, int h) {
+    const cv::Mat img = renderer
+                            .render(pose, CameraIntrinsics::fromFov(fov_deg, w, h), cfg.db_conditions,
+                                    sim::hashCombine(cfg.seed, static_cast<std::uint64_t>(k)))
+                            .image;
+    std::vector<unsigned char> buf;
+    REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 92}));
+    HttpTestReply r;
+    r.content_type = "image/jpeg";
+    r.body.assign(buf.begin(), buf.end());
+    return r;
+  }
+};
+
+// Street View over the drive's world: a panorama every 5 m, rendered at the requested angles.
+struct DriveStreetView : DriveWorld {
+  bool down = false;                  // every request answered 500
+  std::map<std::string, int> images;  // image request (pano, angles, size) -> times requested
+  int metadata = 0;
+
+  using DriveWorld::DriveWorld;
+  GeoPose pano(int k) const { return viewPose(k); }
 
   HttpTestReply operator()(const HttpTestRequest& q) {
     if (down) return json({{"error", "down"}}, 500);
@@ -115,17 +136,7 @@ struct DriveStreetView {
     GeoPose pose = pano(k);
     pose.heading_deg = std::stod(q.params.at("heading"));
     pose.pitch_deg = std::stod(q.params.at("pitch"));
-    const cv::Mat img =
-        renderer
-            .render(pose, CameraIntrinsics::fromFov(std::stod(q.params.at("fov")), w, h), cfg.db_conditions,
-                    sim::hashCombine(cfg.seed, static_cast<std::uint64_t>(k)))
-            .image;
-    std::vector<unsigned char> buf;
-    REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 92}));
-    HttpTestReply r;
-    r.content_type = "image/jpeg";
-    r.body.assign(buf.begin(), buf.end());
-    return r;
+    return jpeg(k, pose, std::stod(q.params.at("fov")), w, h);
   }
 
   int imageRequests() {
@@ -136,12 +147,15 @@ struct DriveStreetView {
   }
 };
 
+// Replay arguments for the drive against the store `db` with `service` ("gsv" -> the streetview section,
+// "mapillary") behind it at base_url, retrying fast.
 std::vector<std::string> replayAgainst(const Drive& d, const fs::path& out, const std::string& db,
-                                       const std::string& base_url) {
+                                       const std::string& base_url, const std::string& service = "gsv") {
+  const std::string section = service == "gsv" ? "streetview" : service;
   std::vector<std::string> args =
-      d.replayArgs(out, {"--set", "provider.service=gsv", "--set", "streetview.base_url=" + base_url, "--set",
-                         "streetview.retries=1", "--set", "streetview.backoff_s=0.01", "--set",
-                         "streetview.backoff_max_s=0.02", "--set", "streetview.total_timeout_s=5"});
+      d.replayArgs(out, {"--set", "provider.service=" + service, "--set", section + ".base_url=" + base_url,
+                         "--set", section + ".retries=1", "--set", section + ".backoff_s=0.01", "--set",
+                         section + ".backoff_max_s=0.02", "--set", section + ".total_timeout_s=5"});
   const auto it = std::find(args.begin(), args.end(), "--db-dir");
   REQUIRE(it != args.end());
   *(it + 1) = db;
@@ -153,32 +167,13 @@ std::vector<std::string> replayAgainst(const Drive& d, const fs::path& out, cons
 // relative to the larger side), its thumbnail on the same server.
 const char* const kMapillaryToken = "MLY|storefetch|7e1d2c3b4a59";
 
-struct DriveMapillary {
-  sim::SynthConfig cfg;
-  std::shared_ptr<const sim::World> world;
-  sim::Scene scene;
-  sim::Renderer renderer;
-  std::string base;  // the server's, for the thumbnail URLs
-  double spacing_m = 5;
-  std::mutex mu;
+struct DriveMapillary : DriveWorld {
+  std::string base;                   // the server's, for the thumbnail URLs
   std::map<std::string, int> thumbs;  // image id -> times its thumbnail was requested
   int searches = 0;
 
-  explicit DriveMapillary(const fs::path& synth_dir)
-      : cfg(sim::loadScenario((synth_dir / "scenario.yaml").string(), {}, 1)),
-        world(std::make_shared<const sim::World>(cfg.world, cfg.seed)),
-        scene(world, sim::hashCombine(cfg.seed, sim::hashName("db"))),
-        renderer(scene) {}
-
-  GeoPose image(int k) const {
-    return world->poseOnRoad(spacing_m * k, cfg.database.lateral_m, cfg.database.camera_height_m, 0, 0, 0);
-  }
-  static HttpTestReply json(const nlohmann::json& j, int status = 200) {
-    HttpTestReply r;
-    r.status = status;
-    r.body = j.dump();
-    return r;
-  }
+  using DriveWorld::DriveWorld;
+  GeoPose image(int k) const { return viewPose(k); }
   HttpTestReply operator()(const HttpTestRequest& q) {
     const double focal = 0.5 / std::tan(37.5 * M_PI / 180.0);  // 75 deg across the larger side
     if (q.path == "/images") {
@@ -212,16 +207,7 @@ struct DriveMapillary {
       std::lock_guard<std::mutex> lock(mu);
       ++thumbs["77" + std::to_string(k)];
     }
-    const cv::Mat img = renderer
-                            .render(image(k), CameraIntrinsics::fromFov(75, 640, 480), cfg.db_conditions,
-                                    sim::hashCombine(cfg.seed, static_cast<std::uint64_t>(k)))
-                            .image;
-    std::vector<unsigned char> buf;
-    REQUIRE(cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, 92}));
-    HttpTestReply r;
-    r.content_type = "image/jpeg";
-    r.body.assign(buf.begin(), buf.end());
-    return r;
+    return jpeg(k, image(k), 75, 640, 480);
   }
   int thumbRequests() {
     std::lock_guard<std::mutex> lock(mu);
@@ -230,18 +216,6 @@ struct DriveMapillary {
     return n;
   }
 };
-
-std::vector<std::string> replayAgainstMapillary(const Drive& d, const fs::path& out, const std::string& db,
-                                                const std::string& base_url) {
-  std::vector<std::string> args =
-      d.replayArgs(out, {"--set", "provider.service=mapillary", "--set", "mapillary.base_url=" + base_url,
-                         "--set", "mapillary.retries=1", "--set", "mapillary.backoff_s=0.01", "--set",
-                         "mapillary.backoff_max_s=0.02", "--set", "mapillary.total_timeout_s=5"});
-  const auto it = std::find(args.begin(), args.end(), "--db-dir");
-  REQUIRE(it != args.end());
-  *(it + 1) = db;
-  return args;
-}
 
 int relocalizedFrames(const fs::path& out) {
   int n = 0;
@@ -335,7 +309,7 @@ TEST_CASE(
   const fs::path store = root / "mly.sqlite";
 
   const RunResult r1 =
-      runSafedrive(shellJoin(replayAgainstMapillary(d, root / "run1", store.string(), server.base())));
+      runSafedrive(shellJoin(replayAgainst(d, root / "run1", store.string(), server.base(), "mapillary")));
   INFO(r1.output);
   REQUIRE(r1.exit_code == 0);
   const int thumbs1 = fake.thumbRequests(), searches1 = fake.searches;
@@ -357,7 +331,7 @@ TEST_CASE(
   CHECK(p1["failed"] == 0);
 
   const RunResult r2 =
-      runSafedrive(shellJoin(replayAgainstMapillary(d, root / "run2", store.string(), server.base())));
+      runSafedrive(shellJoin(replayAgainst(d, root / "run2", store.string(), server.base(), "mapillary")));
   INFO(r2.output);
   REQUIRE(r2.exit_code == 0);
   CHECK(fake.thumbRequests() == thumbs1);

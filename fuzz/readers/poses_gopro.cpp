@@ -1,13 +1,9 @@
 // GoPro GPS5 CSV (src/io/poses/gopro.cpp): `replay --poses`.
+#include "../pose_policies.h"
 #include "../support.h"
 #include "io/poses/gopro.h"
 
-namespace {
-sd::PoseReadOptions skipBadLines() {
-  sd::PoseReadOptions o;
-  o.bad_lines = sd::BadLinePolicy::kSkip;
-  return o;
+SD_FUZZ_READER(poses_gopro) {
+  sd::fuzz::underBothPolicies(
+      [&](const sd::PoseReadOptions& o) { sd::readGoProGps5Text(data, "GPS5.csv", o); });
 }
-}  // namespace
-
-SD_FUZZ_READER(poses_gopro) { sd::readGoProGps5Text(data, "GPS5.csv", skipBadLines()); }

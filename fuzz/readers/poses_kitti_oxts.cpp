@@ -4,6 +4,7 @@
 #include <string>
 #include <vector>
 
+#include "../pose_policies.h"
 #include "../support.h"
 #include "io/poses/kitti_oxts.h"
 
@@ -19,7 +20,6 @@ SD_FUZZ_READER(poses_kitti_oxts) {
   std::vector<std::optional<std::string>> files;
   for (std::size_t i = 1; i < parts.size(); ++i)
     files.emplace_back(parts[i] == "MISSING" ? std::nullopt : std::optional<std::string>(parts[i]));
-  sd::PoseReadOptions skip;
-  skip.bad_lines = sd::BadLinePolicy::kSkip;
-  sd::readKittiOxtsTexts(parts[0], files, "fuzz/oxts", skip);
+  sd::fuzz::underBothPolicies(
+      [&](const sd::PoseReadOptions& o) { sd::readKittiOxtsTexts(parts[0], files, "fuzz/oxts", o); });
 }

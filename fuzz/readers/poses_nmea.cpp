@@ -1,21 +1,8 @@
 // NMEA 0183 logs (RMC, GGA, VTG; src/io/poses/nmea.cpp): `replay --poses`, `safedrive poses`.
-#include <exception>
-
+#include "../pose_policies.h"
 #include "../support.h"
 #include "io/poses/nmea.h"
 
-namespace {
-sd::PoseReadOptions skipBadLines() {
-  sd::PoseReadOptions o;
-  o.bad_lines = sd::BadLinePolicy::kSkip;
-  return o;
-}
-}  // namespace
-
 SD_FUZZ_READER(poses_nmea) {
-  try {  // "stop" (the default): the first bad line ends the read
-    sd::readNmeaText(data, "fuzz.nmea");
-  } catch (const std::exception&) {
-  }
-  sd::readNmeaText(data, "fuzz.nmea", skipBadLines());  // "skip": bad lines counted, the rest read
+  sd::fuzz::underBothPolicies([&](const sd::PoseReadOptions& o) { sd::readNmeaText(data, "fuzz.nmea", o); });
 }
