@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 
@@ -37,11 +38,11 @@ struct PoseScores {
 };
 
 PoseScores run(const fs::path& drive, const sim::TruthSet& truth, const std::string& config,
-               const std::vector<std::string>& overrides = {}, int every = 4) {
+               const std::vector<std::string>& overrides = {}, int every = 4, const fs::path& db = {}) {
   const SafeDriveConfig cfg =
       loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + config + ".yaml", overrides);
   const Relocalizer reloc(cfg);
-  const FolderViewSource source((drive / "db").string(), cfg.folder);
+  const FolderViewSource source((db.empty() ? drive / "db" : db).string(), cfg.folder);
   const DirectViewProvider provider(source, reloc.matcher());
   PoseInterpolator gps(cfg.pose, readPoseLog((drive / "live" / "gps.csv").string()));
   std::map<std::string, const sim::TruthFrame*> db_by_file;
@@ -109,6 +110,43 @@ TEST_CASE("relative pose: metric live offset against the exact truth on a snowy 
 }
 
 TEST_CASE(
+    "relative pose: views 10 m apart (panoramas, Street View): the neighbour is the next view, not none") {
+  const fs::path drive =
+      test::synthAlignDrive("relative-pose-sparse", "snow", test::fullOr(32, 17), 5, 70, 45);
+  const sim::TruthSet truth = sim::TruthSet::load(drive.string());
+  // The database drive (a view every 2 m) thinned to every fifth view.
+  const fs::path sparse = drive / "db10";
+  fs::create_directories(sparse);
+  {
+    std::ifstream in(drive / "db" / "poses.csv");
+    std::ofstream out(sparse / "poses.csv");
+    std::string line;
+    std::getline(in, line);
+    out << line << "\n";
+    for (int i = 0; std::getline(in, line); ++i) {
+      if (i % 5 != 0) continue;
+      out << line << "\n";
+      const std::string file = line.substr(0, line.find(','));
+      fs::copy_file(drive / "db" / file, sparse / file);
+    }
+  }
+  const int every = test::fullOr(4, 16);
+  const PoseScores near_only =
+      run(drive, truth, "default", {"relative_pose.max_baseline_m=0"}, every, sparse);
+  const PoseScores ours = run(drive, truth, "default", {}, every, sparse);
+  fs::remove_all(drive);
+  MESSAGE("snow, views 10 m apart: metric pose on "
+          << ours.with_pose << "/" << ours.frames << " frames (neighbour at 2 m only: " << near_only.with_pose
+          << "), lateral error median " << median(ours.lateral_err) << " m; lane F1@3px " << mean(ours.f1_3)
+          << " (" << mean(near_only.f1_3) << ")");
+  CHECK(near_only.with_pose == 0);  // the view 2 m on is the chosen one itself: no neighbour
+  CHECK(ours.with_pose >= ours.frames / 2);
+  if (!test::kAssertStatistics) return;
+  CHECK(median(ours.lateral_err) < 0.3);
+  CHECK(mean(ours.f1_3) > mean(near_only.f1_3));
+}
+
+TEST_CASE(
     "relative pose: the view just behind the live camera replaces one ahead of it, and the better road fit "
     "is kept") {
   // Worn paint: the road shows texture, the live frame no paint. A database view ahead of the live camera
@@ -161,4 +199,16 @@ TEST_CASE("relative pose: at night the robust tier's features give the metric po
   CHECK(ours.with_pose > corners.with_pose);
   CHECK(median(ours.lateral_err) < 0.3);
   CHECK(mean(ours.f1_3) > mean(corners.f1_3));
+}
+
+TEST_CASE("RelativePoseOptions: max_baseline_m is 0 or between baseline_m and 50 m, naming the key") {
+  RelativePoseOptions o;
+  CHECK(o.check().empty());
+  o.max_baseline_m = 12;
+  CHECK(o.check().empty());
+  for (double bad : {-1.0, 0.5 * o.baseline_m, 60.0}) {
+    CAPTURE(bad);
+    o.max_baseline_m = bad;
+    CHECK(o.check().find("max_baseline_m") != std::string::npos);
+  }
 }

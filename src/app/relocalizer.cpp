@@ -253,10 +253,18 @@ RelativePoseResult Relocalizer::relativePose(const PreparedView& db, const Featu
   RelativePoseResult best;
   best.reason = "no neighbour database view";
   const View& v0 = db.view;
-  // A neighbour ahead along the view's heading, else behind, looking the same way (a pure baseline).
-  for (double along : {o.baseline_m, -o.baseline_m}) {
-    const ViewRequest req = requestBeside(v0, along, 0.0);
-    const std::string key = views.key(req);
+  // A neighbour ahead along the view's heading, else behind, looking the same way (a pure baseline): the
+  // nearest view other than V0 at baseline_m, or at a multiple of it up to max_baseline_m.
+  const int steps =
+      o.max_baseline_m > 0 ? std::max(1, static_cast<int>(o.max_baseline_m / o.baseline_m + 1e-9)) : 1;
+  for (double dir : {1.0, -1.0}) {
+    ViewRequest req;
+    std::string key;
+    for (int k = 1; k <= steps; ++k) {
+      req = requestBeside(v0, dir * k * o.baseline_m, 0.0);
+      key = views.key(req);
+      if (!key.empty() && key != v0.key) break;
+    }
     if (key.empty() || key == v0.key) continue;
     std::string why;
     const PreparedViewPtr v1 = views.get(req, &why);

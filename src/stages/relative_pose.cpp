@@ -143,6 +143,9 @@ std::string RelativePoseOptions::check() const {
     return "'baseline_m' must be in (0, 50] m, got " + formatNumber(baseline_m);
   if (!(min_baseline_m > 0 && min_baseline_m <= baseline_m))
     return "'min_baseline_m' must be in (0, baseline_m], got " + formatNumber(min_baseline_m);
+  if (!(max_baseline_m == 0 || (max_baseline_m >= baseline_m && max_baseline_m <= 50)))
+    return "'max_baseline_m' must be 0 (baseline_m only) or in [baseline_m, 50] m, got " +
+           formatNumber(max_baseline_m);
   if (!(ratio > 0 && ratio <= 1)) return "'ratio' must be in (0, 1], got " + formatNumber(ratio);
   if (!(live_ratio > 0 && live_ratio <= 1))
     return "'live_ratio' must be in (0, 1], got " + formatNumber(live_ratio);

@@ -23,8 +23,12 @@ struct RelativePoseOptions {
   bool enabled = false;         ///< false: no metric pose (the paper has none)
   double baseline_m = 4.0;      ///< the neighbour view is requested this far ahead of V0 (then behind)
   double min_baseline_m = 1.0;  ///< a neighbour nearer than this to V0 gives too little parallax
-  double ratio = 0.8;           ///< ratio test of the epipolar-guided matches between the database views
-  double live_ratio = 0.9;      ///< 2-NN ratio test (both ways) of the live corners against the structure
+  /// Where the view at baseline_m is V0 itself or none (a store whose views lie far apart: panoramas or
+  /// Street View every 10 m), the neighbour is looked for at 2, 3, ... x baseline_m, up to this far. 0: at
+  /// baseline_m only.
+  double max_baseline_m = 0.0;
+  double ratio = 0.8;       ///< ratio test of the epipolar-guided matches between the database views
+  double live_ratio = 0.9;  ///< 2-NN ratio test (both ways) of the live corners against the structure
   double max_triangulation_px = 1.5;   ///< triangulated points reprojecting worse than this are dropped
   double min_depth_m = 2.0;            ///< triangulated points nearer than this are dropped
   double max_depth_m = 120.0;          ///< and farther (too little parallax to be metric)
@@ -63,6 +67,7 @@ struct RelativePoseOptions {
     v("enabled", enabled);
     v("baseline_m", baseline_m);
     v("min_baseline_m", min_baseline_m);
+    v("max_baseline_m", max_baseline_m);
     v("ratio", ratio);
     v("live_ratio", live_ratio);
     v("max_triangulation_px", max_triangulation_px);
