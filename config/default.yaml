@@ -238,11 +238,12 @@ relative_pose:
   # 60-frame drives, seeds 1/2/3, F1@3px 4 m -> 2 m: snow 0.673/0.760/0.762 -> 0.862/0.767/0.781, worn
   # 0.944/0.944/0.941 -> 0.964/0.954/0.945; clear, night, fog, mixed unchanged; 3 m: snow 0.750/0.746/0.791
   baseline_m: 2.0
-  # where the view 2 m on is the chosen one itself or none (a store whose views lie far apart: panoramas or
-  # Street View every 10 m), the neighbour is the nearest other view at 4, 6, ... m, up to 12 m. Worn drive's
-  # panoramas (tools/eval_panoramas.sh, seeds 1/2/3) F1@3px 0.428/0.278/0.296 -> 0.629/0.695/0.615 (no metric
-  # pose at all before: "no neighbour database view"); the sim folder drives (a view every 2 m) unchanged
-  max_baseline_m: 12.0
+  # 12: where the view 2 m on is the chosen one itself or none (a store whose views lie far apart: panoramas
+  # or Street View every 10 m), the neighbour is the nearest other view at 4, 6, ... m, up to 12 m. Off (0): it
+  # helps the worn drive's panoramas (tools/eval_panoramas.sh --set, seeds 1/2/3 F1@3px 0.428/0.278/0.296 ->
+  # 0.629/0.695/0.615; the sim folder drives unchanged) but a farther neighbour breaks the real solidWhiteRight
+  # pair of test_align (mean F1@5px 0.57+ -> 0.466, frame 75: 0.086). Set it for a panorama store.
+  max_baseline_m: 0
   # a view ahead of the live camera starts beyond its near road (the nearest lanes are lost); the search picks
   # the best-matching view, often 1-2 m ahead: the view 1 m behind the live camera (by the pose) replaces it
   # when it matches (worn seeds 1/2, with road_best_of_starts: F1@3px 0.835/0.748 -> 0.896/0.907)

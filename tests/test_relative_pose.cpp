@@ -133,7 +133,8 @@ TEST_CASE(
   const int every = test::fullOr(4, 16);
   const PoseScores near_only =
       run(drive, truth, "default", {"relative_pose.max_baseline_m=0"}, every, sparse);
-  const PoseScores ours = run(drive, truth, "default", {}, every, sparse);
+  // relative_pose.max_baseline_m is off by default (config/default.yaml says why): set as for a panorama store.
+  const PoseScores ours = run(drive, truth, "default", {"relative_pose.max_baseline_m=12"}, every, sparse);
   fs::remove_all(drive);
   MESSAGE("snow, views 10 m apart: metric pose on "
           << ours.with_pose << "/" << ours.frames << " frames (neighbour at 2 m only: " << near_only.with_pose
