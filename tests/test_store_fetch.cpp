@@ -217,6 +217,21 @@ struct DriveMapillary : DriveWorld {
   }
 };
 
+// The secret (a key or token) is in none of the runs' outputs and in no JSON, JSONL or store file under root,
+// plain or URL-escaped.
+void checkSecretNowhere(const std::string& secret, const std::vector<std::string>& outputs,
+                        const fs::path& root) {
+  for (const std::string& out : outputs) CHECK(out.find(secret) == std::string::npos);
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file() && (e.path().extension() == ".json" || e.path().extension() == ".jsonl" ||
+                                e.path().extension() == ".sqlite")) {
+      CAPTURE(e.path().string());
+      const std::string text = readAll(e.path());
+      CHECK(text.find(secret) == std::string::npos);
+      CHECK(text.find(HttpClient::escape(secret)) == std::string::npos);
+    }
+}
+
 int relocalizedFrames(const fs::path& out) {
   int n = 0;
   for (const auto& l : readJsonl(out / "frames.jsonl")) n += l.value("source", "") == "relocalized" ? 1 : 0;
@@ -286,15 +301,7 @@ TEST_CASE("replay: a store in front of Street View: each view requested once acr
                                         << ", folder of the clear drive " << ff.at3 << "/" << ff.at5);
 
   // The key is in no output and no file the runs left.
-  for (const std::string& out : {r1.output, r2.output}) CHECK(out.find(kKey) == std::string::npos);
-  for (const auto& e : fs::recursive_directory_iterator(root))
-    if (e.is_regular_file() && (e.path().extension() == ".json" || e.path().extension() == ".jsonl" ||
-                                e.path().extension() == ".sqlite")) {
-      CAPTURE(e.path().string());
-      const std::string text = readAll(e.path());
-      CHECK(text.find(kKey) == std::string::npos);
-      CHECK(text.find(HttpClient::escape(kKey)) == std::string::npos);
-    }
+  checkSecretNowhere(kKey, {r1.output, r2.output}, root);
   fs::remove_all(root);
 }
 
@@ -353,15 +360,7 @@ TEST_CASE(
                                                      << " searches); filled: relocalized " << reloc2
                                                      << ", lane F1 @3px/@5px " << f2.at3 << "/" << f2.at5);
 
-  for (const std::string& out : {r1.output, r2.output}) CHECK(out.find(kMapillaryToken) == std::string::npos);
-  for (const auto& e : fs::recursive_directory_iterator(root))
-    if (e.is_regular_file() && (e.path().extension() == ".json" || e.path().extension() == ".jsonl" ||
-                                e.path().extension() == ".sqlite")) {
-      CAPTURE(e.path().string());
-      const std::string text = readAll(e.path());
-      CHECK(text.find(kMapillaryToken) == std::string::npos);
-      CHECK(text.find(HttpClient::escape(kMapillaryToken)) == std::string::npos);
-    }
+  checkSecretNowhere(kMapillaryToken, {r1.output, r2.output}, root);
   fs::remove_all(root);
 }
 
