@@ -1,6 +1,7 @@
 // Benchmark: the full relocalization of one 640x480 frame (live features, every candidate, ECC) with
 // config/default.yaml against config/paper.yaml, on one core, with the accuracy of both on the same frames.
 //   bench_align [--data DIR] [--repeat N] [--set section.key=value (default config only)] [--verbose]
+//               [--only default|paper (one config: no speed-up line, for profiling)]
 // Prints per-config medians, the speed ratio and the accuracy checks; exits 1 when a target is missed:
 // default median <= 100 ms, >= 10x faster than paper, accuracy equal or better on graf and Udacity.
 #include <tbb/global_control.h>
@@ -10,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -36,8 +38,9 @@ double median(std::vector<double> v) {
 }
 
 struct Figures {
-  std::vector<double> ms;        // per relocalization
-  double graf_worst_px = 0;      // worst mean corner error over graf 1->2, 1->3
+  std::vector<double> ms;                            // per relocalization
+  std::map<std::string, std::vector<double>> steps;  // per step (AlignOutput::timings_ms), where it ran
+  double graf_worst_px = 0;                          // worst mean corner error over graf 1->2, 1->3
   double udacity_worst_dev = 0;  // worst deviation of H_refined from identity (evaluation 1)
   double udacity_min_f1 = 1;     // worst lane F1 at 1 px (evaluation 1)
   int failures = 0;
@@ -49,6 +52,7 @@ int main(int argc, char** argv) {
   std::string data = SAFEDRIVE_DATA_DIR;
   int repeat = 3;
   bool verbose = false;
+  std::string only;
   std::vector<std::string> sets;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -59,6 +63,12 @@ int main(int argc, char** argv) {
       sets.push_back(argv[++i]);
     } else if (a == "--data" && has_value) {
       data = argv[++i];
+    } else if (a == "--only" && has_value) {
+      only = argv[++i];
+      if (only != "default" && only != "paper") {
+        std::fprintf(stderr, "bench_align: --only takes default or paper, got '%s'\n", only.c_str());
+        return 2;
+      }
     } else if (a == "--repeat" && has_value) {
       repeat = std::max(1, std::atoi(argv[++i]));
     } else {
@@ -116,6 +126,7 @@ int main(int argc, char** argv) {
 
   std::vector<std::pair<std::string, Figures>> results;
   for (const std::string name : {"paper", "default"}) {
+    if (!only.empty() && name != only) continue;
     const std::string cfg_path = std::string(SAFEDRIVE_SOURCE_DIR) + "/config/" + name + ".yaml";
     SafeDriveConfig cfg = loadConfig(cfg_path, name == "default" ? sets : std::vector<std::string>{});
     Relocalizer reloc(cfg);
@@ -133,6 +144,7 @@ int main(int argc, char** argv) {
         Stopwatch sw;
         AlignOutput a = reloc.alignSearch(live, guess, shape, provider);
         f.ms.push_back(sw.ms());
+        for (const auto& [step, ms] : a.timings_ms) f.steps[step].push_back(ms);
         if (r > 0) continue;
         if (!a.ok) {
           ++f.failures;
@@ -166,9 +178,16 @@ int main(int argc, char** argv) {
         name.c_str(), median(f.ms), f.ms.size(), *std::min_element(f.ms.begin(), f.ms.end()),
         *std::max_element(f.ms.begin(), f.ms.end()), f.graf_worst_px, f.udacity_worst_dev, f.udacity_min_f1,
         f.failures);
+    // Where the time goes: each step's median over the relocalizations it ran in (search includes the
+    // database views' features: DirectViewProvider extracts them per request).
+    std::printf("%-8s steps:", name.c_str());
+    for (const auto& [step, v] : f.steps)
+      std::printf(" %s %.1f ms (n=%zu)", step.c_str(), median(v), v.size());
+    std::printf("\n");
     results.emplace_back(name, f);
   }
   fs::remove_all(tmp);
+  if (!only.empty()) return results.front().second.failures == 0 ? 0 : 1;
   const Figures &paper = results[0].second, &def = results[1].second;
   const double ratio = median(paper.ms) / median(def.ms);
   std::printf("speed-up default vs paper: %.1fx (medians %.1f ms vs %.1f ms, one core, %d frames x %d)\n",

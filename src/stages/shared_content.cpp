@@ -70,24 +70,31 @@ std::vector<cv::Point2f> SharedContentFilter::filter(const cv::Mat& db_bgr, cons
                         cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, cv::Scalar(0));
     cv::warpPerspective(cv::Mat(live_bgr.size(), CV_8U, cv::Scalar(255)), valid, cv::Mat(H), db.size(),
                         cv::INTER_NEAREST | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, cv::Scalar(0));
+    // Valid pixels counted by an integral image: each window's test is then four reads, not a count over
+    // its pixels (one per inlier and grid window: most of this filter's time went there).
+    cv::Mat valid_sum;
+    cv::integral(valid, valid_sum, CV_32S);
+    auto validCount = [&](const cv::Rect& w) {
+      const auto at = [&](int y, int x) { return valid_sum.at<std::int32_t>(y, x); };
+      return (at(w.y + w.height, w.x + w.width) - at(w.y, w.x + w.width) - at(w.y + w.height, w.x) +
+              at(w.y, w.x)) /
+             255;
+    };
     const int half = opt_.window_px / 2;
     const cv::Rect bounds(0, 0, db.cols, db.rows);
     auto shared = [&](const cv::Point2f& p, bool need_texture) {
       const cv::Rect w =
           cv::Rect(cvRound(p.x) - half, cvRound(p.y) - half, opt_.window_px, opt_.window_px) & bounds;
       if (w.width < 3 || w.height < 3) return false;
-      if (cv::countNonZero(valid(w)) < w.area()) return false;  // partly outside the live frame
-      if (need_texture) {
-        // A grid window may fall on flat content (sky, a plain wall), whose NCC says nothing (OpenCV gives a
-        // flat pair 1): it must show structure in both images. The NCC from the same sums (a fifth of what
-        // matchTemplate costs on a window this size).
-        const WindowNcc n = windowNcc(db(w), live_in_db(w));
-        return n.sd_a >= kMinGridStdDev && n.sd_b >= kMinGridStdDev && n.ncc >= opt_.min_ncc;
-      }
-      cv::Mat score;
-      cv::matchTemplate(live_in_db(w), db(w), score, cv::TM_CCOEFF_NORMED);
-      const float ncc = score.at<float>(0, 0);
-      return ncc >= opt_.min_ncc;  // NaN (a flat window) fails this test
+      if (validCount(w) < w.area()) return false;  // partly outside the live frame
+      // The NCC from integer sums over the window (TM_CCOEFF_NORMED of two same-size windows, exact; a
+      // fifth of what matchTemplate costs on a window this size). A flat window says nothing (OpenCV gives
+      // NaN for it, which fails min_ncc): 0 here.
+      const WindowNcc n = windowNcc(db(w), live_in_db(w));
+      // A grid window may fall on flat content (sky, a plain wall), whose NCC says nothing: it must show
+      // structure in both images. An inlier's window has a corner at its centre.
+      if (need_texture) return n.sd_a >= kMinGridStdDev && n.sd_b >= kMinGridStdDev && n.ncc >= opt_.min_ncc;
+      return n.ncc >= opt_.min_ncc;
     };
     std::vector<cv::Point2f> kept;
     for (const auto& p : db_points)
