@@ -3,7 +3,10 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <functional>
+#include <string>
 
 #include "core/camera.h"
 #include "core/config.h"
@@ -11,6 +14,7 @@
 #include "core/geodesy.h"
 #include "core/homography.h"
 #include "core/lane_metrics.h"
+#include "core/progress.h"
 #include "core/rotation.h"
 
 using namespace sd;
@@ -195,4 +199,68 @@ TEST_CASE("camera: intrinsics from a calibration YAML with distortion, errors na
   CHECK_THROWS_WITH(CameraIntrinsics::loadCalibration((dir / "none.yaml").string()),
                     doctest::Contains("none.yaml"));
   std::filesystem::remove_all(dir);
+}
+
+namespace {
+// What a ProgressBar wrote to a temporary file.
+std::string progressText(bool tty, const std::function<void(ProgressBar&)>& use) {
+  std::FILE* f = std::tmpfile();
+  REQUIRE(f != nullptr);
+  {
+    ProgressBar bar("db build", true, f, tty ? 1 : 0);
+    bar.min_interval_ms = 0;
+    use(bar);
+  }
+  std::string text;
+  std::rewind(f);
+  for (int c = std::fgetc(f); c != EOF; c = std::fgetc(f)) text += static_cast<char>(c);
+  std::fclose(f);
+  return text;
+}
+int countOf(const std::string& text, const std::string& what) {
+  int n = 0;
+  for (auto p = text.find(what); p != std::string::npos; p = text.find(what, p + 1)) ++n;
+  return n;
+}
+}  // namespace
+
+TEST_CASE("ProgressBar: a log gets a line per tenth, a terminal one line redrawn, off prints nothing") {
+  const std::string log = progressText(false, [](ProgressBar& b) {
+    for (int i = 1; i <= 200; ++i) b.update(i, 200);
+  });
+  CHECK(countOf(log, "\n") == 11);  // the start, then 10 %, 20 %, ... 100 %: logs of long runs stay short
+  CHECK(log.find("db build: 1/200 (0.5%)") == 0);
+  CHECK(log.find("db build: 20/200 (10.0%)") != std::string::npos);
+  CHECK(log.find("db build: 200/200 (100.0%)") != std::string::npos);
+  CHECK(log.find('\r') == std::string::npos);
+
+  const std::string tty = progressText(true, [](ProgressBar& b) {
+    for (int i = 1; i <= 5; ++i) b.update(i, 5, "frames");
+  });
+  CHECK(countOf(tty, "\r") == 5);
+  CHECK(countOf(tty, "\n") == 1);  // the line ends once, at the end
+  CHECK(tty.find("[########################################] 100.0% (5/5) frames") != std::string::npos);
+
+  // No total (a camera): a running count on a terminal, a line every untotalled_every items in a log.
+  const std::string count = progressText(false, [](ProgressBar& b) {
+    b.untotalled_every = 10;
+    for (int i = 1; i <= 35; ++i) b.update(i, 0);
+  });
+  CHECK(countOf(count, "\n") == 3);
+  CHECK(count.find("db build: 30") != std::string::npos);
+
+  const std::string fraction = progressText(false, [](ProgressBar& b) {
+    b.updateFraction(0.55, "render");
+    b.updateFraction(2.0, "done");  // clamped
+  });
+  CHECK(fraction.find("db build: 55.0% render") != std::string::npos);
+  CHECK(fraction.find("db build: 100.0% done") != std::string::npos);
+
+  std::FILE* f = std::tmpfile();
+  {
+    ProgressBar off("x", false, f, 1);
+    off.update(1, 2);
+  }
+  CHECK(std::ftell(f) == 0);
+  std::fclose(f);
 }

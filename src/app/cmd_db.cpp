@@ -14,6 +14,7 @@
 
 #include "app/config_loader.h"
 #include "core/geodesy.h"
+#include "core/progress.h"
 #include "core/time.h"
 #include "io/csv.h"
 #include "io/imagery_store.h"
@@ -30,34 +31,6 @@ namespace sd {
 namespace fs = std::filesystem;
 
 namespace {
-
-// A progress bar on stderr when it is a terminal; a line every 10 % otherwise (logs of long runs).
-class ProgressBar {
- public:
-  ProgressBar(std::string what, bool on) : what_(std::move(what)), on_(on), tty_(::isatty(STDERR_FILENO)) {}
-  void update(long long done, long long total) {
-    if (!on_) return;
-    const double f = total > 0 ? std::min(1.0, static_cast<double>(done) / total) : 0.0;
-    if (tty_) {
-      const int w = 40, filled = static_cast<int>(f * w + 0.5);
-      std::string bar(static_cast<std::size_t>(filled), '#');
-      bar.resize(w, '.');
-      std::fprintf(stderr, "\r%s [%s] %5.1f%% (%lld/%lld)", what_.c_str(), bar.c_str(), f * 100, done, total);
-    } else if (static_cast<int>(f * 10) > last_decile_) {
-      last_decile_ = static_cast<int>(f * 10);
-      std::fprintf(stderr, "%s: %lld/%lld\n", what_.c_str(), done, total);
-    }
-    std::fflush(stderr);
-  }
-  ~ProgressBar() {
-    if (on_ && tty_) std::fprintf(stderr, "\n");
-  }
-
- private:
-  std::string what_;
-  bool on_, tty_;
-  int last_decile_ = -1;
-};
 
 std::string readBytes(const std::string& path) {
   std::ifstream f(path, std::ios::binary);

@@ -1,7 +1,5 @@
 #include "app/cmd_demo.h"
 
-#include <unistd.h>
-
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <cstdlib>
@@ -13,6 +11,7 @@
 #include "app/cmd_replay.h"
 #include "app/cmd_synth.h"
 #include "app/config_loader.h"
+#include "core/progress.h"
 #include "sim/evaluation.h"
 #include "sim/synth.h"
 #include "sim/truth.h"
@@ -61,10 +60,12 @@ fs::path drive(const DemoArgs& a) {
   std::printf("demo: synthesizing the '%s' drive into %s (once; later demos reuse it)\n", a.scenario.c_str(),
               dir.c_str());
   fs::remove_all(dir);
-  const bool bar = a.progress && ::isatty(STDERR_FILENO);
-  const sim::SynthSummary s =
-      sim::synthesize(cfg, dir.string(), bar ? sim::ProgressFn(drawSynthProgress) : sim::ProgressFn());
-  if (bar) std::fprintf(stderr, "\n");
+  sim::SynthSummary s;
+  {
+    ProgressBar bar("synth", a.progress);
+    s = sim::synthesize(cfg, dir.string(),
+                        [&](const std::string& phase, double f) { bar.updateFraction(f, phase); });
+  }
   std::printf("demo: %d database images, %d panoramas, %d live frames in %.1f s\n", s.db_images, s.panoramas,
               s.live_frames, s.seconds);
   std::ofstream(stamp) << settings;

@@ -1,13 +1,12 @@
 #include "app/cmd_synth.h"
 
-#include <unistd.h>
-
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "core/progress.h"
 #include "sim/synth.h"
 
 namespace sd {
@@ -33,15 +32,6 @@ Output folder OUT:
 
 Scenarios (config/scenarios/NAME.yaml): clear, worn, snow, night, fog, mixed. Sections and keys: world, conditions,
 db_conditions, database, live, gps, imu, panoramas, truth (see OUT/scenario.yaml for every key and its value).)";
-
-void drawBarImpl(const std::string& phase, double f) {
-  const int width = 40;
-  const int filled = static_cast<int>(f * width + 0.5);
-  std::string bar(static_cast<std::size_t>(filled), '#');
-  bar.resize(width, '.');
-  std::fprintf(stderr, "\r[%s] %5.1f%% %-10s", bar.c_str(), f * 100.0, phase.c_str());
-  std::fflush(stderr);
-}
 
 }  // namespace
 
@@ -72,16 +62,15 @@ void addSynthCommand(CLI::App& app) {
     std::vector<std::string> sets = a->sets;
     if (a->frames > 0) sets.push_back("live.frames=" + std::to_string(a->frames));
     const sim::SynthConfig cfg = sim::loadScenario(a->scenario, sets, static_cast<std::uint64_t>(a->seed));
-    const bool bar = !a->quiet && ::isatty(STDERR_FILENO);
-    sim::ProgressFn fn;
-    if (bar) fn = drawSynthProgress;
-    const sim::SynthSummary s = sim::synthesize(cfg, a->out, fn);
-    if (bar) std::fprintf(stderr, "\n");
+    sim::SynthSummary s;
+    {
+      ProgressBar bar("synth", !a->quiet);
+      s = sim::synthesize(cfg, a->out,
+                          [&](const std::string& phase, double f) { bar.updateFraction(f, phase); });
+    }
     std::printf("synth: %s -> %s: %d database images, %d panoramas, %d live frames in %.1f s\n",
                 a->scenario.c_str(), a->out.c_str(), s.db_images, s.panoramas, s.live_frames, s.seconds);
   });
 }
-
-void drawSynthProgress(const std::string& phase, double fraction) { drawBarImpl(phase, fraction); }
 
 }  // namespace sd

@@ -39,38 +39,12 @@
 #include "app/pipeline.h"
 #include "app/run_sinks.h"
 #include "core/latest_slot.h"
+#include "core/progress.h"
 #include "core/trace.h"
 
 namespace sd {
 
 namespace {
-
-class Progress {
- public:
-  Progress(bool on, std::optional<std::int64_t> total) : on_(on), total_(total.value_or(0)) {}
-  void tick(std::int64_t done) {
-    if (!on_) return;
-    const Nanos now = steadyNowNs();
-    if (now - last_ < 200'000'000 && (total_ == 0 || done < total_)) return;
-    last_ = now;
-    if (total_ > 0) {
-      const int width = 40, filled = static_cast<int>(width * done / std::max<std::int64_t>(1, total_));
-      std::fprintf(stderr, "\r[%.*s%*s] %lld/%lld frames", filled, "########################################",
-                   width - filled, "", static_cast<long long>(done), static_cast<long long>(total_));
-    } else {
-      std::fprintf(stderr, "\r%lld frames", static_cast<long long>(done));
-    }
-    std::fflush(stderr);
-  }
-  void done() {
-    if (on_) std::fprintf(stderr, "\n");
-  }
-
- private:
-  bool on_;
-  std::int64_t total_;
-  Nanos last_ = 0;
-};
 
 struct Counters {
   std::int64_t in = 0, out = 0, relocalized = 0, propagated = 0, tracked = 0, predicted = 0, none = 0,
@@ -182,7 +156,8 @@ std::shared_ptr<Frame> readFrame(Pipeline& p, FrameSource& src, std::string& err
 
 void runSequential(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptions& opt, Counters& c,
                    std::string& error) {
-  Progress progress(opt.progress, src.frameCount());
+  ProgressBar progress("replay", opt.progress);
+  const long long total = src.frameCount().value_or(0);
   RunFailure fail;
   auto none = [] {};
   while (!(opt.stop && opt.stop->load())) {
@@ -214,9 +189,9 @@ void runSequential(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOpti
     finishLatency(p, *job);
     sinks.writeFrame(*job);
     account(c, *job);
-    progress.tick(c.out);
+    progress.update(c.out, total, "frames");
   }
-  progress.done();
+  progress.finish();
   if (fail.failed()) error = fail.message();
 }
 
@@ -226,7 +201,8 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
   const bool realtime = opt.realtime;
   p.realtime = realtime;
   graph g;
-  Progress progress(opt.progress, src.frameCount());
+  ProgressBar progress("replay", opt.progress);
+  const long long total = src.frameCount().value_or(0);
   std::mutex credit_mu;
   std::condition_variable credit_cv;
   int in_flight = 0;
@@ -272,7 +248,7 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
         p.drop(DropReason::kRunFailed);
         sinks.writeDropped(*job.frame, DropReason::kRunFailed);
       }
-      progress.tick(c.out);
+      progress.update(c.out, total, "frames");
     }
     {
       std::lock_guard<std::mutex> lock(credit_mu);
@@ -410,7 +386,7 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
     g.wait_for_all();
   }
   capture.join();
-  progress.done();
+  progress.finish();
   if (fail.failed()) error = fail.message();
 }
 
