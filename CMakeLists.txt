@@ -36,7 +36,7 @@ find_package(SQLite3 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBV4L2 REQUIRED IMPORTED_TARGET libv4l2)  # the V4L2 camera source (src/io/v4l2_camera.cpp)
-# `--display` (src/app/display_sink.cpp): the X server is probed with xcb before highgui (Qt 5) is called,
+# `--display` (src/pipeline/display_sink.cpp): the X server is probed with xcb before highgui (Qt 5) is called,
 # which aborts the process when it cannot connect.
 pkg_check_modules(XCB REQUIRED IMPORTED_TARGET xcb)
 find_library(GEOGRAPHICLIB_LIBRARY NAMES Geographic GeographicLib REQUIRED)
@@ -98,14 +98,18 @@ safedrive_library(sd_stages stages)
 safedrive_link(sd_stages sd_core sd_io)
 safedrive_library(sd_sim sim)
 safedrive_link(sd_sim sd_core sd_io)
+# The runtime: configuration, relocalizer, pipeline (sequential runner and flow graph), sinks, view cache.
+safedrive_library(sd_pipeline pipeline)
+safedrive_link(sd_pipeline sd_stages sd_io sd_core opencv_highgui PkgConfig::XCB)
+# The CLI commands.
 safedrive_library(sd_app app)
-safedrive_link(sd_app sd_stages sd_sim sd_io sd_core CLI11::CLI11 opencv_highgui PkgConfig::XCB)
+safedrive_link(sd_app sd_pipeline sd_stages sd_sim sd_io sd_core CLI11::CLI11)
 target_link_libraries(sd_io PUBLIC PkgConfig::LIBV4L2)  # the V4L2 camera source (src/io/v4l2_camera.cpp)
 # config/default.yaml is compiled in: it is what every command uses when no --config is given.
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/config/default.yaml" SAFEDRIVE_DEFAULT_YAML)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/config/default.yaml")
-configure_file(src/app/default_config.cpp.in "${CMAKE_BINARY_DIR}/generated/default_config.cpp" @ONLY)
-target_sources(sd_app PRIVATE "${CMAKE_BINARY_DIR}/generated/default_config.cpp")
+configure_file(src/pipeline/default_config.cpp.in "${CMAKE_BINARY_DIR}/generated/default_config.cpp" @ONLY)
+target_sources(sd_pipeline PRIVATE "${CMAKE_BINARY_DIR}/generated/default_config.cpp")
 
 add_executable(safedrive src/app/main.cpp)
 target_link_libraries(safedrive PRIVATE sd_app safedrive_warnings)

@@ -7,9 +7,9 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "app/config_loader.h"
 #include "core/homography.h"
 #include "core/lane_metrics.h"
+#include "pipeline/config_loader.h"
 #include "real_lanes_truth.h"
 #include "sim/conditions.h"
 #include "stages/lane_detector.h"

@@ -19,7 +19,7 @@
 #include <opencv2/imgproc.hpp>
 #include <optional>
 
-#include "app/display_sink.h"
+#include "pipeline/display_sink.h"
 #include "test_support.h"
 
 extern char** environ;

@@ -5,9 +5,9 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
-#include "app/relocalizer.h"
 #include "core/camera.h"
 #include "core/homography.h"
+#include "pipeline/relocalizer.h"
 #include "stages/lane_fusion.h"
 
 using namespace sd;

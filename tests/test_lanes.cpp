@@ -12,11 +12,11 @@
 #include <string>
 #include <vector>
 
-#include "app/config_loader.h"
 #include "core/camera.h"
 #include "core/config.h"
 #include "core/lane_metrics.h"
 #include "core/rotation.h"
+#include "pipeline/config_loader.h"
 #include "stages/lane_detector.h"
 #include "stages/lane_projector.h"
 #include "stages/overlay_renderer.h"

@@ -6,6 +6,7 @@
 
 #include <opencv2/videoio.hpp>
 
+#include "pipeline/replay_pacer.h"
 #include "test_support.h"
 
 using namespace sd;
@@ -233,4 +234,22 @@ TEST_CASE(
   // Measured at commit time: 0.799 tracked, 0.806 carried by motion alone (tracking is off by default).
   CHECK(f1.at3 >= f1_plain.at3 - 0.01);
   fs::remove_all(d.dir.parent_path());  // kept when a REQUIRE failed, for a look
+}
+
+TEST_CASE(
+    "ReplayPacer: frames are taken at their time stamps' spacing from the first read, handed over decoded") {
+  sd::ReplayPacer pacer;
+  const sd::Nanos ms = 1'000'000;
+  // The first frame's read began at 1000 ms (media 5000 ms) and took 8 ms to decode.
+  sd::ReplayPacer::Times t = pacer.schedule(1000 * ms, 5000 * ms, 1008 * ms);
+  CHECK(t.taken == 1000 * ms);
+  CHECK(t.due == 1008 * ms);
+  // The next one, 66.7 ms later in the recording, read early (at 1009 ms) in 5 ms: taken at 1066.7 ms.
+  t = pacer.schedule(1009 * ms, 5000 * ms + 66'700'000, 1014 * ms);
+  CHECK(t.taken == 1000 * ms + 66'700'000);
+  CHECK(t.due == 1000 * ms + 66'700'000 + 5 * ms);
+  // A reader that lags (read 200 ms late): taken as stamped all the same, so its age counts the lag.
+  t = pacer.schedule(1333 * ms, 5133 * ms, 1340 * ms);
+  CHECK(t.taken == 1133 * ms);
+  CHECK(t.due == 1140 * ms);  // already past: handed over at once
 }

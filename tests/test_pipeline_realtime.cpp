@@ -16,7 +16,7 @@
 #include <set>
 #include <thread>
 
-#include "app/config_loader.h"
+#include "pipeline/config_loader.h"
 #include "test_support.h"
 
 using namespace sd;

@@ -9,12 +9,12 @@
 #include <cstdio>
 #include <fstream>
 
-#include "app/config_loader.h"
 #include "core/geodesy.h"
 #include "io/pose_log.h"
 #include "io/poses/generic_csv.h"
 #include "io/poses/nmea.h"
 #include "io/poses/registry.h"
+#include "pipeline/config_loader.h"
 #include "stages/pose_interpolator.h"
 #include "test_support.h"
 

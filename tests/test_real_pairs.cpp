@@ -18,9 +18,9 @@
 #include <set>
 #include <sstream>
 
-#include "app/config_loader.h"
-#include "app/relocalizer.h"
 #include "core/lane_metrics.h"
+#include "pipeline/config_loader.h"
+#include "pipeline/relocalizer.h"
 #include "real_lanes_truth.h"
 #include "sim/conditions.h"
 #include "stages/lane_detector.h"

@@ -11,11 +11,11 @@
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 
-#include "app/config_loader.h"
-#include "app/relocalizer.h"
 #include "core/geodesy.h"
 #include "io/folder_view_source.h"
 #include "io/pose_log.h"
+#include "pipeline/config_loader.h"
+#include "pipeline/relocalizer.h"
 #include "sim/truth.h"
 #include "stages/pose_interpolator.h"
 #include "test_support.h"
@@ -133,7 +133,8 @@ TEST_CASE(
   const int every = test::fullOr(4, 16);
   const PoseScores near_only =
       run(drive, truth, "default", {"relative_pose.max_baseline_m=0"}, every, sparse);
-  // relative_pose.max_baseline_m is off by default (config/default.yaml says why): set as for a panorama store.
+  // relative_pose.max_baseline_m is off by default (config/default.yaml says why): set as for a panorama
+  // store.
   const PoseScores ours = run(drive, truth, "default", {"relative_pose.max_baseline_m=12"}, every, sparse);
   fs::remove_all(drive);
   MESSAGE("snow, views 10 m apart: metric pose on "

@@ -7,12 +7,12 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "app/config_loader.h"
-#include "app/relocalizer.h"
 #include "core/config.h"
 #include "core/homography.h"
 #include "core/lane_metrics.h"
 #include "core/rotation.h"
+#include "pipeline/config_loader.h"
+#include "pipeline/relocalizer.h"
 #include "sim/renderer.h"
 #include "sim/scene.h"
 #include "sim/world.h"

@@ -13,11 +13,11 @@
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
-#include "app/config_loader.h"
-#include "app/relocalizer.h"
 #include "core/homography.h"
 #include "io/folder_view_source.h"
 #include "io/pose_log.h"
+#include "pipeline/config_loader.h"
+#include "pipeline/relocalizer.h"
 #include "sim/truth.h"
 #include "stages/feature_matcher.h"
 #include "stages/pose_interpolator.h"

@@ -6,8 +6,8 @@
 #include <cstdio>
 #include <opencv2/imgcodecs.hpp>
 
-#include "app/config_loader.h"
 #include "io/pose_log.h"
+#include "pipeline/config_loader.h"
 #include "sim/truth.h"
 #include "stages/pose_interpolator.h"
 #include "test_support.h"

@@ -12,8 +12,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <vector>
 
-#include "app/config_loader.h"
 #include "core/camera.h"
+#include "pipeline/config_loader.h"
 #include "sim/renderer.h"
 #include "sim/rng.h"
 #include "sim/road.h"

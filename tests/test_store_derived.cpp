@@ -8,8 +8,8 @@
 #include <algorithm>
 #include <opencv2/imgproc.hpp>
 
-#include "app/cached_views.h"
 #include "io/imagery_store.h"
+#include "pipeline/cached_views.h"
 #include "test_support.h"
 
 using namespace sd;

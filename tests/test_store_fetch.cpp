@@ -15,12 +15,12 @@
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
 
-#include "app/cached_views.h"
 #include "core/camera.h"
 #include "core/geodesy.h"
 #include "http_test_server.h"
 #include "io/http_client.h"
 #include "io/imagery_store.h"
+#include "pipeline/cached_views.h"
 #include "sim/renderer.h"
 #include "sim/rng.h"
 #include "sim/scene.h"

@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "app/config_loader.h"
+#include "pipeline/config_loader.h"
 #include "sim/truth.h"
 
 namespace sd::test {

@@ -18,12 +18,12 @@
 #include <string>
 #include <vector>
 
-#include "app/config_loader.h"
-#include "app/relocalizer.h"
 #include "core/homography.h"
 #include "core/lane_metrics.h"
 #include "core/time.h"
 #include "io/folder_view_source.h"
+#include "pipeline/config_loader.h"
+#include "pipeline/relocalizer.h"
 #include "sim/conditions.h"
 
 namespace fs = std::filesystem;

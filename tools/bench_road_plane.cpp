@@ -18,12 +18,12 @@
 #include <string>
 #include <vector>
 
-#include "app/config_loader.h"
-#include "app/relocalizer.h"
 #include "core/config.h"
 #include "core/time.h"
 #include "io/csv.h"
 #include "io/folder_view_source.h"
+#include "pipeline/config_loader.h"
+#include "pipeline/relocalizer.h"
 #include "sim/conditions.h"
 #include "sim/truth.h"
 #include "stages/road_plane_refiner.h"

@@ -22,13 +22,13 @@
 #include <string>
 #include <vector>
 
-#include "app/config_loader.h"
-#include "app/relocalizer.h"
 #include "core/geodesy.h"
 #include "core/image_util.h"
 #include "core/time.h"
 #include "io/folder_view_source.h"
 #include "io/pose_log.h"
+#include "pipeline/config_loader.h"
+#include "pipeline/relocalizer.h"
 #include "sim/truth.h"
 #include "stages/pose_interpolator.h"
 

@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "../support.h"
-#include "app/config_loader.h"
+#include "pipeline/config_loader.h"
 
 SD_FUZZ_READER(config_set) {
   std::vector<std::string> sets;

@@ -5,13 +5,13 @@
 #include <filesystem>
 #include <sstream>
 
-#include "app/cached_views.h"
-#include "app/config_loader.h"
-#include "app/json_out.h"
-#include "app/relocalizer.h"
 #include "core/camera.h"
 #include "io/image_io.h"
 #include "io/store_view_source.h"
+#include "pipeline/cached_views.h"
+#include "pipeline/config_loader.h"
+#include "pipeline/json_out.h"
+#include "pipeline/relocalizer.h"
 #include "stages/overlay_renderer.h"
 
 namespace sd {

@@ -12,7 +12,6 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "app/config_loader.h"
 #include "core/geodesy.h"
 #include "core/progress.h"
 #include "core/time.h"
@@ -24,6 +23,7 @@
 #include "io/poses/registry.h"
 #include "io/streetview_provider.h"
 #include "io/video_frame_source.h"
+#include "pipeline/config_loader.h"
 #include "stages/pose_interpolator.h"
 
 namespace sd {

@@ -5,7 +5,7 @@
 #include <memory>
 #include <string>
 
-#include "app/config_loader.h"
+#include "pipeline/config_loader.h"
 #include "sim/evaluation.h"
 #include "sim/truth.h"
 #include "stages/lane_detector.h"

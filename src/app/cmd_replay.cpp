@@ -5,9 +5,6 @@
 #include <filesystem>
 #include <opencv2/core/utility.hpp>
 
-#include "app/cached_views.h"
-#include "app/display_sink.h"
-#include "app/json_out.h"
 #include "core/camera.h"
 #include "io/imu_input.h"
 #include "io/pose_log.h"
@@ -15,6 +12,9 @@
 #include "io/store_view_source.h"
 #include "io/undistort_source.h"
 #include "io/video_frame_source.h"
+#include "pipeline/cached_views.h"
+#include "pipeline/display_sink.h"
+#include "pipeline/json_out.h"
 
 namespace sd {
 

@@ -3,7 +3,7 @@
 #include <string>
 #include <vector>
 
-#include "app/pipeline.h"
+#include "pipeline/pipeline.h"
 
 namespace sd {
 
@@ -16,7 +16,7 @@ struct ReplayArgs {
   double fov_deg = 0;
   bool realtime = false;
   bool sequential = false;  ///< the sequential runner instead of the flow graph (lossless only)
-  bool display = false;     ///< the rendered frames in a window too (app/display_sink.h)
+  bool display = false;     ///< the rendered frames in a window too (pipeline/display_sink.h)
   bool progress = true;
 };
 

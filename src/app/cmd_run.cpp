@@ -12,8 +12,6 @@
 #include <mutex>
 #include <thread>
 
-#include "app/display_sink.h"
-#include "app/json_out.h"
 #include "core/camera.h"
 #include "io/gpsd_source.h"
 #include "io/imu_input.h"
@@ -23,6 +21,8 @@
 #include "io/v4l2_camera.h"
 #include "io/video_frame_source.h"
 #include "io/video_writer.h"
+#include "pipeline/display_sink.h"
+#include "pipeline/json_out.h"
 
 namespace sd {
 

@@ -1,11 +1,11 @@
-#include "app/run_sinks.h"
+#include "pipeline/run_sinks.h"
 
 #include <cstdio>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 
-#include "app/display_sink.h"
-#include "app/json_out.h"
+#include "pipeline/display_sink.h"
+#include "pipeline/json_out.h"
 
 namespace sd {
 

@@ -15,12 +15,12 @@
 #include <string_view>
 #include <vector>
 
-#include "app/cached_views.h"
-#include "app/config_loader.h"
-#include "app/relocalizer.h"
 #include "core/frame.h"
 #include "core/latency_stats.h"
 #include "io/frame_source.h"
+#include "pipeline/cached_views.h"
+#include "pipeline/config_loader.h"
+#include "pipeline/relocalizer.h"
 #include "stages/alignment_state.h"
 #include "stages/alignment_tracker.h"
 #include "stages/motion_tracker.h"

@@ -1,4 +1,4 @@
-#include "app/display_sink.h"
+#include "pipeline/display_sink.h"
 
 #include <xcb/xcb.h>
 
@@ -8,8 +8,8 @@
 #include <opencv2/highgui.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "app/pipeline.h"
 #include "core/time.h"
+#include "pipeline/pipeline.h"
 
 namespace sd {
 

@@ -3,11 +3,11 @@
 #include <string>
 #include <vector>
 
-#include "app/pipeline_options.h"
 #include "io/folder_view_source.h"
 #include "io/mapillary_provider.h"
 #include "io/provider_view_source.h"
 #include "io/streetview_provider.h"
+#include "pipeline/pipeline_options.h"
 #include "stages/alignment_state.h"
 #include "stages/alignment_tracker.h"
 #include "stages/candidate_search.h"

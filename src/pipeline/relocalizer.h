@@ -8,7 +8,7 @@
 #include <utility>
 #include <vector>
 
-#include "app/config_loader.h"
+#include "pipeline/config_loader.h"
 #include "stages/relative_pose.h"
 
 namespace sd {

@@ -1,4 +1,4 @@
-#include "app/config_loader.h"
+#include "pipeline/config_loader.h"
 
 #include <cmath>
 

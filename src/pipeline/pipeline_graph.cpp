@@ -35,12 +35,13 @@
 #include <mutex>
 #include <thread>
 
-#include "app/display_sink.h"
-#include "app/pipeline.h"
-#include "app/run_sinks.h"
 #include "core/latest_slot.h"
 #include "core/progress.h"
 #include "core/trace.h"
+#include "pipeline/display_sink.h"
+#include "pipeline/pipeline.h"
+#include "pipeline/replay_pacer.h"
+#include "pipeline/run_sinks.h"
 
 namespace sd {
 
@@ -311,7 +312,7 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
   g.reserve_wait();  // the capture thread is outside the graph: keep wait_for_all() waiting for it
   std::thread capture([&] {
     Trace::global().nameThread("capture");
-    Nanos t0_wall = 0, t0_media = 0;
+    ReplayPacer pacer;  // real time: frames handed over as a camera delivers them
     std::uint64_t admitted = 0;
     try {
       while (!stopped() && !fail.failed()) {
@@ -319,18 +320,10 @@ void runFlowGraph(Pipeline& p, FrameSource& src, RunSinks& sinks, const RunOptio
         std::shared_ptr<Frame> f = readFrame(p, src, error, read_start);
         if (!f) break;
         if (realtime) {
-          // As a camera delivers it: taken at its time stamp (paced from the first frame's read), handed
-          // over once decoded. Its age starts when it was taken, so that decoding and any lag of the reader
-          // count in its latency and its age checks.
-          if (c.in == 0) {
-            t0_wall = read_start;
-            t0_media = f->t_media_ns;
-          }
-          const Nanos taken = t0_wall + (f->t_media_ns - t0_media);
-          const Nanos decoded = taken + (steadyNowNs() - read_start);
+          const ReplayPacer::Times t = pacer.schedule(read_start, f->t_media_ns, steadyNowNs());
           std::this_thread::sleep_until(
-              std::chrono::steady_clock::time_point(std::chrono::nanoseconds(decoded)));
-          f->t_capture_ns = taken;
+              std::chrono::steady_clock::time_point(std::chrono::nanoseconds(t.due)));
+          f->t_capture_ns = t.taken;
         } else {
           f->t_capture_ns = read_start;  // lossless: from the start of its read, credit wait included
         }

@@ -13,8 +13,8 @@
 #include <nlohmann/json_fwd.hpp>
 #include <string>
 
-#include "app/config_loader.h"
 #include "io/provider_view_source.h"
+#include "pipeline/config_loader.h"
 #include "stages/candidate_search.h"
 #include "stages/lane_detector.h"
 #include "stages/prefetcher.h"

@@ -1,4 +1,4 @@
-#include "app/relocalizer.h"
+#include "pipeline/relocalizer.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "app/cached_views.h"
+#include "pipeline/cached_views.h"
 
 #include <chrono>
 #include <cstring>

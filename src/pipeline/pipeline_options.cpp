@@ -1,4 +1,4 @@
-#include "app/pipeline_options.h"
+#include "pipeline/pipeline_options.h"
 
 namespace sd {
 

@@ -4,7 +4,7 @@
 #include <opencv2/core.hpp>
 #include <string>
 
-#include "app/relocalizer.h"
+#include "pipeline/relocalizer.h"
 
 namespace sd {
 

@@ -1,4 +1,4 @@
-#include "app/json_out.h"
+#include "pipeline/json_out.h"
 
 #include <fstream>
 #include <stdexcept>

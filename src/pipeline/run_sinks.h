@@ -5,9 +5,9 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
-#include "app/pipeline.h"
 #include "io/jsonl_writer.h"
 #include "io/video_writer.h"
+#include "pipeline/pipeline.h"
 
 namespace sd {
 
