@@ -8,6 +8,7 @@
 
 #include "io/csv.h"
 #include "io/image_folder_source.h"
+#include "io/looped_recording.h"
 #include "io/video_frame_source.h"
 #include "io/video_writer.h"
 #include "test_support.h"
@@ -58,6 +59,9 @@ TEST_CASE("video source: real clips with their frame times CSV") {
     VideoFrameSource src(video, times_csv);
     CHECK(src.frameCount() == static_cast<std::int64_t>(clip.frames));
     CHECK(src.size() == clip.size);
+    // The rate the frame times give (these clips are constant-rate: the container's within 1 %).
+    REQUIRE(src.frameRate().has_value());
+    CHECK(*src.frameRate() == doctest::Approx(VideoFrameSource(video).fps()).epsilon(0.01));
     std::size_t n = 0;
     Nanos last_media = -1, last_capture = 0;
     while (auto f = src.next()) {
@@ -76,6 +80,14 @@ TEST_CASE("video source: real clips with their frame times CSV") {
     CHECK(n == clip.frames);
     CHECK(src.read().status == FrameStatus::kEnd);  // the end repeats
   }
+}
+
+TEST_CASE("frameRateFromTimes: one over the median interval, robust to a gap, none from too few times") {
+  const double dt = 1.0 / 15;
+  CHECK(*frameRateFromTimes({0, dt, 2 * dt, 3 * dt, 3 * dt + 1.0, 4 * dt + 1.0}) == doctest::Approx(15.0));
+  CHECK_FALSE(frameRateFromTimes({}).has_value());
+  CHECK_FALSE(frameRateFromTimes({0.5}).has_value());
+  CHECK_FALSE(frameRateFromTimes({1, 1, 1}).has_value());
 }
 
 TEST_CASE("video source: container time stamps match the ffprobe frame times") {
@@ -303,4 +315,89 @@ TEST_CASE("video writer: mp4 round trip through the video source") {
   int n2 = 0;
   while (back2.next()) ++n2;
   CHECK(n2 == 5);
+}
+
+namespace {
+// Three 2x2 frames stamped 10.0, 10.1, 10.2 s.
+class ThreeFrames : public FrameSource {
+ public:
+  FrameRead read() override {
+    if (n_ == 3) return FrameRead::end();
+    auto f = std::make_shared<Frame>();
+    f->seq = n_;
+    f->t_media_ns = sToNs(10.0 + 0.1 * n_);
+    f->image = cv::Mat(2, 2, CV_8UC3, cv::Scalar(n_, 0, 0));
+    ++n_;
+    return FrameRead::ok(std::move(f));
+  }
+  std::optional<std::int64_t> frameCount() const override { return 3; }
+  std::optional<double> frameRate() const override { return 10.0; }
+  std::string describe() const override { return "three frames"; }
+
+ private:
+  std::uint64_t n_ = 0;
+};
+}  // namespace
+
+TEST_CASE("looped recording: passes end to end, time and sequence ids running on, samples shifted alike") {
+  const double period = loopPeriodS(10.0, 10.2, 10.0);
+  CHECK(period == doctest::Approx(0.3));
+  int opened = 0;
+  LoopedFrameSource src(
+      [&] {
+        ++opened;
+        return std::make_unique<ThreeFrames>();
+      },
+      3, period);
+  CHECK(src.frameCount() == 9);
+  CHECK(src.frameRate() == 10.0);
+  std::vector<Nanos> t;
+  std::uint64_t seq = 0;
+  while (auto f = src.next()) {
+    CHECK((*f)->seq == seq++);
+    CHECK(static_cast<std::uint64_t>((*f)->image.at<cv::Vec3b>(0, 0)[0]) ==
+          (seq - 1) % 3);  // pass k shows the recording's frames again
+    t.push_back((*f)->t_media_ns);
+  }
+  CHECK(src.lastError() == "");
+  CHECK(opened == 3);
+  REQUIRE(t.size() == 9);
+  for (size_t i = 0; i < t.size(); ++i) CHECK(t[i] == sToNs(10.0 + 0.1 * static_cast<double>(i)));
+  CHECK(src.read().status == FrameStatus::kEnd);
+
+  // A pass that cannot be opened ends the run with the reason, not as a normal end.
+  int calls = 0;
+  LoopedFrameSource broken(
+      [&]() -> std::unique_ptr<FrameSource> {
+        if (calls++ > 0) throw std::runtime_error("clip.mp4: cannot open");
+        return std::make_unique<ThreeFrames>();
+      },
+      2, period);
+  int frames = 0;
+  while (broken.next()) ++frames;
+  CHECK(frames == 3);
+  CHECK(broken.lastError() == "looped recording: pass 2: clip.mp4: cannot open");
+  CHECK_THROWS_WITH_AS(LoopedFrameSource([] { return std::make_unique<ThreeFrames>(); }, 0, period),
+                       "looped recording: passes must be >= 1, got 0", std::invalid_argument);
+
+  // Fixes: pass 0 keeps those before the recording; later passes those within it, shifted; the last pass
+  // keeps those after it. Times keep increasing.
+  PoseLog log;
+  for (double ts : {9.5, 10.0, 10.15, 10.29, 10.5}) {
+    PoseSample p;
+    p.t_s = ts;
+    log.samples.push_back(p);
+  }
+  const PoseLog looped = loopPoseLog(log, 3, 10.0, period);
+  std::vector<double> lt;
+  for (const auto& p : looped.samples) lt.push_back(p.t_s);
+  const std::vector<double> want = {9.5, 10.0, 10.15, 10.29, 10.3, 10.45, 10.59, 10.6, 10.75, 10.89, 11.1};
+  REQUIRE(lt.size() == want.size());
+  for (size_t i = 0; i < lt.size(); ++i) CHECK(lt[i] == doctest::Approx(want[i]));
+  ImuLog imu;
+  imu.samples = {{10.0, 1.0, 2.0}, {10.2, 3.0, 4.0}};
+  const ImuLog li = loopImuLog(imu, 2, 10.0, period);
+  REQUIRE(li.samples.size() == 4);
+  CHECK(li.samples[3].t_s == doctest::Approx(10.5));
+  CHECK(li.samples[3].pitch_deg == 3.0);
 }

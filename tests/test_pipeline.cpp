@@ -35,6 +35,12 @@ int videoFrames(const fs::path& file) {
   return n;
 }
 
+// A video's frame rate as its container gives it (ffmpeg's reader; what a player uses).
+double videoFps(const fs::path& file) {
+  cv::VideoCapture cap(file.string(), cv::CAP_FFMPEG);
+  return cap.isOpened() ? cap.get(cv::CAP_PROP_FPS) : -1;
+}
+
 }  // namespace
 
 TEST_CASE(
@@ -69,6 +75,11 @@ TEST_CASE(
       CHECK(lines[i]["latency_ms"]["end_to_end"].get<double>() > 0);
     }
     CHECK(videoFrames(out / "overlay.mp4") == 40);
+    // ... at the drive's rate, so that it plays in real time (it was written at 25 fps whatever the source).
+    const double drive_fps = videoFps(d.dir / "live" / "video.mp4");
+    REQUIRE(drive_fps > 0);
+    CHECK(drive_fps != doctest::Approx(25.0));  // else this check could not fail
+    CHECK(videoFps(out / "overlay.mp4") == doctest::Approx(drive_fps).epsilon(0.01));
     // The drive ends 0.6 s after its last GPS fix (interpolator horizon 0.5 s): those frames have no pose,
     // say why, are counted as drops, and keep the overlay by the tracked motion.
     const int poseless = countPoseless(lines);
@@ -252,4 +263,33 @@ TEST_CASE(
   t = pacer.schedule(1333 * ms, 5133 * ms, 1340 * ms);
   CHECK(t.taken == 1133 * ms);
   CHECK(t.due == 1140 * ms);  // already past: handed over at once
+}
+
+TEST_CASE("replay --loop: the drive played three times as one, time running on, poses found in every pass") {
+  const Drive d = makeWornDrive("pipe-loop", 12);
+  const fs::path out = d.dir.parent_path() / "loop";
+  const RunResult r = runSafedrive(shellJoin(d.replayArgs(out, {"--loop", "3"})));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  CHECK(r.output.find("frames in 36, out 36") != std::string::npos);
+  const std::vector<json> lines = readJsonl(out / "frames.jsonl");
+  REQUIRE(lines.size() == 36);
+  int posed[3] = {0, 0, 0};
+  for (std::size_t i = 0; i < lines.size(); ++i) {
+    CAPTURE(i);
+    CHECK(lines[i]["frame"] == i);
+    if (i > 0) CHECK(lines[i]["t_s"].get<double>() > lines[i - 1]["t_s"].get<double>());
+    if (i >= 12)  // pass k's frame is pass 0's one a period later
+      CHECK(lines[i]["t_s"].get<double>() - lines[i - 12]["t_s"].get<double>() ==
+            doctest::Approx(12.0 / d.fps).epsilon(1e-6));
+    posed[i / 12] += !lines[i]["pose"].is_null();
+  }
+  CHECK(posed[0] > 0);
+  CHECK(posed[1] == posed[0]);  // the fixes were looped with the frames
+  CHECK(posed[2] == posed[0]);
+  CHECK(videoFrames(out / "overlay.mp4") == 36);
+
+  const RunResult bad = runSafedrive(shellJoin(d.replayArgs(out, {"--loop", "0"})));
+  CHECK(bad.exit_code != 0);
+  CHECK(bad.output.find("--loop") != std::string::npos);
 }

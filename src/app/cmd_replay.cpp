@@ -7,6 +7,7 @@
 
 #include "core/camera.h"
 #include "io/imu_input.h"
+#include "io/looped_recording.h"
 #include "io/pose_log.h"
 #include "io/poses/registry.h"
 #include "io/store_view_source.h"
@@ -73,6 +74,20 @@ RunSummary runReplay(const ReplayArgs& a) {
   if (a.display)
     if (const std::string why = displayUnavailable(); !why.empty()) throw std::runtime_error(why);
   VideoFrameSource source(a.video, a.frames_csv);
+  // --loop N: the drive played N times as one longer one (io/looped_recording.h): its frames, fixes and IMU
+  // samples each pass shifted by the recording's length plus one frame interval.
+  double loop_first_s = 0, loop_period_s = 0;
+  if (a.loop > 1) {
+    const std::optional<double> rate = source.frameRate();
+    const std::optional<std::int64_t> n = source.frameCount();
+    if (!rate || !n || *n < 1)
+      throw std::runtime_error("--loop: " + a.video +
+                               " gives no frame count or rate (give its --frames-csv)");
+    const std::vector<double>& t = source.timesS();
+    loop_first_s = t.empty() ? 0.0 : t.front();
+    const double last_s = t.empty() ? static_cast<double>(*n - 1) / *rate : t.back();
+    loop_period_s = loopPeriodS(loop_first_s, last_s, *rate);
+  }
   if (!a.pose_mode.empty()) cfg.pose.mode = a.pose_mode;
   if (std::string err = cfg.pose.check(); !err.empty()) throw std::runtime_error("--pose-mode: " + err);
   PoseReadOptions read_opt;
@@ -85,6 +100,10 @@ RunSummary runReplay(const ReplayArgs& a) {
   ImuInputOptions imu_opt;
   imu_opt.speed_log = &read.poses;
   ImuLog imu = a.imu.empty() ? std::move(read.imu) : readImuInput(a.imu, imu_opt);
+  if (a.loop > 1) {
+    read.poses = loopPoseLog(read.poses, a.loop, loop_first_s, loop_period_s);
+    imu = loopImuLog(imu, a.loop, loop_first_s, loop_period_s);
+  }
   PoseInterpolator interp(cfg.pose, std::move(read.poses), std::move(imu));
   std::shared_ptr<ProviderViewSource> filled;  // set when a network provider fills the store
   std::shared_ptr<const ViewSource> views = openDatabase(a.db_dir, cfg, &filled);
@@ -107,7 +126,12 @@ RunSummary runReplay(const ReplayArgs& a) {
   // q, Esc or closing the window stops the run as SIGINT does (it sets the same flag)
   std::unique_ptr<DisplaySink> display = a.display ? std::make_unique<DisplaySink>(&g_stop) : nullptr;
   opt.display = display.get();
-  UndistortSource live(source,
+  std::unique_ptr<LoopedFrameSource> looped;
+  if (a.loop > 1)
+    looped = std::make_unique<LoopedFrameSource>(
+        [&a] { return std::make_unique<VideoFrameSource>(a.video, a.frames_csv); }, a.loop, loop_period_s);
+  FrameSource& recording = looped ? static_cast<FrameSource&>(*looped) : source;
+  UndistortSource live(recording,
                        cfg.camera.calibration);  // a calibration: frames undistorted before the method
   RunSummary s = runPipeline(pipeline, live, opt);
   if (filled) {
@@ -180,6 +204,9 @@ void addReplayCommand(CLI::App& app) {
   cmd->add_flag("--sequential", a->sequential,
                 "run the stages in order on one thread (deterministic, lossless)");
   cmd->add_flag("--no-progress{false}", a->progress, "no progress bar");
+  cmd->add_option("--loop", a->loop,
+                  "play the recording N times end to end as one longer drive (soak runs: tools/soak.sh)")
+      ->check(CLI::Range(1, 1000000));
   cmd->callback([a]() {
     if (a->sequential && a->realtime) throw std::runtime_error("replay: --sequential cannot be --realtime");
     const RunSummary s = runReplay(*a);

@@ -18,6 +18,7 @@ struct ReplayArgs {
   bool sequential = false;  ///< the sequential runner instead of the flow graph (lossless only)
   bool display = false;     ///< the rendered frames in a window too (pipeline/display_sink.h)
   bool progress = true;
+  int loop = 1;  ///< the recording played this many times end to end, as one longer drive (soak runs)
 };
 
 /// Runs a recorded drive through the pipeline and writes frames.jsonl, overlay.mp4, masks/, summary.json

@@ -78,6 +78,7 @@ class FileCamera : public FrameSource {
     return FrameRead::ok(std::move(f));
   }
   std::optional<std::int64_t> frameCount() const override { return video_.frameCount(); }
+  std::optional<double> frameRate() const override { return video_.frameRate(); }
   std::string describe() const override { return video_.describe() + " as a live camera"; }
   cv::Size size() const { return video_.size(); }
   double fps() const { return video_.fps(); }
@@ -116,6 +117,7 @@ class RecordingSource : public FrameSource {
     return r;
   }
   std::optional<std::int64_t> frameCount() const override { return inner_.frameCount(); }
+  std::optional<double> frameRate() const override { return inner_.frameRate(); }
   std::string describe() const override { return inner_.describe() + ", recorded to " + dir_; }
   std::int64_t frames() const { return frames_; }
   void close() {

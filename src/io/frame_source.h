@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "core/frame.h"
 
@@ -29,6 +30,10 @@ struct FrameRead {
   static FrameRead end() { return {FrameStatus::kEnd, nullptr, {}}; }
   static FrameRead fail(std::string why) { return {FrameStatus::kError, nullptr, std::move(why)}; }
 };
+
+/// The frame rate that time stamps in seconds imply: one over their median interval (nullopt with fewer
+/// than two, or intervals that are not positive).
+std::optional<double> frameRateFromTimes(const std::vector<double>& times_s);
 
 class FrameSource {
  public:
@@ -51,6 +56,9 @@ class FrameSource {
 
   /// Number of frames the source will produce, when known in advance.
   virtual std::optional<std::int64_t> frameCount() const = 0;
+  /// Frames per second, when known: a video's frame times (their median interval) or its container's rate,
+  /// a camera's negotiated rate. The overlay video is written at it (25 when unknown).
+  virtual std::optional<double> frameRate() const { return std::nullopt; }
   /// Short description for logs ("video clip.mp4 (221 frames, 960x540, times from clip.frame_times.csv)").
   virtual std::string describe() const = 0;
 

@@ -25,6 +25,7 @@ class ImageFolderSource : public FrameSource {
 
   FrameRead read() override;
   std::optional<std::int64_t> frameCount() const override { return static_cast<std::int64_t>(files_.size()); }
+  std::optional<double> frameRate() const override { return frameRateFromTimes(times_s_); }
   std::string describe() const override;
 
   const std::vector<std::string>& files() const { return files_; }

@@ -32,6 +32,7 @@ class UndistortSource : public FrameSource {
 
   FrameRead read() override;
   std::optional<std::int64_t> frameCount() const override { return inner_.frameCount(); }
+  std::optional<double> frameRate() const override { return inner_.frameRate(); }
   std::string describe() const override;
 
   bool active() const { return calibrated_; }

@@ -106,6 +106,9 @@ class V4l2Camera : public FrameSource {
 
   FrameRead read() override;
   std::optional<std::int64_t> frameCount() const override { return std::nullopt; }
+  std::optional<double> frameRate() const override {
+    return fmt_.fps > 0 ? std::optional<double>(fmt_.fps) : std::nullopt;
+  }
   std::string describe() const override;
 
   const V4l2Format& format() const { return fmt_; }  ///< what was negotiated

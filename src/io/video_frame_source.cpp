@@ -73,6 +73,12 @@ std::optional<std::int64_t> VideoFrameSource::frameCount() const {
   return std::nullopt;
 }
 
+std::optional<double> VideoFrameSource::frameRate() const {
+  if (auto r = frameRateFromTimes(times_s_)) return r;
+  if (fps_ > 0) return fps_;
+  return std::nullopt;
+}
+
 std::string VideoFrameSource::describe() const {
   char buf[96];
   std::snprintf(buf, sizeof buf, " (%dx%d, %.3f fps, ", size_.width, size_.height, fps_);

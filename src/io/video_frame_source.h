@@ -28,10 +28,14 @@ class VideoFrameSource : public FrameSource {
 
   FrameRead read() override;
   std::optional<std::int64_t> frameCount() const override;
+  /// From the frame times CSV when given, else the container's rate (nullopt when it gives none).
+  std::optional<double> frameRate() const override;
   std::string describe() const override;
 
   double fps() const { return fps_; }
   cv::Size size() const { return size_; }
+  /// The frame times CSV's times in seconds (empty: the container's time stamps are used).
+  const std::vector<double>& timesS() const { return times_s_; }
   const std::string& path() const { return path_; }
   /// Frames whose container time stamp did not increase and was continued at the nominal rate.
   int estimatedTimestamps() const { return estimated_; }

@@ -398,7 +398,8 @@ nlohmann::json prefetchJson(const ViewPrefetcher& pf) {
 
 RunSummary runPipeline(Pipeline& p, FrameSource& source, const RunOptions& opt) {
   if (!opt.trace_file.empty()) Trace::global().enable();
-  RunSinks sinks(opt.out_dir, 0.0, p.options().write_masks);
+  // overlay.mp4 at the source's rate (a 15 fps drive was written at 25 fps, so it played 1.7x fast).
+  RunSinks sinks(opt.out_dir, source.frameRate().value_or(0.0), p.options().write_masks);
   sinks.setDisplay(opt.display);
   Counters c;
   std::string error;
