@@ -3,6 +3,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -118,4 +119,65 @@ TEST_CASE("eval: a malformed run file is an error naming the file and line") {
                                                (dir / "run").string() + "'");
   CHECK(r.exit_code != 0);
   CHECK(r.output.find("frames.jsonl:2") != std::string::npos);
+}
+
+TEST_CASE("eval: a GPS outage is scored by the frames inside it against the frames around it") {
+  const fs::path dir = test::tempDir("eval-gap");
+  SynthConfig cfg = loadScenario(
+      "",
+      {"live.frames=30", "live.width=320", "live.height=240", "live.video=false", "database.end_m=6",
+       "panoramas.enabled=false", "live.fps=15", "gps.rate_hz=10", "gps.dropout_rate=0"},
+      3);
+  synthesize(cfg, (dir / "synth").string());
+  const TruthSet truth = TruthSet::load((dir / "synth").string());
+  REQUIRE(truth.live().size() == 30);
+  const double t_end = truth.live().back().t_s;
+  REQUIRE(t_end > 1.5);
+  // The log rewritten with fixes every 0.1 s (at 0.05, 0.15, ...: between frames) but none between 0.85
+  // and 1.45 s.
+  {
+    std::ofstream g(dir / "synth" / "live" / "gps.csv");
+    g << "t_s,lat,lon\n" << std::setprecision(12);
+    const auto& p = truth.live().front().pose;
+    for (int k = 0; 0.05 + k * 0.1 <= t_end + 0.2; ++k)
+      if (k <= 8 || k >= 14) g << 0.05 + k * 0.1 << "," << p.lat_deg << "," << p.lon_deg << "\n";
+  }
+  // The run: the truth mask on every frame but those inside the gap, which have none.
+  const fs::path run = dir / "run";
+  fs::create_directories(run / "masks");
+  std::ofstream jl(run / "frames.jsonl");
+  int inside = 0, around = 0;
+  for (std::size_t i = 0; i < truth.live().size(); ++i) {
+    const TruthFrame& tf = truth.live()[i];
+    const bool in_gap = tf.t_s > 0.85 && tf.t_s < 1.45;
+    inside += in_gap;
+    around += !in_gap && tf.t_s > 0.85 - 0.6 && tf.t_s < 1.45 + 0.6;
+    nlohmann::json j = {{"frame", i}, {"t_s", tf.t_s}, {"source", in_gap ? "none" : "relocalized"}};
+    if (in_gap) {
+      j["lane_mask"] = nullptr;
+    } else {
+      const std::string f = "masks/" + std::to_string(i) + ".png";
+      cv::imwrite((run / f).string(), truth.mask(tf));
+      j["lane_mask"] = f;
+    }
+    jl << j.dump() << "\n";
+  }
+  jl.close();
+  REQUIRE(inside > 0);
+  const test::RunResult r =
+      test::runSafedrive("eval --truth '" + (dir / "synth").string() + "' --run '" + run.string() + "'");
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  const nlohmann::json m = nlohmann::json::parse(std::ifstream(run / "metrics.json"));
+  const auto& gaps = m["summary"]["gps_gaps"];
+  REQUIRE(gaps.size() == 1);
+  CHECK(gaps[0]["start_s"].get<double>() == doctest::Approx(0.85));
+  CHECK(gaps[0]["end_s"].get<double>() == doctest::Approx(1.45));
+  CHECK(gaps[0]["frames_in"] == inside);
+  CHECK(gaps[0]["frames_around"] == around);
+  CHECK(gaps[0]["system_f1_3px_in"].get<double>() == 0.0);
+  CHECK(gaps[0]["system_f1_3px_around"].get<double>() == doctest::Approx(1.0));
+  CHECK(r.output.find("GPS gap 0.850-1.450 s: F1@3px 0.000 over its " + std::to_string(inside) +
+                      " frames, 1.000 over the " + std::to_string(around) + " around it") !=
+        std::string::npos);
 }

@@ -145,6 +145,7 @@ void addDemoCommand(CLI::App& app) {
         "@5px\n",
         num(sum["system"], "f1_3px"), num(sum["system"], "f1_5px"), num(sum["baseline"], "f1_3px"),
         num(sum["baseline"], "f1_5px"));
+    std::printf("%s", sim::gpsGapsText(sum, "  ").c_str());
     std::printf("  latency end to end: p50 %.1f ms, p95 %.1f ms, p99 %.1f ms; throughput %.1f frames/s\n",
                 num(e2e, "p50_ms"), num(e2e, "p95_ms"), num(e2e, "p99_ms"),
                 s.json["throughput_fps"].get<double>());

@@ -66,6 +66,7 @@ void addEvalCommand(CLI::App& app) {
         s["frames_scored"].get<int>(), num(s["system"]["f1_3px"]), num(s["system"]["f1_5px"]),
         s["baseline"].is_null() ? -1.0 : num(s["baseline"]["f1_3px"]),
         s["baseline"].is_null() ? -1.0 : num(s["baseline"]["f1_5px"]), out.c_str());
+    std::printf("%s", sim::gpsGapsText(s, "  ").c_str());
   });
 }
 

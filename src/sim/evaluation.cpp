@@ -158,6 +158,61 @@ struct Stats {
   }
 };
 
+// The live GPS log's outages (issue 8: "the demo drive's GPS gap"): consecutive fixes farther apart than
+// kGapFactor times their median interval. Each is scored by the frames inside it against the frames around
+// it (as far before and after it as it is long, outside any other gap), for the run and the baseline: a
+// pipeline that bridges the gap (visual odometry, the tracked alignment) scores the same inside as around.
+constexpr double kGapFactor = 2.5;
+
+nlohmann::json gpsGapsJson(const std::vector<GpsRow>& gps, const std::vector<double>& t_s,
+                           const std::vector<double>& f1_sys, const std::vector<double>& f1_base) {
+  nlohmann::json out = nlohmann::json::array();
+  if (gps.size() < 3) return out;
+  std::vector<double> dt;
+  for (size_t i = 1; i < gps.size(); ++i) dt.push_back(gps[i].t - gps[i - 1].t);
+  std::vector<double> sorted = dt;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
+                   sorted.end());
+  const double median_dt = sorted[sorted.size() / 2];
+  if (!(median_dt > 0)) return out;
+  std::vector<std::pair<double, double>> gaps;
+  for (size_t i = 1; i < gps.size(); ++i)
+    if (dt[i - 1] > kGapFactor * median_dt) gaps.emplace_back(gps[i - 1].t, gps[i].t);
+  auto inGap = [&](double t) {
+    for (const auto& [a, b] : gaps)
+      if (t > a && t < b) return true;
+    return false;
+  };
+  for (const auto& [a, b] : gaps) {
+    const double len = b - a;
+    Stats in_sys, in_base, around_sys, around_base;
+    for (size_t i = 0; i < t_s.size(); ++i) {
+      const double t = t_s[i];
+      if (!std::isfinite(t)) continue;
+      if (t > a && t < b) {
+        in_sys.add(f1_sys[i]);
+        in_base.add(f1_base[i]);
+      } else if (t > a - len && t < b + len && !inGap(t)) {
+        around_sys.add(f1_sys[i]);
+        around_base.add(f1_base[i]);
+      }
+    }
+    auto mean = [](const Stats& st) {
+      return st.v.empty() ? nlohmann::json(nullptr) : nlohmann::json(st.mean());
+    };
+    nlohmann::json g = {{"start_s", a},
+                        {"end_s", b},
+                        {"frames_in", in_sys.v.size()},
+                        {"frames_around", around_sys.v.size()},
+                        {"system_f1_3px_in", mean(in_sys)},
+                        {"system_f1_3px_around", mean(around_sys)},
+                        {"baseline_f1_3px_in", mean(in_base)},
+                        {"baseline_f1_3px_around", mean(around_base)}};
+    out.push_back(g);
+  }
+  return out;
+}
+
 struct LaneStats {
   Stats p3, r3, f3, p5, r5, f5, dist;
   long with_mask = 0, frames = 0;
@@ -330,6 +385,22 @@ cv::Mat plotSeries(const std::vector<std::vector<double>>& series, const std::ve
   return img;
 }
 
+std::string gpsGapsText(const nlohmann::json& summary, const std::string& indent) {
+  std::string text;
+  if (!summary.contains("gps_gaps") || !summary["gps_gaps"].is_array()) return text;
+  auto f = [](const nlohmann::json& j) {
+    return j.is_number() ? fmt("%.3f", j.get<double>()) : std::string("-");
+  };
+  for (const auto& g : summary["gps_gaps"]) {
+    text += indent + fmt("GPS gap %.3f", g["start_s"].get<double>()) +
+            fmt("-%.3f s: F1@3px ", g["end_s"].get<double>()) + f(g["system_f1_3px_in"]) + " over its " +
+            std::to_string(g["frames_in"].get<long>()) + " frames, " + f(g["system_f1_3px_around"]) +
+            " over the " + std::to_string(g["frames_around"].get<long>()) + " around it; live frame alone " +
+            f(g["baseline_f1_3px_in"]) + " / " + f(g["baseline_f1_3px_around"]) + "\n";
+  }
+  return text;
+}
+
 nlohmann::json evaluateRun(const TruthSet& truth, const std::string& run_dir,
                            const BaselineDetector& baseline, const std::string& out_dir,
                            const EvalOptions& opt) {
@@ -344,7 +415,7 @@ nlohmann::json evaluateRun(const TruthSet& truth, const std::string& run_dir,
   std::map<std::string, long> sources;
   long unknown_frames = 0;
   nlohmann::json frames = nlohmann::json::array();
-  std::vector<double> f1_sys(live.size(), kNaN), f1_base(live.size(), kNaN);
+  std::vector<double> f1_sys(live.size(), kNaN), f1_base(live.size(), kNaN), t_frame(live.size(), kNaN);
   std::vector<cv::Mat> pred_masks(live.size()), base_masks(live.size());
   std::vector<int> scored;
   std::vector<bool> seen(live.size(), false);
@@ -412,6 +483,7 @@ nlohmann::json evaluateRun(const TruthSet& truth, const std::string& run_dir,
       fj["gps_position_error_m"] = ge;
     }
     f1_sys[fi] = ss.at3.f1;
+    t_frame[fi] = tf.t_s;
     pred_masks[fi] = pred;
     base_masks[fi] = bmask;
     scored.push_back(rf.frame);
@@ -431,6 +503,7 @@ nlohmann::json evaluateRun(const TruthSet& truth, const std::string& run_dir,
                       : nlohmann::json(static_cast<double>(aligned) / static_cast<double>(scored.size()))},
       {"system_lateral_error", lat_sys.json(kLateralAheadM)},
       {"baseline_lateral_error", baseline ? lat_base.json(kLateralAheadM) : nlohmann::json(nullptr)},
+      {"gps_gaps", gpsGapsJson(gps, t_frame, f1_sys, f1_base)},
       {"frames_scored", scored.size()},
       {"truth_frames_missing_in_run", missing},
       {"run_frames_without_truth", unknown_frames}};

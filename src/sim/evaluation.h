@@ -51,6 +51,10 @@ nlohmann::json evaluateRun(const TruthSet& truth, const std::string& run_dir,
                            const BaselineDetector& baseline, const std::string& out_dir,
                            const EvalOptions& opt = {});
 
+/// One line per GPS outage of metrics["summary"]["gps_gaps"] ("GPS gap 13.000-17.000 s: F1@3px 0.812 over its
+/// 59 frames, 0.845 over the 90 around it; live frame alone 0.000 / 0.000"), each starting with `indent`.
+std::string gpsGapsText(const nlohmann::json& summary, const std::string& indent);
+
 /// A line plot of per-frame values (NaN = gap) with a legend, as a BGR image.
 cv::Mat plotSeries(const std::vector<std::vector<double>>& series, const std::vector<std::string>& names,
                    const std::vector<cv::Scalar>& colours, const std::string& title,
