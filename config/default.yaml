@@ -151,6 +151,13 @@ road_plane:
   same_pose_start: true
 
 lanes:
+  # on a dark frame, stop lines and arrows with a ragged outline (boundary 1.15x their rectangle's perimeter
+  # or more) are snow or slush the headlights light, not paint (day frames keep every marking: real words and
+  # far arrows are ragged too; snow is not lit into bright patches by day). 60-frame drives, seeds 1/2/3,
+  # F1@3px: mixed 0.407/0.362/0.355 -> 0.418/0.414/0.378, live-only mixed 0.289/0.231/0.248 ->
+  # 0.274/0.274/0.266; clear, worn, snow, night and fog identical (their frames are not that dark); applied
+  # to day frames too, snow seed 1 +0.001 but the clear live frames' marking recall 0.496 -> 0.424
+  marking_max_ragged: 1.15
   # the classifying lane detector of issue 7 (every key not named keeps its built-in default): paint stands
   # out of the road within a square window that scales with the row (a quarter of the width at the bottom
   # row); stop lines, crosswalks, arrows and words are classified and drawn, never lanes; far dashes join the

@@ -10,6 +10,7 @@
 #include <memory>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <vector>
 
 #include "core/camera.h"
@@ -244,4 +245,81 @@ TEST_CASE(
   CHECK(db.lane_p >= 0.96);
   CHECK(live.all_f1 >= 0.95);
   CHECK(db.all_f1 >= 0.97);
+}
+
+namespace {
+// Stop-line and arrow pixels the detector reports on live frames of `scenario` (seeds 1-3, `n` frames each
+// spread over the drive), and how many of them lie off the truth's paint (more than 3 px from any painted
+// pixel) or on it; with clear frames also the recall of the truth's markings in the marker mask.
+struct MarkingPixels {
+  long off_paint = 0, on_paint = 0;
+  double marking_recall = 0;
+  int marking_frames = 0;
+  double paint_f1 = 0;  // the marker mask against all the truth's paint at 3 px, mean over the frames
+  int frames = 0;
+};
+MarkingPixels markingPixels(const LaneDetector& det, const std::string& scenario, int n) {
+  MarkingPixels r;
+  for (std::uint64_t seed : {1, 2, 3}) {
+    const SynthConfig cfg =
+        loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/" + scenario + ".yaml", {}, seed);
+    auto world = std::make_shared<const World>(cfg.world, cfg.seed);
+    const Scene scene(world, hashCombine(cfg.seed, hashName("live")));
+    const Renderer renderer(scene);
+    const LiveTrajectory traj(*world, cfg.live, cfg.seed);
+    const CameraIntrinsics K = CameraIntrinsics::fromFov(cfg.live.fov_deg, cfg.live.width, cfg.live.height);
+    for (int k = 0; k < n; ++k) {
+      const int i = k * (cfg.live.frames - 1) / (n - 1);
+      const RenderOutput out = renderer.render(traj.at(i / cfg.live.fps).pose, K, cfg.conditions,
+                                               hashCombine(cfg.seed, hashName("liveframe"), i));
+      const LaneDetection d = det.detect(out.image);
+      const cv::Mat marks = (d.class_mask == static_cast<int>(MarkingClass::kStopLine)) |
+                            (d.class_mask == static_cast<int>(MarkingClass::kArrow));
+      cv::Mat near_paint;
+      cv::dilate(out.marker != 0, near_paint, cv::getStructuringElement(cv::MORPH_ELLIPSE, {7, 7}));
+      const long all = cv::countNonZero(marks);
+      const long on = cv::countNonZero(marks & near_paint);
+      r.on_paint += on;
+      r.off_paint += all - on;
+      r.paint_f1 += scoreLanePixels(d.marker_mask, out.marker != 0, 3.0).f1;
+      ++r.frames;
+      const cv::Mat truth_marks = out.marker >= kStopLine;
+      if (cv::countNonZero(truth_marks) >= 100) {
+        r.marking_recall += scoreLanePixels(d.marker_mask, truth_marks, 3.0).recall;
+        ++r.marking_frames;
+      }
+    }
+  }
+  r.marking_recall /= std::max(1, r.marking_frames);
+  r.paint_f1 /= std::max(1, r.frames);
+  return r;
+}
+}  // namespace
+
+TEST_CASE(
+    "sim lanes: on dark frames ragged stop lines and arrows are snow, not paint: in mixed weather fewer off "
+    "the truth's paint and a better paint F1, day frames untouched") {
+  SafeDriveConfig cfg = loadConfig(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/default.yaml");
+  REQUIRE(cfg.lanes.marking_max_ragged > 0);
+  const LaneDetector with(cfg.lanes);
+  cfg.lanes.marking_max_ragged = 0;
+  const LaneDetector without(cfg.lanes);
+  const int n = test::fullOr(8, 3);
+  const MarkingPixels mixed_off = markingPixels(without, "mixed", n),
+                      mixed_on = markingPixels(with, "mixed", n);
+  const MarkingPixels clear_off = markingPixels(without, "clear", n),
+                      clear_on = markingPixels(with, "clear", n);
+  // Measured (seeds 1-3, 8 frames each): off the paint 67999 -> 14222 px, on it 11084 -> 1294 (the real stop
+  // lines under snow are ragged too), paint F1 @3px 0.277 -> 0.307.
+  MESSAGE("mixed: stop-line and arrow pixels off / on the truth's paint "
+          << mixed_off.off_paint << " / " << mixed_off.on_paint << " without the ragged test, "
+          << mixed_on.off_paint << " / " << mixed_on.on_paint << " with it; paint F1 @3px "
+          << mixed_off.paint_f1 << " -> " << mixed_on.paint_f1 << "; clear frames' marking recall "
+          << clear_off.marking_recall << " -> " << clear_on.marking_recall << " (" << clear_on.marking_frames
+          << " frames)");
+  REQUIRE(mixed_off.off_paint > 0);  // mixed weather does give false markings: the case under test
+  CHECK(mixed_on.off_paint <= mixed_off.off_paint / 2);
+  CHECK(mixed_on.paint_f1 > mixed_off.paint_f1);
+  CHECK(clear_on.marking_recall == clear_off.marking_recall);  // day frames: no test at all
+  CHECK(clear_on.paint_f1 == clear_off.paint_f1);
 }

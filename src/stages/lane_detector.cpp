@@ -521,8 +521,10 @@ struct MarkingGroup {
 // the horizon in view) is a stop line; wide blobs side by side are a crosswalk (solid bars) or a word
 // (letters); a single piece whose head is much wider than its shaft is an arrow. The rest stay lane pieces
 // (cls kNone) for the lane grouping. Sizes are judged in line widths at the blob's row.
+// max_ragged: the marking_max_ragged in force (0 on a day frame).
 std::vector<MarkingGroup> classifyBlobs(Blobs& b, const std::vector<std::vector<Run>>& runs,
-                                        const RowScale& rs, int y0, int w, const LaneDetectorOptions& o) {
+                                        const RowScale& rs, int y0, int w, const LaneDetectorOptions& o,
+                                        double max_ragged) {
   std::vector<MarkingGroup> groups;
   const size_t n = b.blobs.size();
   std::vector<double> fill(n, 1.0), scale(n, 1.0);
@@ -556,10 +558,18 @@ std::vector<MarkingGroup> classifyBlobs(Blobs& b, const std::vector<std::vector<
       }
       continue;
     }
+    // Stop lines and arrows are straight-edged: a ragged blob of their shape is snow or slush.
+    const double ragged =
+        static_cast<double>(bl.boundary) / std::max(1.0, 2.0 * (bl.length + bl.width) - 4.0);
+    const bool too_ragged = max_ragged > 0 && ragged > max_ragged;
     // Stop lines are white (a yellow transverse line is the centre line of a crossing street), and judged
     // away from the horizon, where a sign or a car looks as flat as paint.
     if (elong >= 3 && !longitudinal && nw <= 3.0 && nlen >= 8 && bl.yellow * 2 < bl.area &&
         rs.at(cy) >= 0.08) {
+      if (too_ragged) {
+        bl.keep = false;
+        continue;
+      }
       bl.cls = MarkingClass::kStopLine;
       groups.push_back({MarkingClass::kStopLine, {static_cast<int>(l)}});
       continue;
@@ -577,6 +587,10 @@ std::vector<MarkingGroup> classifyBlobs(Blobs& b, const std::vector<std::vector<
       std::sort(wn.begin(), wn.end());
       const bool head = bl.yellow * 2 < bl.area && wn.back() >= 2.5 * wn[wn.size() / 4];
       if ((mx >= 2.2 * med || head) && mx >= 3 * scale[l]) {
+        if (too_ragged) {
+          bl.keep = false;
+          continue;
+        }
         bl.cls = MarkingClass::kArrow;
         groups.push_back({MarkingClass::kArrow, {static_cast<int>(l)}});
         continue;
@@ -1093,6 +1107,8 @@ std::string LaneDetectorOptions::check() const {
     return "line_width must be in (0, 0.5], got " + formatNumber(line_width);
   if (!(max_line_width_ratio >= 1))
     return "max_line_width_ratio must be >= 1, got " + formatNumber(max_line_width_ratio);
+  if (!(marking_max_ragged == 0 || (marking_max_ragged >= 0.5 && marking_max_ragged <= 10)))
+    return "marking_max_ragged must be 0 (off) or in [0.5, 10], got " + formatNumber(marking_max_ragged);
   if (min_crosswalk_bars < 2)
     return "min_crosswalk_bars must be >= 2, got " + std::to_string(min_crosswalk_bars);
   if (far_chain_min_dots < 3)
@@ -1146,12 +1162,14 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
   try {
     cv::Mat bgr = toBgr8(bgr_in);
     if (bgr.empty()) return out;
+    bool dark = false;  // scaled up as a night frame (dark_mean)
     if (opt_.dark_mean > 0) {
       // A dark frame (night, dusk, a tunnel) is brought to the exposure a camera's gain would have given:
       // scaled so that its mean grey level is dark_target_mean (the paint thresholds are absolute).
       const cv::Scalar m = cv::mean(bgr);
       const double mean = (m[0] + m[1] + m[2]) / 3.0;
       if (mean < opt_.dark_mean && mean >= 1.0) {
+        dark = true;
         cv::Mat scaled;
         bgr.convertTo(scaled, -1, opt_.dark_target_mean / mean, 0.0);
         bgr = scaled;
@@ -1170,7 +1188,8 @@ LaneDetection LaneDetector::detect(const cv::Mat& bgr_in) const {
     Blobs blobs = measureBlobs(paint, opt_);
     const std::vector<std::vector<Run>> runs = rowRuns(blobs, y0);
     std::vector<MarkingGroup> groups;
-    if (opt_.classify_markings) groups = classifyBlobs(blobs, runs, rs, y0, w, opt_);
+    if (opt_.classify_markings)
+      groups = classifyBlobs(blobs, runs, rs, y0, w, opt_, dark ? opt_.marking_max_ragged : 0.0);
     const Fitter fitter(y0, rh, opt_.poly_degree, w);
     std::vector<Track> tracks;
     double horizon = std::nan("");  // where the lane lines meet (classify_markings), NaN when unknown

@@ -60,6 +60,13 @@ struct LaneDetectorOptions {
   double max_line_width_ratio = 4.0;  ///< lane pieces are at most this many line widths wide (a double line
                                       ///< merged in one blob is about 3), with classify_markings
   int min_crosswalk_bars = 3;         ///< side-by-side bars of a crosswalk (or letters of a word), at least
+  /// On a dark frame (night: its mean grey level below dark_mean), a stop line or an arrow whose outline is
+  /// this much longer than its length x width rectangle's (boundary pixels over that perimeter) is not paint
+  /// (with classify_markings): the snow patches and slush the headlights light pass for stop lines and arrows
+  /// by their shape, and are ragged (1.2-2.2), painted bars straight (0.9-1.07). Day frames keep every
+  /// marking: real ones can be ragged too (arrows 1.2, a far word merged into one blob 1.4-1.7), and in
+  /// daylight snow is not lit into bright patches. 0: off.
+  double marking_max_ragged = 0;
   /// Small paint blobs (far dashes, which are dots near the horizon) join a lane line they lie on.
   bool attach_far_paint = false;
   /// A line shorter than min_lane_span (one dash of a dashed line) is a lane line when it runs towards the
@@ -136,6 +143,7 @@ struct LaneDetectorOptions {
     v("classify_markings", classify_markings);
     v("max_line_width_ratio", max_line_width_ratio);
     v("min_crosswalk_bars", min_crosswalk_bars);
+    v("marking_max_ragged", marking_max_ragged);
     v("attach_far_paint", attach_far_paint);
     v("short_lines", short_lines);
     v("far_chains", far_chains);
