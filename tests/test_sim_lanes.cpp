@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <ctime>
+#include <functional>
 #include <memory>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -118,6 +119,21 @@ struct ClearScores {
   }
 };
 
+// n live frames of a scenario's drive for one seed, spread over its whole length (frame i = k (frames - 1) /
+// (n - 1)), rendered as synth renders them; fn gets each one.
+void forLiveFrames(const SynthConfig& cfg, const std::shared_ptr<const World>& world, int n,
+                   const std::function<void(const RenderOutput&)>& fn) {
+  const Scene scene(world, hashCombine(cfg.seed, hashName("live")));
+  const Renderer renderer(scene);
+  const LiveTrajectory traj(*world, cfg.live, cfg.seed);
+  const CameraIntrinsics K = CameraIntrinsics::fromFov(cfg.live.fov_deg, cfg.live.width, cfg.live.height);
+  for (int k = 0; k < n; ++k) {
+    const int i = k * (cfg.live.frames - 1) / (n - 1);
+    fn(renderer.render(traj.at(i / cfg.live.fps).pose, K, cfg.conditions,
+                       hashCombine(cfg.seed, hashName("liveframe"), i)));
+  }
+}
+
 // Live frames of the clear drive spread over its whole length, and database views (clear, JPEG as stored)
 // every `db_step_m` along the road, for one seed.
 void scoreClearSeed(const LaneDetector& det, std::uint64_t seed, int n_live, double db_step_m,
@@ -125,9 +141,8 @@ void scoreClearSeed(const LaneDetector& det, std::uint64_t seed, int n_live, dou
   const SynthConfig cfg =
       loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/clear.yaml", {}, seed);
   auto world = std::make_shared<const World>(cfg.world, cfg.seed);
-  const Scene live_scene(world, hashCombine(cfg.seed, hashName("live")));
   const Scene db_scene(world, hashCombine(cfg.seed, hashName("db")));
-  const Renderer lr(live_scene), dr(db_scene);
+  const Renderer dr(db_scene);
   // CPU time of the calling thread (OpenCV set to one thread): the machine is shared, wall time is not ours.
   auto timed = [&](const cv::Mat& im, double& ms) {
     auto now = [] {
@@ -140,16 +155,11 @@ void scoreClearSeed(const LaneDetector& det, std::uint64_t seed, int n_live, dou
     ms = now() - t0;
     return d;
   };
-  const LiveTrajectory traj(*world, cfg.live, cfg.seed);
-  const CameraIntrinsics K = CameraIntrinsics::fromFov(cfg.live.fov_deg, cfg.live.width, cfg.live.height);
-  for (int k = 0; k < n_live; ++k) {
-    const int i = k * (cfg.live.frames - 1) / (n_live - 1);
-    const RenderOutput out = lr.render(traj.at(i / cfg.live.fps).pose, K, cfg.conditions,
-                                       hashCombine(cfg.seed, hashName("liveframe"), i));
+  forLiveFrames(cfg, world, n_live, [&](const RenderOutput& out) {
     double ms = 0;
     const LaneDetection d = timed(out.image, ms);
     live.add(d, out.marker, ms);
-  }
+  });
   const DatabaseOptions& dbo = cfg.database;
   const CameraIntrinsics Kdb = CameraIntrinsics::fromFov(dbo.fov_deg, dbo.width, dbo.height);
   const double end = world->road().length();
@@ -263,15 +273,7 @@ MarkingPixels markingPixels(const LaneDetector& det, const std::string& scenario
   for (std::uint64_t seed : {1, 2, 3}) {
     const SynthConfig cfg =
         loadScenario(std::string(SAFEDRIVE_SOURCE_DIR) + "/config/scenarios/" + scenario + ".yaml", {}, seed);
-    auto world = std::make_shared<const World>(cfg.world, cfg.seed);
-    const Scene scene(world, hashCombine(cfg.seed, hashName("live")));
-    const Renderer renderer(scene);
-    const LiveTrajectory traj(*world, cfg.live, cfg.seed);
-    const CameraIntrinsics K = CameraIntrinsics::fromFov(cfg.live.fov_deg, cfg.live.width, cfg.live.height);
-    for (int k = 0; k < n; ++k) {
-      const int i = k * (cfg.live.frames - 1) / (n - 1);
-      const RenderOutput out = renderer.render(traj.at(i / cfg.live.fps).pose, K, cfg.conditions,
-                                               hashCombine(cfg.seed, hashName("liveframe"), i));
+    forLiveFrames(cfg, std::make_shared<const World>(cfg.world, cfg.seed), n, [&](const RenderOutput& out) {
       const LaneDetection d = det.detect(out.image);
       const cv::Mat marks = (d.class_mask == static_cast<int>(MarkingClass::kStopLine)) |
                             (d.class_mask == static_cast<int>(MarkingClass::kArrow));
@@ -288,7 +290,7 @@ MarkingPixels markingPixels(const LaneDetector& det, const std::string& scenario
         r.marking_recall += scoreLanePixels(d.marker_mask, truth_marks, 3.0).recall;
         ++r.marking_frames;
       }
-    }
+    });
   }
   r.marking_recall /= std::max(1, r.marking_frames);
   r.paint_f1 /= std::max(1, r.frames);
