@@ -174,8 +174,11 @@ TEST_CASE("gpsd source: gpsfake's fixes match the NMEA log, no-fix periods are m
 
 TEST_CASE("gpsd source: gpsd killed mid-stream and started again -> the source reconnects and goes on") {
   const fs::path dir = tempDir("gpsd_restart");
-  writeText(dir / "a.nmea", nmeaLog(nmeaDrive(0, 300, 10.0, 20.0)));   // 15 s at 0.025 s a sentence
-  writeText(dir / "b.nmea", nmeaLog(nmeaDrive(400, 40, 30.0, 40.0)));  // another place: tells them apart
+  writeText(dir / "a.nmea", nmeaLog(nmeaDrive(0, 300, 10.0, 20.0)));  // 15 s at 0.025 s a sentence
+  // Another place, which tells them apart; 16 s of it: gpsd drops what the pty gives before a client watches,
+  // and under ASan the source's reconnection came after a 1.6 s log had been played (CI of 14dfec2: "no data
+  // for 5 s", then the 15 s timeout). The wait ends at the first fix from it.
+  writeText(dir / "b.nmea", nmeaLog(nmeaDrive(400, 400, 30.0, 40.0)));
   const int port = freeTcpPort();
   GpsdSource src(localOptions(port));
   std::vector<GpsdEvent> ev;
