@@ -22,7 +22,6 @@ class LoopedFrameSource : public FrameSource {
   std::optional<std::int64_t> frameCount() const override;
   std::optional<double> frameRate() const override { return inner_->frameRate(); }
   std::string describe() const override;
-  int pass() const { return pass_; }  ///< the pass being read, from 0
 
  private:
   std::function<std::unique_ptr<FrameSource>()> open_;
