@@ -227,12 +227,16 @@ prior:
   enabled: true
 
 gps_offset:
-  # The GPS error across the road (and of the heading), measured where a frame's drawn alignment places the
-  # camera and filtered over time, corrects the next frames' poses before their alignment from the poses.
-  # Off: measured on the 60-frame drives (2026-12-24), fog 0.739 / 0.838 / 0.824 against 0.756 / 0.799 /
-  # 0.832 without it, mixed 0.388 / 0.342 / 0.357 against 0.387 / 0.338 / 0.357 (seeds 1 / 2 / 3): no gain on
-  # every seed. The lane fit of the corrected pose settles as scattered as that of the raw one.
-  enabled: false
+  # Where no database view matches a frame, its alignment from the poses starts from the live camera's pose
+  # as the last drawn alignments measured it, moved on by the distance the GPS says the car travelled
+  # (dead_reckoning): its line across the road and its heading are held, not the GPS's, whose error wanders
+  # by about 2 m per fix. It is drawn unconfirmed by the live lanes while the reckoned position across the
+  # road is within 1 m (draw_unconfirmed_below_m), never against them. 60-frame drives, seeds 1 / 2 / 3,
+  # F1@3px (2026-12-25), off -> on: mixed 0.418 / 0.414 / 0.378 -> 0.542 / 0.460 / 0.406, fog 0.773 / 0.816 /
+  # 0.843 -> 0.763 / 0.879 / 0.829; clear, worn, snow and night identical. The GPS error as the state instead
+  # (mode gps_error) gave mixed 0.430 / 0.440 / 0.378: its correction is good for one fix interval only.
+  enabled: true
+  mode: dead_reckoning
 
 relative_pose:
   # metric pose of the live camera: the chosen database view and a neighbour 2 m along the road triangulate

@@ -132,8 +132,8 @@ TEST_CASE("GpsOffset: a measured error across the road corrects the next poses, 
   const double lat0 = 44.97, lon0 = -93.27, heading = 218;
   GpsOffset f(o);
   const GeoPose gps = beside(lat0, lon0, heading, 0, 0);
-  CHECK_FALSE(f.active());
-  CHECK(f.sigmaM(0) == doctest::Approx(5.0));
+  CHECK_FALSE(f.active(0));
+  CHECK(f.sigmaM(0, gps) == doctest::Approx(5.0));
   double da = 0, dr = 0;
   offsetOf(gps, f.corrected(0, gps), da, dr);
   CHECK(std::hypot(da, dr) < 1e-6);  // nothing measured: the pose as it is
@@ -143,11 +143,11 @@ TEST_CASE("GpsOffset: a measured error across the road corrects the next poses, 
   GeoPose m = beside(lat0, lon0, heading, 4, 3);
   m.heading_deg = heading + 2;
   f.measured(1.0, gps, m, 0.1);
-  REQUIRE(f.active());
+  REQUIRE(f.active(1.0));
   const double across = 3.0 * std::cos(turn) - 4.0 * std::sin(turn);
-  CHECK(f.lateralM(1.0) == doctest::Approx(across).epsilon(0.01));
-  CHECK(f.headingDeg(1.0) == doctest::Approx(2.0).epsilon(0.02));
-  CHECK(f.sigmaM(1.0) < 0.11);
+  CHECK(f.lateralM(1.0, gps) == doctest::Approx(across).epsilon(0.01));
+  CHECK(f.headingDeg(1.0, gps) == doctest::Approx(2.0).epsilon(0.02));
+  CHECK(f.sigmaM(1.0, gps) < 0.11);
   // The next frame's fix, 7 m further on: corrected by the same error, across the corrected heading, and
   // nothing along the road.
   const GeoPose next = beside(lat0, lon0, heading, 7, 0);
@@ -159,17 +159,84 @@ TEST_CASE("GpsOffset: a measured error across the road corrects the next poses, 
   CHECK(angleDiffDeg(heading, c.heading_deg) == doctest::Approx(2.0 * std::exp(-0.1)).epsilon(0.03));
   // With no further measurement the correction relaxes (correlation time 10 s) and its uncertainty grows
   // back towards the GPS's own.
-  CHECK(f.lateralM(11.0) == doctest::Approx(f.lateralM(1.0) * std::exp(-1.0)).epsilon(0.01));
-  CHECK(f.sigmaM(3.0) > f.sigmaM(1.5));
-  CHECK(f.sigmaM(100.0) == doctest::Approx(5.0).epsilon(0.01));
+  CHECK(f.lateralM(11.0, gps) == doctest::Approx(f.lateralM(1.0, gps) * std::exp(-1.0)).epsilon(0.01));
+  CHECK(f.sigmaM(3.0, gps) > f.sigmaM(1.5, gps));
+  CHECK(f.sigmaM(100.0, gps) == doctest::Approx(5.0).epsilon(0.01));
   // A second measurement is weighed against the prediction: with equal uncertainties, halfway.
   GpsOffset g(o);
   g.measured(0.0, gps, beside(lat0, lon0, heading, 0, 1.0), 1.0);
-  const double prior_var = std::pow(g.sigmaM(0.0), 2);
+  const double prior_var = std::pow(g.sigmaM(0.0, gps), 2);
   g.measured(0.0, gps, beside(lat0, lon0, heading, 0, 2.0), std::sqrt(prior_var));
-  CHECK(g.lateralM(0.0) == doctest::Approx(1.0 + 0.5 * (2.0 - 1.0) * 1.0).epsilon(0.05));
+  CHECK(g.lateralM(0.0, gps) == doctest::Approx(1.0 + 0.5 * (2.0 - 1.0) * 1.0).epsilon(0.05));
   g.reset();
-  CHECK_FALSE(g.active());
+  CHECK_FALSE(g.active(0));
+}
+
+TEST_CASE(
+    "GpsOffset dead_reckoning: the measured camera is moved on by the GPS's distance, its line across the "
+    "road "
+    "held while the GPS error wanders") {
+  GpsOffsetOptions o;
+  o.enabled = true;
+  o.mode = "dead_reckoning";
+  const double lat0 = 44.97, lon0 = -93.27, heading = 218;
+  GpsOffset f(o);
+  // The car drives straight along `heading`, 1.2 m right of the line through (lat0, lon0), at 10 m/s; at
+  // t = 0 an alignment measures it there (turned 0.5 deg off the road, as a measurement is).
+  GeoPose m = beside(lat0, lon0, heading, 0, 1.2);
+  m.heading_deg = heading + 0.5;
+  // The GPS error: 4 m to the left and 3 m ahead at t = 0, then 2 m to the right and 5 m behind at 1 s
+  // (a new fix: a 10 s Gauss-Markov error of 5 m jumps by about 2 m per fix).
+  const GeoPose gps0 = beside(lat0, lon0, heading, 3, 1.2 - 4);
+  f.measured(0.0, gps0, m, 0.3);
+  REQUIRE(f.active(0.0));
+  CHECK(f.sigmaM(0.0, gps0) == doctest::Approx(0.3).epsilon(0.01));
+  const GeoPose gps1 = beside(lat0, lon0, heading, 10 - 5, 1.2 + 2);
+  const GeoPose c = f.corrected(1.0, gps1);
+  // Across the road: where the measured camera's line puts it after the GPS's displacement (2 m along the
+  // road, its error there fell by 8 m, and 6 m across) taken along the camera's heading, 0.5 deg off the
+  // road; not the GPS's 3.2 m. Along the road the reckoning is only as good as the GPS displacement.
+  const double a = 0.5 * kPi / 180, s = 2 * std::cos(a) + 6 * std::sin(a);
+  double da = 0, dr = 0;
+  offsetOf(beside(lat0, lon0, heading, 0, 0), c, da, dr);
+  CHECK(dr == doctest::Approx(1.2 + s * std::sin(a)).epsilon(0.001));
+  CHECK(da == doctest::Approx(s * std::cos(a)).epsilon(0.001));
+  CHECK(angleDiffDeg(heading, c.heading_deg) == doctest::Approx(0.5).epsilon(0.01));
+  // The height, pitch and roll are the GPS/IMU pose's.
+  GeoPose imu = gps1;
+  imu.pitch_deg = -1.5;
+  imu.roll_deg = 0.7;
+  imu.alt_m = 1.4;
+  const GeoPose ci = f.corrected(1.0, imu);
+  CHECK(ci.pitch_deg == -1.5);
+  CHECK(ci.roll_deg == 0.7);
+  CHECK(ci.alt_m == 1.4);
+  // The uncertainty across the road grows with the heading's error times the distance and with the car's
+  // wander in its lane, slowly: still below 1 m after 1 s (the GPS error mode's correction is lost by then).
+  const double s1 = f.sigmaM(1.0, gps1);
+  CHECK(s1 > 0.3);
+  CHECK(s1 < 1.0);
+  CHECK(f.sigmaM(3.0, beside(lat0, lon0, heading, 30, 0)) > s1);
+  // The correction reported across the road and of the heading: from the GPS pose to the reckoned one.
+  CHECK(f.lateralM(1.0, gps1) == doctest::Approx(dr - 3.2).epsilon(0.02));
+  CHECK(f.headingDeg(1.0, gps1) == doctest::Approx(0.5).epsilon(0.01));
+  // A second measurement 1 m to the left of the reckoned pose, as certain as the prediction: halfway.
+  const GeoPose gps2 = beside(lat0, lon0, heading, 10, -3);
+  const GeoPose c2 = f.corrected(1.0, gps2);
+  GeoPose m2 = beside(c2.lat_deg, c2.lon_deg, c2.heading_deg, 0, -1.0);
+  m2.heading_deg = c2.heading_deg;
+  const double var_pred = std::pow(f.sigmaM(1.0, gps2), 2);
+  f.measured(1.0, gps2, m2, std::sqrt(var_pred));
+  offsetOf(c2, f.corrected(1.0, gps2), da, dr);
+  CHECK(dr == doctest::Approx(-0.5).epsilon(0.01));
+  CHECK(f.sigmaM(1.0, gps2) == doctest::Approx(std::sqrt(var_pred / 2)).epsilon(0.01));
+  // No measurement for max_age_s: the state is dropped, the GPS pose is used as it is.
+  CHECK(f.active(1.0 + o.max_age_s));
+  CHECK_FALSE(f.active(1.0 + o.max_age_s + 0.1));
+  const GeoPose late = beside(lat0, lon0, heading, 80, -3);
+  offsetOf(late, f.corrected(1.0 + o.max_age_s + 0.1, late), da, dr);
+  CHECK(std::hypot(da, dr) < 1e-6);
+  CHECK(f.sigmaM(1.0 + o.max_age_s + 0.1, late) == doctest::Approx(o.sigma_m));
 }
 
 TEST_CASE("GpsOffset options: every bad value names its key") {
@@ -184,6 +251,15 @@ TEST_CASE("GpsOffset options: every bad value names its key") {
   o = {};
   o.draw_unconfirmed_below_m = -0.5;
   CHECK(o.check().find("'draw_unconfirmed_below_m'") != std::string::npos);
+  o = {};
+  o.mode = "kalman";
+  CHECK(o.check().find("'mode' must be gps_error or dead_reckoning, got 'kalman'") != std::string::npos);
+  o = {};
+  o.max_age_s = 0;
+  CHECK(o.check().find("'max_age_s'") != std::string::npos);
+  o = {};
+  o.heading_drift_deg = -1;
+  CHECK(o.check().find("'heading_drift_deg'") != std::string::npos);
 }
 
 namespace {

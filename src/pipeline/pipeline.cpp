@@ -314,7 +314,8 @@ std::optional<Alignment> Pipeline::priorAt(const FrameJob& job, const GeoPose& p
 }
 
 void Pipeline::correctPrior(FrameJob& job, double t_s) {
-  if (!gps_offset_.options().enabled || !prior_.options().enabled || !gps_offset_.active() || !job.pose.ok())
+  if (!gps_offset_.options().enabled || !prior_.options().enabled || !job.pose.ok() ||
+      !gps_offset_.active(t_s))
     return;
   // Only where this frame's own alignment would come from the poses: no database view matched it.
   if (job.alignment ? !job.alignment->from_prior : !job.relocalize) return;
@@ -324,7 +325,7 @@ void Pipeline::correctPrior(FrameJob& job, double t_s) {
   job.latency_ms["gps_offset"] = sw.ms();
   if (!a) return;
   a->from_corrected_pose = true;
-  a->offset_sigma_m = gps_offset_.sigmaM(t_s);
+  a->offset_sigma_m = gps_offset_.sigmaM(t_s, *job.pose.pose);
   job.alignment = std::move(a);
 }
 
@@ -556,10 +557,10 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
                           std::memory_order_release);
     if (job.tracked) stats_.record("track", job.track.time_ms);
   }
-  if (gps_offset_.options().enabled && gps_offset_.active()) {
-    job.gps_lateral_m = gps_offset_.lateralM(t_s);
-    job.gps_heading_deg = gps_offset_.headingDeg(t_s);
-    job.gps_sigma_m = gps_offset_.sigmaM(t_s);
+  if (gps_offset_.options().enabled && job.pose.ok() && gps_offset_.active(t_s)) {
+    job.gps_lateral_m = gps_offset_.lateralM(t_s, *job.pose.pose);
+    job.gps_heading_deg = gps_offset_.headingDeg(t_s, *job.pose.pose);
+    job.gps_sigma_m = gps_offset_.sigmaM(t_s, *job.pose.pose);
   }
   job.latency_ms["render"] = sw.ms();
   stats_.record(latency_keys_[static_cast<int>(Stage::kRender)], job.latency_ms["render"]);

@@ -28,6 +28,20 @@ std::string GpsOffsetOptions::check() const {
     return "'max_height_error_m' must be in (0, 10] m, got " + formatNumber(max_height_error_m);
   if (!(draw_unconfirmed_below_m >= 0 && draw_unconfirmed_below_m <= 100))
     return "'draw_unconfirmed_below_m' must be in [0, 100] m, got " + formatNumber(draw_unconfirmed_below_m);
+  if (mode != "gps_error" && mode != "dead_reckoning")
+    return "'mode' must be gps_error or dead_reckoning, got '" + mode + "'";
+  if (!(lateral_drift_m >= 0 && lateral_drift_m <= 100))
+    return "'lateral_drift_m' must be in [0, 100] m, got " + formatNumber(lateral_drift_m);
+  if (!(heading_drift_deg >= 0 && heading_drift_deg <= 90))
+    return "'heading_drift_deg' must be in [0, 90], got " + formatNumber(heading_drift_deg);
+  if (!(along_drift_m >= 0 && along_drift_m <= 100))
+    return "'along_drift_m' must be in [0, 100] m, got " + formatNumber(along_drift_m);
+  if (!(measured_sigma_along_m > 0 && measured_sigma_along_m <= 100))
+    return "'measured_sigma_along_m' must be in (0, 100] m, got " + formatNumber(measured_sigma_along_m);
+  if (!(max_age_s > 0 && max_age_s <= 3600))
+    return "'max_age_s' must be in (0, 3600] s, got " + formatNumber(max_age_s);
+  if (!(follow_gps_turn >= 0 && follow_gps_turn <= 1))
+    return "'follow_gps_turn' must be in [0, 1], got " + formatNumber(follow_gps_turn);
   return {};
 }
 
@@ -39,6 +53,8 @@ void GpsOffset::reset() {
   active_ = false;
   t_s_ = 0;
   lateral_ = heading_ = Axis{};
+  state_ = {};
+  gps_at_state_ = {};
 }
 
 GpsOffset::Axis GpsOffset::predict(const Axis& a, double dt, double tau, double sigma) const {
@@ -53,15 +69,103 @@ void GpsOffset::update(Axis& a, double z, double var_z) {
 }
 
 namespace {
+constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
 /// The unit vector to the right of a heading, as (east, north).
 Eigen::Vector2d rightOf(double heading_deg) {
-  const double h = heading_deg * 3.14159265358979323846 / 180.0;
+  const double h = heading_deg * kDegToRad;
   return {std::cos(h), -std::sin(h)};
+}
+/// The unit vector along a heading, as (east, north).
+Eigen::Vector2d aheadOf(double heading_deg) {
+  const double h = heading_deg * kDegToRad;
+  return {std::sin(h), std::cos(h)};
+}
+/// (east, north) metres from a to b.
+Eigen::Vector2d enuFrom(const GeoPose& a, const GeoPose& b) {
+  const Eigen::Vector3d d = LocalEnu(a.lat_deg, a.lon_deg).toEnu(b.lat_deg, b.lon_deg);
+  return {d.x(), d.y()};
+}
+/// `p` moved by (east, north) metres.
+GeoPose moved(GeoPose p, const Eigen::Vector2d& d) {
+  const LatLon ll = LocalEnu(p.lat_deg, p.lon_deg).toGeo(Eigen::Vector3d(d.x(), d.y(), 0.0));
+  p.lat_deg = ll.lat_deg;
+  p.lon_deg = ll.lon_deg;
+  return p;
 }
 }  // namespace
 
+GpsOffset::Reckoned GpsOffset::reckon(double t_s, const GeoPose& gps) const {
+  Reckoned r = state_;
+  const double dt_s = dt(t_s);
+  try {
+    // The distance the GPS says the car travelled, along the state's heading (turned halfway by the part of
+    // the GPS's turn followed: the mean heading over the distance).
+    const double turn = opt_.follow_gps_turn * angleDiffDeg(gps_at_state_.heading_deg, gps.heading_deg);
+    const double h = std::isfinite(turn) ? r.pose.heading_deg + 0.5 * turn : r.pose.heading_deg;
+    const Eigen::Vector2d ahead = aheadOf(h);
+    const double s = ahead.dot(enuFrom(gps_at_state_, gps));
+    if (std::isfinite(s)) {
+      r.pose = moved(r.pose, s * ahead);
+      r.var_lateral += s * s * kDegToRad * kDegToRad * r.var_heading;
+    }
+    if (std::isfinite(turn)) r.pose.heading_deg = wrap360(r.pose.heading_deg + turn);
+  } catch (const std::exception&) {
+  }
+  r.var_lateral += opt_.lateral_drift_m * opt_.lateral_drift_m * dt_s;
+  r.var_along += opt_.along_drift_m * opt_.along_drift_m * dt_s;
+  r.var_heading += opt_.heading_drift_deg * opt_.heading_drift_deg * dt_s;
+  r.pose.alt_m = gps.alt_m;
+  r.pose.pitch_deg = gps.pitch_deg;
+  r.pose.roll_deg = gps.roll_deg;
+  return r;
+}
+
+void GpsOffset::measuredReckoning(double t_s, const GeoPose& gps, const GeoPose& m, double sigma_m) {
+  const double var_m = sigma_m * sigma_m;
+  const double var_along_m = opt_.measured_sigma_along_m * opt_.measured_sigma_along_m;
+  const double var_heading_m = opt_.measured_sigma_heading_deg * opt_.measured_sigma_heading_deg;
+  if (!active(t_s)) {
+    state_ = {m, var_m, var_along_m, var_heading_m};
+  } else {
+    Reckoned p = reckon(t_s, gps);
+    Eigen::Vector2d z;
+    try {
+      z = enuFrom(p.pose, m);
+    } catch (const std::exception&) {
+      return;
+    }
+    const double dh = angleDiffDeg(p.pose.heading_deg, m.heading_deg);
+    if (!z.allFinite() || !std::isfinite(dh)) return;
+    const Eigen::Vector2d right = rightOf(p.pose.heading_deg), ahead = aheadOf(p.pose.heading_deg);
+    const double k_lat = p.var_lateral / (p.var_lateral + var_m);
+    const double k_along = p.var_along / (p.var_along + var_along_m);
+    const double k_heading = p.var_heading / (p.var_heading + var_heading_m);
+    try {
+      p.pose = moved(p.pose, k_lat * right.dot(z) * right + k_along * ahead.dot(z) * ahead);
+    } catch (const std::exception&) {
+      return;
+    }
+    p.pose.heading_deg = wrap360(p.pose.heading_deg + k_heading * dh);
+    p.var_lateral *= 1.0 - k_lat;
+    p.var_along *= 1.0 - k_along;
+    p.var_heading *= 1.0 - k_heading;
+    state_ = p;
+  }
+  gps_at_state_ = gps;
+  active_ = true;
+  if (t_s > t_s_) t_s_ = t_s;
+}
+
+bool GpsOffset::active(double t_s) const {
+  return active_ && (!opt_.deadReckoning() || dt(t_s) <= opt_.max_age_s);
+}
+
 void GpsOffset::measured(double t_s, const GeoPose& gps, const GeoPose& m, double sigma_m) {
   if (!(sigma_m > 0) || !std::isfinite(m.lat_deg) || !std::isfinite(m.lon_deg)) return;
+  if (opt_.deadReckoning()) {
+    measuredReckoning(t_s, gps, m, sigma_m);
+    return;
+  }
   const Eigen::Vector3d d = LocalEnu(gps.lat_deg, gps.lon_deg).toEnu(m.lat_deg, m.lon_deg);
   const double dh = angleDiffDeg(gps.heading_deg, m.heading_deg);  // measured minus GPS
   // Across the road as the measured camera looks (its heading is the better one, by degrees).
@@ -80,25 +184,38 @@ void GpsOffset::measured(double t_s, const GeoPose& gps, const GeoPose& m, doubl
   if (t_s > t_s_) t_s_ = t_s;
 }
 
-double GpsOffset::lateralM(double t_s) const {
-  return active_ ? predict(lateral_, dt(t_s), opt_.correlation_s, opt_.sigma_m).x : 0.0;
+double GpsOffset::lateralM(double t_s, const GeoPose& gps) const {
+  if (!active(t_s)) return 0.0;
+  if (opt_.deadReckoning()) {
+    const Reckoned r = reckon(t_s, gps);
+    try {
+      return rightOf(r.pose.heading_deg).dot(enuFrom(gps, r.pose));
+    } catch (const std::exception&) {
+      return 0.0;
+    }
+  }
+  return predict(lateral_, dt(t_s), opt_.correlation_s, opt_.sigma_m).x;
 }
 
-double GpsOffset::headingDeg(double t_s) const {
-  return active_ ? predict(heading_, dt(t_s), opt_.heading_correlation_s, opt_.sigma_heading_deg).x : 0.0;
+double GpsOffset::headingDeg(double t_s, const GeoPose& gps) const {
+  if (!active(t_s)) return 0.0;
+  if (opt_.deadReckoning()) return angleDiffDeg(gps.heading_deg, reckon(t_s, gps).pose.heading_deg);
+  return predict(heading_, dt(t_s), opt_.heading_correlation_s, opt_.sigma_heading_deg).x;
 }
 
-double GpsOffset::sigmaM(double t_s) const {
-  if (!active_) return opt_.sigma_m;
+double GpsOffset::sigmaM(double t_s, const GeoPose& gps) const {
+  if (!active(t_s)) return opt_.sigma_m;
+  if (opt_.deadReckoning()) return std::sqrt(reckon(t_s, gps).var_lateral);
   return std::sqrt(predict(lateral_, dt(t_s), opt_.correlation_s, opt_.sigma_m).var);
 }
 
 GeoPose GpsOffset::corrected(double t_s, const GeoPose& gps) const {
-  if (!active_) return gps;
+  if (!active(t_s)) return gps;
+  if (opt_.deadReckoning()) return reckon(t_s, gps).pose;
   GeoPose p = gps;
   try {
-    p.heading_deg = std::fmod(gps.heading_deg + headingDeg(t_s) + 720.0, 360.0);
-    const Eigen::Vector2d d = lateralM(t_s) * rightOf(p.heading_deg);
+    p.heading_deg = std::fmod(gps.heading_deg + headingDeg(t_s, gps) + 720.0, 360.0);
+    const Eigen::Vector2d d = lateralM(t_s, gps) * rightOf(p.heading_deg);
     const LatLon ll = LocalEnu(gps.lat_deg, gps.lon_deg).toGeo(Eigen::Vector3d(d.x(), d.y(), 0.0));
     p.lat_deg = ll.lat_deg;
     p.lon_deg = ll.lon_deg;

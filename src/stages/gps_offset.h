@@ -12,6 +12,13 @@
 // is ambiguous (dashes repeat; a facade homography hardly tells it), and a 2-D filter fed across-road
 // measurements in directions that wobble with the GPS heading turns them into metres along the road. A plain
 // value class: one instance per stream, updated by the serial render stage, in frame order.
+//
+// mode "dead_reckoning" keeps the live camera's own pose as the state instead: the last measured pose, moved
+// on by the distance the GPS says the car has travelled (the GPS displacement along the state's heading),
+// its position across its heading line and its heading held (a car keeps its lane). The GPS error wanders
+// by about 2 m per fix (a 10 s Gauss-Markov error of 5 m), so a correction of the GPS position is good for
+// one fix interval; the camera's own line across the road drifts only by the heading's error times the
+// distance travelled and by the car's wander in its lane.
 #include <string>
 
 #include "core/geo_pose.h"
@@ -19,7 +26,10 @@
 namespace sd {
 
 struct GpsOffsetOptions {
-  bool enabled = false;         ///< false: poses are used as the GPS gives them (the paper)
+  bool enabled = false;  ///< false: poses are used as the GPS gives them (the paper)
+  /// "gps_error": the GPS error across the road and of the heading is the state; "dead_reckoning": the live
+  /// camera's measured pose is, moved on by the GPS displacement along its heading (see above).
+  std::string mode = "gps_error";
   double correlation_s = 10.0;  ///< correlation time of the GPS position error (seconds of media time)
   double sigma_m = 5.0;         ///< its standard deviation across the road when nothing measured it (metres)
   /// Correlation time of the heading error: GPS course comes from the last fixes, so it changes with each.
@@ -36,10 +46,24 @@ struct GpsOffsetOptions {
   /// While the corrected position's standard deviation is below this, an alignment from the corrected pose
   /// is drawn although the live lanes do not confirm it, as long as they do not contradict it. 0 = never.
   double draw_unconfirmed_below_m = 1.0;
+  /// dead_reckoning: the car's wander across its lane, standard deviation growth per square root of a second.
+  double lateral_drift_m = 0.3;
+  /// dead_reckoning: heading change of the car (the road turning), deg per square root of a second.
+  double heading_drift_deg = 1.0;
+  /// dead_reckoning: error of the GPS displacement along the road, metres per square root of a second.
+  double along_drift_m = 2.0;
+  /// dead_reckoning: standard deviation of a measured position along the road (metres).
+  double measured_sigma_along_m = 1.5;
+  /// dead_reckoning: this long after the last measurement (media seconds) the state is dropped.
+  double max_age_s = 5.0;
+  /// dead_reckoning: the share of the GPS heading's change since the last measurement the reckoned heading
+  /// follows (0: held; 1: turned as the GPS course turned, its noise included).
+  double follow_gps_turn = 0.0;
 
   template <class V>
   void visit(V& v) {
     v("enabled", enabled);
+    v("mode", mode);
     v("correlation_s", correlation_s);
     v("sigma_m", sigma_m);
     v("heading_correlation_s", heading_correlation_s);
@@ -49,7 +73,14 @@ struct GpsOffsetOptions {
     v("measured_sigma_heading_deg", measured_sigma_heading_deg);
     v("max_height_error_m", max_height_error_m);
     v("draw_unconfirmed_below_m", draw_unconfirmed_below_m);
+    v("lateral_drift_m", lateral_drift_m);
+    v("heading_drift_deg", heading_drift_deg);
+    v("along_drift_m", along_drift_m);
+    v("measured_sigma_along_m", measured_sigma_along_m);
+    v("max_age_s", max_age_s);
+    v("follow_gps_turn", follow_gps_turn);
   }
+  bool deadReckoning() const { return mode == "dead_reckoning"; }
   /// Empty when valid, else what is wrong, naming the key.
   std::string check() const;
 };
@@ -64,16 +95,17 @@ class GpsOffset {
   /// time passed. Never throws.
   void measured(double t_s, const GeoPose& gps, const GeoPose& measured, double sigma_m);
   /// The GPS pose at t_s corrected by the error predicted to t_s (the pose as it is when nothing was
-  /// measured).
+  /// measured). dead_reckoning: the state's pose moved on to t_s, with the GPS pose's height, pitch and roll.
   GeoPose corrected(double t_s, const GeoPose& gps) const;
   /// Standard deviation of the corrected position across the road at t_s (metres; sigma_m when nothing
-  /// measured).
-  double sigmaM(double t_s) const;
-  bool active() const { return active_; }
+  /// measured). `gps` is the GPS pose at t_s (dead_reckoning: the distance travelled comes from it).
+  double sigmaM(double t_s, const GeoPose& gps) const;
+  /// Whether a measurement is held at t_s (dead_reckoning: none after max_age_s).
+  bool active(double t_s) const;
   /// The correction at t_s: across the road (metres to the right) and of the heading (degrees), 0 when not
   /// active.
-  double lateralM(double t_s) const;
-  double headingDeg(double t_s) const;
+  double lateralM(double t_s, const GeoPose& gps) const;
+  double headingDeg(double t_s, const GeoPose& gps) const;
   const GpsOffsetOptions& options() const { return opt_; }
 
  private:
@@ -84,10 +116,21 @@ class GpsOffset {
   static void update(Axis& a, double z, double var_z);
   double dt(double t_s) const { return t_s > t_s_ ? t_s - t_s_ : 0.0; }
 
+  /// dead_reckoning: the camera's pose and the variances of its position across and along its heading and of
+  /// its heading, moved on to t_s along the GPS displacement since the last measurement.
+  struct Reckoned {
+    GeoPose pose;
+    double var_lateral = 0, var_along = 0, var_heading = 0;  // m^2, m^2, deg^2
+  };
+  Reckoned reckon(double t_s, const GeoPose& gps) const;
+  void measuredReckoning(double t_s, const GeoPose& gps, const GeoPose& m, double sigma_m);
+
   GpsOffsetOptions opt_;
   bool active_ = false;
   double t_s_ = 0;
   Axis lateral_, heading_;
+  Reckoned state_;  // dead_reckoning, at t_s_
+  GeoPose gps_at_state_;
 };
 
 }  // namespace sd
