@@ -228,15 +228,18 @@ prior:
 
 gps_offset:
   # Where no database view matches a frame, its alignment from the poses starts from the live camera's pose
-  # as the last drawn alignments measured it, moved on by the distance the GPS says the car travelled
-  # (dead_reckoning): its line across the road and its heading are held, not the GPS's, whose error wanders
-  # by about 2 m per fix. It is drawn unconfirmed by the live lanes while the reckoned position across the
-  # road is within 1 m (draw_unconfirmed_below_m), never against them. 60-frame drives, seeds 1 / 2 / 3,
-  # F1@3px (2026-12-25), off -> on: mixed 0.418 / 0.414 / 0.378 -> 0.542 / 0.460 / 0.406, fog 0.773 / 0.816 /
-  # 0.843 -> 0.763 / 0.879 / 0.829; clear, worn, snow and night identical. The GPS error as the state instead
-  # (mode gps_error) gave mixed 0.430 / 0.440 / 0.378: its correction is good for one fix interval only.
+  # as the last drawn alignments measured it, moved on by the distance the GPS says the car travelled and
+  # turned as the GPS course turned since (dead_reckoning): not moved across the road with the GPS's
+  # position error, which wanders by about 2 m per fix. It is drawn unconfirmed by the live lanes while the
+  # reckoned position across the road is within 1 m (draw_unconfirmed_below_m), never against them.
+  # 60-frame drives, seeds 1 / 2 / 3, F1@3px (2026-12-25), off -> on: mixed 0.418 / 0.414 / 0.378 -> 0.525 /
+  # 0.446 / 0.552, fog 0.773 / 0.816 / 0.843 -> 0.894 / 0.870 / 0.808; clear, worn, snow and night identical.
+  # With the heading held instead of turned with the GPS course (follow_gps_turn: 0): mixed 0.542 / 0.460 /
+  # 0.406, fog 0.763 / 0.879 / 0.829 (the car yaws 2-3 deg in its lane); the GPS error as the state (mode
+  # gps_error): mixed 0.430 / 0.440 / 0.378, its correction good for one fix interval only.
   enabled: true
   mode: dead_reckoning
+  follow_gps_turn: 1.0
 
 relative_pose:
   # metric pose of the live camera: the chosen database view and a neighbour 2 m along the road triangulate

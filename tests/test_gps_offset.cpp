@@ -230,6 +230,28 @@ TEST_CASE(
   offsetOf(c2, f.corrected(1.0, gps2), da, dr);
   CHECK(dr == doctest::Approx(-0.5).epsilon(0.01));
   CHECK(f.sigmaM(1.0, gps2) == doctest::Approx(std::sqrt(var_pred / 2)).epsilon(0.01));
+  // The GPS course turns 4 deg right over the next 10 m: the reckoned heading turns with it (follow_gps_turn
+  // 1, the default), and the 10 m are taken along the mean heading; held (0), it stays.
+  {
+    GeoPose turned = beside(lat0, lon0, heading, 20, -3);
+    turned.heading_deg = heading + 4;
+    const GeoPose before = f.corrected(1.0, gps2);
+    const GeoPose t1 = f.corrected(1.5, turned);
+    CHECK(angleDiffDeg(before.heading_deg, t1.heading_deg) == doctest::Approx(4.0).epsilon(0.001));
+    double ta = 0, tr = 0;
+    offsetOf(before, t1, ta, tr);
+    // The GPS moved 10 m along `heading`; taken along the mean heading (the reckoned one turned 2 deg).
+    const double mean = 2 * kPi / 180,
+                 s10 = 10 * std::cos(angleDiffDeg(heading, before.heading_deg) * kPi / 180 + mean);
+    CHECK(ta == doctest::Approx(s10 * std::cos(mean)).epsilon(0.001));
+    CHECK(tr == doctest::Approx(s10 * std::sin(mean)).epsilon(0.001));
+    GpsOffsetOptions held = o;
+    held.follow_gps_turn = 0;
+    GpsOffset h(held);
+    h.measured(1.0, gps2, before, 0.3);
+    CHECK(angleDiffDeg(before.heading_deg, h.corrected(1.5, turned).heading_deg) ==
+          doctest::Approx(0.0).epsilon(1e-6));
+  }
   // No measurement for max_age_s: the state is dropped, the GPS pose is used as it is.
   CHECK(f.active(1.0 + o.max_age_s));
   CHECK_FALSE(f.active(1.0 + o.max_age_s + 0.1));

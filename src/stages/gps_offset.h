@@ -14,11 +14,11 @@
 // value class: one instance per stream, updated by the serial render stage, in frame order.
 //
 // mode "dead_reckoning" keeps the live camera's own pose as the state instead: the last measured pose, moved
-// on by the distance the GPS says the car has travelled (the GPS displacement along the state's heading),
-// its position across its heading line and its heading held (a car keeps its lane). The GPS error wanders
-// by about 2 m per fix (a 10 s Gauss-Markov error of 5 m), so a correction of the GPS position is good for
-// one fix interval; the camera's own line across the road drifts only by the heading's error times the
-// distance travelled and by the car's wander in its lane.
+// on by the distance the GPS says the car has travelled (the GPS displacement along the state's heading) and
+// turned as the GPS course turned since, not moved across the road with the GPS's position error. The GPS
+// error wanders by about 2 m per fix (a 10 s Gauss-Markov error of 5 m), so a correction of the GPS position
+// is good for one fix interval; the camera's own line across the road drifts only by the heading's error
+// times the distance travelled and by the car's wander in its lane.
 #include <string>
 
 #include "core/geo_pose.h"
@@ -58,7 +58,7 @@ struct GpsOffsetOptions {
   double max_age_s = 5.0;
   /// dead_reckoning: the share of the GPS heading's change since the last measurement the reckoned heading
   /// follows (0: held; 1: turned as the GPS course turned, its noise included).
-  double follow_gps_turn = 0.0;
+  double follow_gps_turn = 1.0;
 
   template <class V>
   void visit(V& v) {
