@@ -232,14 +232,20 @@ gps_offset:
   # turned as the GPS course turned since (dead_reckoning): not moved across the road with the GPS's
   # position error, which wanders by about 2 m per fix. It is drawn unconfirmed by the live lanes while the
   # reckoned position across the road is within 1 m (draw_unconfirmed_below_m), never against them.
-  # 60-frame drives, seeds 1 / 2 / 3, F1@3px (2026-12-25), off -> on: mixed 0.418 / 0.414 / 0.378 -> 0.525 /
-  # 0.446 / 0.552, fog 0.773 / 0.816 / 0.843 -> 0.894 / 0.870 / 0.808; clear, worn, snow and night identical.
+  # 60-frame drives, seeds 1 / 2 / 3, F1@3px (2026-12-25), off -> on (without the odometer below): mixed
+  # 0.418 / 0.414 / 0.378 -> 0.525 / 0.446 / 0.552, fog 0.773 / 0.816 / 0.843 -> 0.894 / 0.870 / 0.808; clear,
+  # worn, snow and night identical.
   # With the heading held instead of turned with the GPS course (follow_gps_turn: 0): mixed 0.542 / 0.460 /
   # 0.406, fog 0.763 / 0.879 / 0.829 (the car yaws 2-3 deg in its lane); the GPS error as the state (mode
   # gps_error): mixed 0.430 / 0.440 / 0.378, its correction good for one fix interval only.
+  # The distance is summed over the frames' GPS steps, and a step faster or slower than the last ones' median
+  # by more than 3 m/s (a new fix's jump of the GPS error, 5-7 m along the road in mixed weather) counts at the
+  # median speed: fog 0.894 / 0.870 / 0.808 -> 0.899 / 0.880 / 0.844, mixed 0.525 / 0.446 / 0.552 -> 0.524 /
+  # 0.460 / 0.558; held-out seeds 4 / 5: fog 0.863 / 0.711 -> 0.879 / 0.746, mixed 0.433 / 0.380 -> 0.422 / 0.377.
   enabled: true
   mode: dead_reckoning
   follow_gps_turn: 1.0
+  max_speed_jump_mps: 3.0
 
 relative_pose:
   # metric pose of the live camera: the chosen database view and a neighbour 2 m along the road triangulate

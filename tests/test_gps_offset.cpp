@@ -261,6 +261,32 @@ TEST_CASE(
   CHECK(f.sigmaM(1.0 + o.max_age_s + 0.1, late) == doctest::Approx(o.sigma_m));
 }
 
+TEST_CASE("GpsOffset dead_reckoning odometer: a new fix's jump of the GPS error is not taken as motion") {
+  const double lat0 = 44.97, lon0 = -93.27, heading = 218;
+  for (const double max_jump : {3.0, 0.0}) {
+    CAPTURE(max_jump);
+    GpsOffsetOptions o;
+    o.enabled = true;
+    o.mode = "dead_reckoning";
+    o.max_speed_jump_mps = max_jump;
+    GpsOffset f(o);
+    // 15 fps at 10 m/s; the measured camera is 2 m right of its GPS pose at frame 9; at frame 12 a new fix
+    // moves the GPS pose 5 m further along the road than the car went.
+    const auto gpsAt = [&](int k) {
+      return beside(lat0, lon0, heading, k * 10.0 / 15 + (k >= 12 ? 5.0 : 0.0), 0);
+    };
+    for (int k = 0; k <= 9; ++k) f.observe(k / 15.0, gpsAt(k));
+    const GeoPose m = beside(lat0, lon0, heading, 9 * 10.0 / 15, 2.0);
+    f.measured(9 / 15.0, gpsAt(9), m, 0.3);
+    for (int k = 10; k <= 14; ++k) f.observe(k / 15.0, gpsAt(k));
+    double da = 0, dr = 0;
+    offsetOf(m, f.corrected(14 / 15.0, gpsAt(14)), da, dr);
+    // With the odometer: 5 frames at the median speed, 3.33 m; without it the GPS's 8.33 m.
+    CHECK(da == doctest::Approx(max_jump > 0 ? 5 * 10.0 / 15 : 5 * 10.0 / 15 + 5.0).epsilon(0.001));
+    CHECK(std::abs(dr) < 1e-6);
+  }
+}
+
 TEST_CASE("GpsOffset options: every bad value names its key") {
   GpsOffsetOptions o;
   CHECK(o.check().empty());

@@ -433,6 +433,7 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
   // A newer alignment (this frame's own, or one finished since on an earlier frame) replaces it. One measured
   // on a later frame (analysis runs ahead of rendering in real time) is in that frame's pixels, and the
   // motion back to this one is not known: it waits until its own frame is rendered.
+  if (job.pose.ok()) gps_offset_.observe(t_s, *job.pose.pose);
   correctPrior(job, t_s);
   std::optional<Alignment> fresh = job.alignment ? job.alignment : newest;
   if (fresh && fresh->seq > seq) fresh.reset();

@@ -1,8 +1,11 @@
 #include "stages/gps_offset.h"
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
+#include <vector>
 
 #include "core/geodesy.h"
 #include "core/image_util.h"
@@ -40,6 +43,8 @@ std::string GpsOffsetOptions::check() const {
     return "'measured_sigma_along_m' must be in (0, 100] m, got " + formatNumber(measured_sigma_along_m);
   if (!(max_age_s > 0 && max_age_s <= 3600))
     return "'max_age_s' must be in (0, 3600] s, got " + formatNumber(max_age_s);
+  if (!(max_speed_jump_mps >= 0 && max_speed_jump_mps <= 100))
+    return "'max_speed_jump_mps' must be in [0, 100] m/s, got " + formatNumber(max_speed_jump_mps);
   if (!(follow_gps_turn >= 0 && follow_gps_turn <= 1))
     return "'follow_gps_turn' must be in [0, 1], got " + formatNumber(follow_gps_turn);
   return {};
@@ -55,6 +60,10 @@ void GpsOffset::reset() {
   lateral_ = heading_ = Axis{};
   state_ = {};
   gps_at_state_ = {};
+  observed_ = odometer_at_state_ = false;
+  last_obs_ = {};
+  last_obs_t_s_ = odometer_m_ = odometer_at_state_m_ = 0;
+  speeds_.clear();
 }
 
 GpsOffset::Axis GpsOffset::predict(const Axis& a, double dt, double tau, double sigma) const {
@@ -94,16 +103,50 @@ GeoPose moved(GeoPose p, const Eigen::Vector2d& d) {
 }
 }  // namespace
 
+void GpsOffset::observe(double t_s, const GeoPose& gps) {
+  if (!opt_.deadReckoning() || !(opt_.max_speed_jump_mps > 0) || !std::isfinite(gps.lat_deg) ||
+      !std::isfinite(gps.lon_deg))
+    return;
+  if (observed_ && t_s > last_obs_t_s_) {
+    const double dt_s = t_s - last_obs_t_s_;
+    double step = 0;
+    try {
+      step = aheadOf(gps.heading_deg).dot(enuFrom(last_obs_, gps));
+    } catch (const std::exception&) {
+      step = std::numeric_limits<double>::quiet_NaN();
+    }
+    double speed = step / dt_s;
+    if (speeds_.size() >= 5) {
+      std::vector<double> v(speeds_.begin(), speeds_.end());
+      std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+      const double median = v[v.size() / 2];
+      if (!std::isfinite(speed) || std::abs(speed - median) > opt_.max_speed_jump_mps) speed = median;
+    }
+    if (std::isfinite(speed)) {
+      odometer_m_ += speed * dt_s;
+      speeds_.push_back(speed);
+      while (speeds_.size() > 15) speeds_.pop_front();
+    }
+  }
+  if (!observed_ || t_s > last_obs_t_s_) {
+    last_obs_ = gps;
+    last_obs_t_s_ = t_s;
+  }
+  observed_ = true;
+}
+
 GpsOffset::Reckoned GpsOffset::reckon(double t_s, const GeoPose& gps) const {
   Reckoned r = state_;
   const double dt_s = dt(t_s);
+  // The odometer's distance since the state, where the steps to this pose were observed.
+  const bool odometer = odometer_at_state_ && observed_ && last_obs_t_s_ == t_s;
   try {
     // The distance the GPS says the car travelled, along the state's heading (turned halfway by the part of
     // the GPS's turn followed: the mean heading over the distance).
     const double turn = opt_.follow_gps_turn * angleDiffDeg(gps_at_state_.heading_deg, gps.heading_deg);
     const double h = std::isfinite(turn) ? r.pose.heading_deg + 0.5 * turn : r.pose.heading_deg;
     const Eigen::Vector2d ahead = aheadOf(h);
-    const double s = ahead.dot(enuFrom(gps_at_state_, gps));
+    const double s = odometer ? odometer_m_ - odometer_at_state_m_ : ahead.dot(enuFrom(gps_at_state_, gps));
     if (std::isfinite(s)) {
       r.pose = moved(r.pose, s * ahead);
       r.var_lateral += s * s * kDegToRad * kDegToRad * r.var_heading;
@@ -152,6 +195,8 @@ void GpsOffset::measuredReckoning(double t_s, const GeoPose& gps, const GeoPose&
     state_ = p;
   }
   gps_at_state_ = gps;
+  odometer_at_state_ = observed_ && last_obs_t_s_ == t_s;
+  odometer_at_state_m_ = odometer_m_;
   active_ = true;
   if (t_s > t_s_) t_s_ = t_s;
 }

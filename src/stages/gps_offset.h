@@ -19,6 +19,7 @@
 // error wanders by about 2 m per fix (a 10 s Gauss-Markov error of 5 m), so a correction of the GPS position
 // is good for one fix interval; the camera's own line across the road drifts only by the heading's error
 // times the distance travelled and by the car's wander in its lane.
+#include <deque>
 #include <string>
 
 #include "core/geo_pose.h"
@@ -59,6 +60,9 @@ struct GpsOffsetOptions {
   /// dead_reckoning: the share of the GPS heading's change since the last measurement the reckoned heading
   /// follows (0: held; 1: turned as the GPS course turned, its noise included).
   double follow_gps_turn = 1.0;
+  /// dead_reckoning: a frame's GPS step whose speed differs from the median of the last steps by more than
+  /// this (m/s) is a new fix's jump of the GPS error, not motion: the median speed is taken for it. 0 = off.
+  double max_speed_jump_mps = 0.0;
 
   template <class V>
   void visit(V& v) {
@@ -79,6 +83,7 @@ struct GpsOffsetOptions {
     v("measured_sigma_along_m", measured_sigma_along_m);
     v("max_age_s", max_age_s);
     v("follow_gps_turn", follow_gps_turn);
+    v("max_speed_jump_mps", max_speed_jump_mps);
   }
   bool deadReckoning() const { return mode == "dead_reckoning"; }
   /// Empty when valid, else what is wrong, naming the key.
@@ -94,6 +99,9 @@ class GpsOffset {
   /// measurement's standard deviation across the road (metres). Times before the last update count as no
   /// time passed. Never throws.
   void measured(double t_s, const GeoPose& gps, const GeoPose& measured, double sigma_m);
+  /// Every frame's GPS pose, in frame order (dead_reckoning: the distance travelled is summed from these
+  /// steps, a new fix's jump replaced by the recent speed). Never throws.
+  void observe(double t_s, const GeoPose& gps);
   /// The GPS pose at t_s corrected by the error predicted to t_s (the pose as it is when nothing was
   /// measured). dead_reckoning: the state's pose moved on to t_s, with the GPS pose's height, pitch and roll.
   GeoPose corrected(double t_s, const GeoPose& gps) const;
@@ -131,6 +139,12 @@ class GpsOffset {
   Axis lateral_, heading_;
   Reckoned state_;  // dead_reckoning, at t_s_
   GeoPose gps_at_state_;
+  // The odometer (dead_reckoning with max_speed_jump_mps): distance summed over the observed GPS steps.
+  bool observed_ = false;
+  GeoPose last_obs_;
+  double last_obs_t_s_ = 0, odometer_m_ = 0, odometer_at_state_m_ = 0;
+  bool odometer_at_state_ = false;
+  std::deque<double> speeds_;
 };
 
 }  // namespace sd
