@@ -285,11 +285,19 @@ pose:
   # only fixes at or before each frame, predicted forward along the newest fixes' speed and turn rate, as a
   # live run has them; "smooth" (look-ahead interpolation) is for offline work only (replay --pose-mode smooth)
   mode: causal
-  # a fix period and its jitter (1 Hz phone GPS); 3 s outages give no pose. A GPS log that ends before the
-  # video, or a dropout, leaves frames with no pose and no relocalization (smooth mode, 60-frame drives whose
-  # 1 Hz log ends at 3 s, seed 1, horizon 0.5 -> 1.2 s: night 0.782 -> 0.805, snow 0.649 -> 0.691)
-  extrapolation_horizon_s: 1.5
+  # Past the newest fix the pose is dead-reckoned (its speed, its heading, the turn below) and every frame is
+  # still relocalized against the database around it: a 3 s outage of 1 Hz GPS (4 s between fixes) is
+  # bridged. Frames past the horizon have no pose and no relocalization, only the tracked alignment.
+  # 300-frame drives with gps.dropout_rate 0.15 (two outages each), F1 @3px inside the outages / around them,
+  # horizon 1.5 -> 5 s (turn_horizon_s 1): worn seed 2 0.484, 0.670 -> 0.941, 0.964 (0.953, 0.941 around),
+  # seed 3 0.491, 0.799 -> 0.965, 0.956; night seed 2 0.575, 0.734 -> 0.913, 0.912 (0.907, 0.844), seed 3 0.636, 0.854 -> 0.935, 0.888;
+  # the demo drive's outage 0.782 -> 0.957 (0.950 around); drives without an outage are unchanged.
+  extrapolation_horizon_s: 5.0
   predict_turn: true
+  # The turn rate of the newest fixes is held for a fix period only: held through an outage, a rate of
+  # GPS course noise turned the prediction 10-18 deg off the road (same drives, horizon 5 s, the turn held
+  # throughout: worn 0.817 / 0.816 and night 0.610 / 0.771 inside the first outages; 1 s and 0.5 s alike)
+  turn_horizon_s: 1.0
   max_heading_rate_deg_s: 45.0
   turn_rate_window_s: 1.0
 

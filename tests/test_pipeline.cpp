@@ -53,7 +53,7 @@ TEST_CASE(
   for (int k = 0; k < 2; ++k) {
     CAPTURE(k);
     const fs::path out = d.dir.parent_path() / ("run" + std::to_string(k));
-    // The horizon of paper.yaml (0.5 s) so that the drive's last frames have no pose (the default's 1.2 s
+    // The horizon of paper.yaml (0.5 s) so that the drive's last frames have no pose (the default's 5 s
     // bridges them): the path under test below.
     const RunResult r =
         runSafedrive(shellJoin(d.replayArgs(out, {"--set", "pose.extrapolation_horizon_s=0.5"})));

@@ -170,6 +170,47 @@ TEST_CASE("causal: prediction along the turn rate of the newest two fixes") {
   }
 }
 
+TEST_CASE("causal: the turn is predicted for turn_horizon_s past the fix, straight on after it") {
+  // Fixes on a 50 m circle at 10 m/s up to t = 4 s, then an outage: 2.5 s past the last fix the prediction
+  // has turned for turn_horizon_s (1 s) and gone straight for 1.5 s along the heading it reached.
+  const LocalEnu enu(37.7, -122.4);
+  const double r = 50, v = 10;
+  const PoseLog log = circle(r, v, 5, enu);
+  PoseInterpolatorOptions o = mode("causal");
+  o.extrapolation_horizon_s = 5.0;
+  o.turn_rate_window_s = 0;
+  o.turn_horizon_s = 1.0;
+  PoseInterpolatorOptions unlimited = o;
+  unlimited.turn_horizon_s = 10.0;
+  const PoseInterpolator capped(o, log), arc(unlimited, log);
+  const double t = 6.5;
+  const PoseLookup pc = capped.at(t), pa = arc.at(t);
+  REQUIRE(pc.ok());
+  REQUIRE(pa.ok());
+  // On the circle for the first second, then along its tangent there.
+  const double a1 = v * 5.0 / r;
+  const double h1 = 90.0 + a1 * 180 / M_PI;
+  const Eigen::Vector3d at1(r * std::sin(a1), r * std::cos(a1), 0);
+  const Eigen::Vector3d tangent(std::sin(h1 * M_PI / 180), std::cos(h1 * M_PI / 180), 0);
+  const Eigen::Vector3d expect = at1 + v * 1.5 * tangent;
+  CHECK((enu.toEnu(pc.pose->lat_deg, pc.pose->lon_deg) - expect).head<2>().norm() < 0.02);
+  CHECK(angleDiffDeg(pc.pose->heading_deg, h1) == doctest::Approx(0).epsilon(1e-6));
+  // Without the cap the prediction stays on the circle (here the truth; on a real road a held rate of GPS
+  // course noise is not).
+  const double a = v * t / r;
+  CHECK((enu.toEnu(pa.pose->lat_deg, pa.pose->lon_deg) - Eigen::Vector3d(r * std::sin(a), r * std::cos(a), 0))
+            .head<2>()
+            .norm() < 0.02);
+  // Within the cap both are the same.
+  const PoseLookup qc = capped.at(4.6), qa = arc.at(4.6);
+  REQUIRE(qc.ok());
+  REQUIRE(qa.ok());
+  CHECK(qc.pose->lat_deg == doctest::Approx(qa.pose->lat_deg).epsilon(1e-12));
+  CHECK(qc.pose->lon_deg == doctest::Approx(qa.pose->lon_deg).epsilon(1e-12));
+  o.turn_horizon_s = -1;
+  CHECK(o.check().find("turn_horizon_s") == 0);
+}
+
 TEST_CASE("causal: configs — replay's default is causal, the paper's is smooth") {
   CHECK(loadConfig("").pose.mode == "causal");  // config/default.yaml as compiled in
   CHECK(test::projectConfig("default").pose.mode == "causal");

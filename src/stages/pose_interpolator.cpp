@@ -34,6 +34,7 @@ std::string PoseInterpolatorOptions::check() const {
   if (!(turn_rate_window_s >= 0)) return "turn_rate_window_s must be >= 0";
   if (!(max_gap_s > 0)) return "max_gap_s must be > 0 (got " + std::to_string(max_gap_s) + ")";
   if (!(extrapolation_horizon_s >= 0)) return "extrapolation_horizon_s must be >= 0";
+  if (!(turn_horizon_s >= 0)) return "turn_horizon_s must be >= 0";
   if (!(min_speed_for_heading_mps >= 0)) return "min_speed_for_heading_mps must be >= 0";
   if (!(heading_hold_s >= 0)) return "heading_hold_s must be >= 0";
   if (!(max_imu_gap_s > 0)) return "max_imu_gap_s must be > 0";
@@ -278,17 +279,20 @@ PoseLookup PoseInterpolator::atCausal(double t) const {
   }
   GeoPose p;
   LatLon ll{L.lat_deg, L.lon_deg};
+  // The turn lasts turn_horizon_s at most; straight on after it.
+  const double turn_dt = std::min(dt, opt_.turn_horizon_s);
+  const double turn_deg = rate_deg_s * turn_dt;
   if (dt > 0 && *v > 0) {
-    const double turn_deg = rate_deg_s * dt;
     const double turn_rad = turn_deg * M_PI / 180.0;
-    // Chord of the circular arc of length v*dt turning by turn_rad, along the mean heading.
-    const double arc = *v * dt;
+    // Chord of the circular arc of length v*turn_dt turning by turn_rad, along the mean heading.
+    const double arc = *v * turn_dt;
     const double chord = std::abs(turn_rad) > 1e-9 ? arc * std::sin(turn_rad / 2) / (turn_rad / 2) : arc;
-    ll = destination(L.lat_deg, L.lon_deg, wrap360(*h + turn_deg / 2), chord);
+    if (chord > 0) ll = destination(L.lat_deg, L.lon_deg, wrap360(*h + turn_deg / 2), chord);
+    if (dt > turn_dt) ll = destination(ll.lat_deg, ll.lon_deg, wrap360(*h + turn_deg), *v * (dt - turn_dt));
   }
   p.lat_deg = ll.lat_deg;
   p.lon_deg = ll.lon_deg;
-  p.heading_deg = wrap360(*h + rate_deg_s * dt);
+  p.heading_deg = wrap360(*h + turn_deg);
   return extrapolated(t, L, p, v, r);
 }
 

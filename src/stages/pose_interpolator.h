@@ -7,7 +7,8 @@
 // pose is the newest fix predicted forward to the frame time: along its heading at its speed, turning at the
 // heading rate over the newest fixes (turn_rate_window_s; a circular arc; the rate capped at
 // max_heading_rate_deg_s, none when predict_turn is off or the vehicle is slower than
-// min_speed_for_heading_mps), up to extrapolation_horizon_s past the fix. A fix's heading is the logged
+// min_speed_for_heading_mps; for turn_horizon_s past the fix, straight on from there), up to
+// extrapolation_horizon_s past the fix. A fix's heading is the logged
 // course while moving, else the bearing from the fix before it, else the last such heading up to
 // heading_hold_s back; its speed is the logged one, else the distance from the fix before it over the time.
 // Pitch and roll come from the newest fix if it has them, else from the newest IMU sample at or before the
@@ -48,6 +49,9 @@ struct PoseInterpolatorOptions {
   double extrapolation_horizon_s = 1.5;  ///< how far past the newest sample the pose is extrapolated (causal:
                                          ///< at least a fix period: 1 Hz phone GPS and its jitter)
   bool predict_turn = true;              ///< causal: predict along the arc of the newest fixes' heading rate
+  /// causal: the heading rate is predicted for at most this long past the fix, straight on after it (a turn
+  /// rate measured over a second of GPS course noise, held through a several-second outage, leaves the road)
+  double turn_horizon_s = 1.5;
   double max_heading_rate_deg_s =
       45.0;                         ///< causal: a faster heading rate is capped at this (GPS course noise)
   double turn_rate_window_s = 1.0;  ///< causal: the heading rate is measured over the fixes this far back
@@ -65,6 +69,7 @@ struct PoseInterpolatorOptions {
     v("max_gap_s", max_gap_s);
     v("extrapolation_horizon_s", extrapolation_horizon_s);
     v("predict_turn", predict_turn);
+    v("turn_horizon_s", turn_horizon_s);
     v("max_heading_rate_deg_s", max_heading_rate_deg_s);
     v("turn_rate_window_s", turn_rate_window_s);
     v("min_speed_for_heading_mps", min_speed_for_heading_mps);
