@@ -9,6 +9,7 @@
 
 #include "core/geodesy.h"
 #include "core/image_util.h"
+#include "core/units.h"
 
 namespace sd {
 
@@ -78,7 +79,6 @@ void GpsOffset::update(Axis& a, double z, double var_z) {
 }
 
 namespace {
-constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
 /// The unit vector to the right of a heading, as (east, north).
 Eigen::Vector2d rightOf(double heading_deg) {
   const double h = heading_deg * kDegToRad;
@@ -180,18 +180,20 @@ void GpsOffset::measuredReckoning(double t_s, const GeoPose& gps, const GeoPose&
     const double dh = angleDiffDeg(p.pose.heading_deg, m.heading_deg);
     if (!z.allFinite() || !std::isfinite(dh)) return;
     const Eigen::Vector2d right = rightOf(p.pose.heading_deg), ahead = aheadOf(p.pose.heading_deg);
-    const double k_lat = p.var_lateral / (p.var_lateral + var_m);
-    const double k_along = p.var_along / (p.var_along + var_along_m);
-    const double k_heading = p.var_heading / (p.var_heading + var_heading_m);
+    // The corrections across, along and of the heading, each a scalar Kalman update from zero.
+    Axis lateral{0, p.var_lateral}, along{0, p.var_along}, heading{0, p.var_heading};
+    update(lateral, right.dot(z), var_m);
+    update(along, ahead.dot(z), var_along_m);
+    update(heading, dh, var_heading_m);
     try {
-      p.pose = moved(p.pose, k_lat * right.dot(z) * right + k_along * ahead.dot(z) * ahead);
+      p.pose = moved(p.pose, lateral.x * right + along.x * ahead);
     } catch (const std::exception&) {
       return;
     }
-    p.pose.heading_deg = wrap360(p.pose.heading_deg + k_heading * dh);
-    p.var_lateral *= 1.0 - k_lat;
-    p.var_along *= 1.0 - k_along;
-    p.var_heading *= 1.0 - k_heading;
+    p.pose.heading_deg = wrap360(p.pose.heading_deg + heading.x);
+    p.var_lateral = lateral.var;
+    p.var_along = along.var;
+    p.var_heading = heading.var;
     state_ = p;
   }
   gps_at_state_ = gps;
