@@ -242,10 +242,23 @@ gps_offset:
   # by more than 3 m/s (a new fix's jump of the GPS error, 5-7 m along the road in mixed weather) counts at the
   # median speed: fog 0.894 / 0.870 / 0.808 -> 0.899 / 0.880 / 0.844, mixed 0.525 / 0.446 / 0.552 -> 0.524 /
   # 0.460 / 0.558; held-out seeds 4 / 5: fog 0.863 / 0.711 -> 0.879 / 0.746, mixed 0.433 / 0.380 -> 0.422 / 0.377.
+  # The reckoned heading turns by the frames' own rotation (visual_turn: the yaw of each frame-to-frame
+  # homography at the principal point, on the horizon), not by the GPS course's turn, whose fixes swing it by
+  # 3-5 deg (mixed seed 2: the reckoned heading 4-8 deg off for 20 frames, 0.2-1.7 deg with the frames' turn).
+  # A frame's turn counts where 5 or more of its motion inliers are above the frame's middle (scenery: in fog
+  # every corner is on the near road and the turn read at the horizon is noise of 1-3 deg per frame); up to 3
+  # frames in a row without one turn as the last frame that had one, then the GPS course's turn is used until
+  # the next measurement. 60-frame drives, seeds 1-5 (2026-12-25, third session), without -> with: mixed
+  # 0.524 / 0.460 / 0.558 / 0.422 / 0.377 -> 0.526 / 0.592 / 0.594 / 0.490 / 0.416; fog identical on all five
+  # (0.899 / 0.880 / 0.844 / 0.879 / 0.746); clear, worn, snow and night identical (seeds 1-3). Without the
+  # 5-point rule fog lost on three seeds (-0.023 / -0.015 / -0.018).
   enabled: true
   mode: dead_reckoning
   follow_gps_turn: 1.0
   max_speed_jump_mps: 3.0
+  visual_turn: true
+  visual_turn_max_gap_frames: 3
+  visual_turn_min_points: 5
 
 relative_pose:
   # metric pose of the live camera: the chosen database view and a neighbour 2 m along the road triangulate

@@ -287,12 +287,101 @@ TEST_CASE("GpsOffset dead_reckoning odometer: a new fix's jump of the GPS error 
   }
 }
 
+TEST_CASE(
+    "GpsOffset dead_reckoning visual_turn: the heading turns by the frames' own yaw, not the GPS course's") {
+  const double lat0 = 44.97, lon0 = -93.27, heading = 218;
+  GpsOffsetOptions o;
+  o.enabled = true;
+  o.mode = "dead_reckoning";
+  o.visual_turn = true;
+  GpsOffset f(o);
+  // 15 fps at 10 m/s; the GPS course swings 10 deg right over frames 1-5 (its noise) while the camera turns
+  // 0.5 deg right per frame, as the frames' motion measured it.
+  const auto gpsAt = [&](int k, double course) {
+    GeoPose g = beside(lat0, lon0, heading, k * 10.0 / 15, 0);
+    g.heading_deg = course;
+    return g;
+  };
+  f.observeTurn(0.0, std::nan(""));  // the first frame has no motion
+  const GeoPose m0 = gpsAt(0, heading);
+  f.measured(0.0, m0, m0, 0.3);
+  for (int k = 1; k <= 5; ++k) f.observeTurn(k / 15.0, 0.5);
+  CHECK(angleDiffDeg(heading, f.corrected(5 / 15.0, gpsAt(5, heading + 10)).heading_deg) ==
+        doctest::Approx(2.5).epsilon(1e-6));
+  // Without visual_turn the same frames turn with the GPS course.
+  {
+    GpsOffsetOptions g = o;
+    g.visual_turn = false;
+    GpsOffset gps_turn(g);
+    gps_turn.measured(0.0, m0, m0, 0.3);
+    for (int k = 1; k <= 5; ++k) gps_turn.observeTurn(k / 15.0, 0.5);
+    CHECK(angleDiffDeg(heading, gps_turn.corrected(5 / 15.0, gpsAt(5, heading + 10)).heading_deg) ==
+          doctest::Approx(10.0).epsilon(1e-6));
+  }
+  // A frame whose motion was lost breaks the chain: the GPS course's turn is used until the next measurement.
+  f.observeTurn(6 / 15.0, std::nan(""));
+  CHECK(angleDiffDeg(heading, f.corrected(6 / 15.0, gpsAt(6, heading + 7)).heading_deg) ==
+        doctest::Approx(7.0).epsilon(1e-6));
+  f.observeTurn(7 / 15.0, 0.5);
+  CHECK(angleDiffDeg(heading, f.corrected(7 / 15.0, gpsAt(7, heading + 6)).heading_deg) ==
+        doctest::Approx(6.0).epsilon(1e-6));
+  // A frame whose turn was not observed at all (no observeTurn for its time) is reckoned with the GPS too.
+  CHECK(angleDiffDeg(heading, f.corrected(8 / 15.0, gpsAt(8, heading + 5)).heading_deg) ==
+        doctest::Approx(5.0).epsilon(1e-6));
+  // A measurement restarts the chain from its frame: the next frames' yaw counts again.
+  GeoPose m8 = gpsAt(8, heading + 1);
+  f.observeTurn(8 / 15.0, 0.5);
+  f.measured(8 / 15.0, gpsAt(8, heading + 5), m8, 0.3);
+  const double h8 = f.corrected(8 / 15.0, gpsAt(8, heading + 5)).heading_deg;
+  f.observeTurn(9 / 15.0, -0.75);
+  CHECK(angleDiffDeg(h8, f.corrected(9 / 15.0, gpsAt(9, heading + 12)).heading_deg) ==
+        doctest::Approx(-0.75).epsilon(1e-6));
+  // visual_turn_max_gap_frames: a frame whose motion was lost turns as the frame before it; one frame more
+  // than the gap allows breaks the chain.
+  {
+    GpsOffsetOptions b = o;
+    b.visual_turn_max_gap_frames = 1;
+    GpsOffset g(b);
+    g.observeTurn(0.0, std::nan(""));
+    g.measured(0.0, m0, m0, 0.3);
+    g.observeTurn(1 / 15.0, 0.5);
+    g.observeTurn(2 / 15.0, std::nan(""));
+    CHECK(angleDiffDeg(heading, g.corrected(2 / 15.0, gpsAt(2, heading + 9)).heading_deg) ==
+          doctest::Approx(1.0).epsilon(1e-6));
+    g.observeTurn(3 / 15.0, 0.25);
+    g.observeTurn(4 / 15.0, std::nan(""));
+    CHECK(angleDiffDeg(heading, g.corrected(4 / 15.0, gpsAt(4, heading + 9)).heading_deg) ==
+          doctest::Approx(1.5).epsilon(1e-6));
+    g.observeTurn(5 / 15.0, std::nan(""));
+    CHECK(angleDiffDeg(heading, g.corrected(5 / 15.0, gpsAt(5, heading + 9)).heading_deg) ==
+          doctest::Approx(9.0).epsilon(1e-6));
+    // A measurement on a bridged frame: the gap goes on counting from the last frame measured, so the next
+    // frame without its own turn is one too many.
+    g.observeTurn(6 / 15.0, 0.25);
+    g.observeTurn(7 / 15.0, std::nan(""));
+    const GeoPose m7 = gpsAt(7, heading);
+    g.measured(7 / 15.0, m7, m7, 0.3);
+    const double h7 = g.corrected(7 / 15.0, m7).heading_deg;
+    g.observeTurn(8 / 15.0, std::nan(""));
+    CHECK(angleDiffDeg(h7, g.corrected(8 / 15.0, gpsAt(8, heading + 2)).heading_deg) ==
+          doctest::Approx(2.0).epsilon(1e-6));
+  }
+  // reset() forgets the chain as well (and a measurement on a frame whose turn was not observed starts none).
+  f.reset();
+  f.measured(10 / 15.0, m0, m0, 0.3);
+  CHECK(angleDiffDeg(heading, f.corrected(11 / 15.0, gpsAt(11, heading + 3)).heading_deg) ==
+        doctest::Approx(3.0).epsilon(1e-6));
+}
+
 TEST_CASE("GpsOffset options: every bad value names its key") {
   GpsOffsetOptions o;
   CHECK(o.check().empty());
   o.correlation_s = 0;
   CHECK(o.check().find("'correlation_s'") != std::string::npos);
   CHECK_THROWS_WITH_AS(GpsOffset{o}, doctest::Contains("gps_offset: 'correlation_s'"), std::invalid_argument);
+  o = {};
+  o.visual_turn_max_gap_frames = -1;
+  CHECK(o.check().find("'visual_turn_max_gap_frames'") != std::string::npos);
   o = {};
   o.max_height_error_m = -1;
   CHECK(o.check().find("'max_height_error_m'") != std::string::npos);

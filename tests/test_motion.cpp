@@ -30,6 +30,18 @@ TEST_CASE("motion tracker recovers a known frame-to-frame homography on a real i
   const double err = meanCornerError(m.H, H_true, img.size());
   MESSAGE("corner error of the recovered motion: " << err << " px, " << m.inliers << " inliers");
   CHECK(err < 1.0);
+  // The real frame's trees and sky line are above its middle: some inliers are there, not all.
+  CHECK(m.inliers_above_middle > 0);
+  CHECK(m.inliers_above_middle < m.inliers);
+  // The lower half alone (the upper half blanked in both frames): none above the middle.
+  MotionTracker road_only({});
+  cv::Mat a = img.clone(), b = moved.clone();
+  a.rowRange(0, img.rows / 2 + 20).setTo(cv::Scalar(90, 90, 90));
+  b.rowRange(0, img.rows / 2 + 20).setTo(cv::Scalar(90, 90, 90));
+  road_only.track(a);
+  const MotionResult r = road_only.track(b);
+  REQUIRE_MESSAGE(r.ok, r.reason);
+  CHECK(r.inliers_above_middle == 0);
 }
 
 namespace {
@@ -80,6 +92,26 @@ TEST_CASE("motion tracker on a real drive carries lane paint onto the next frame
   MESSAGE("turning 0.5 deg/frame: carried " << turn_motion << ", left in place " << turn_static);
   CHECK(turn_motion >= 0.85);
   CHECK(turn_motion > turn_static + 0.2);
+}
+
+TEST_CASE(
+    "yawRightDeg: the camera's turn from a frame-to-frame homography, forward motion over the road ignored") {
+  const CameraIntrinsics cam = CameraIntrinsics::fromFov(75, 640, 480);
+  const cv::Matx33d K = cam.K(), Ki = K.inv();
+  for (const double yaw : {3.0, -1.5, 0.0}) {
+    CAPTURE(yaw);
+    // Turning right by yaw: a point straight ahead appears yaw to the left (OpenCV camera axes, y down).
+    const double a = -yaw * 3.14159265358979323846 / 180;
+    const cv::Matx33d R(std::cos(a), 0, std::sin(a), 0, 1, 0, -std::sin(a), 0, std::cos(a));
+    CHECK(yawRightDeg(K * R * Ki, cam.fx, cam.cx, cam.cy) == doctest::Approx(yaw).epsilon(1e-9));
+    // With the camera 1 m forward (c) over a road 1.4 m below (n down; the road's homography
+    // K R (I - c n^T / d) K^-1): the principal point lies on the horizon, so the road's parallax does not
+    // change the turn.
+    const cv::Matx31d c(0, 0, 1.0), n(0, 1, 0);
+    const cv::Matx33d H = K * R * (cv::Matx33d::eye() - c * n.t() * (1.0 / 1.4)) * Ki;
+    CHECK(yawRightDeg(H, cam.fx, cam.cx, cam.cy) == doctest::Approx(yaw).epsilon(1e-9));
+  }
+  CHECK(std::isnan(yawRightDeg(cv::Matx33d::zeros(), cam.fx, cam.cx, cam.cy)));
 }
 
 TEST_CASE("motion tracker: bad frames are a reason, not a crash") {

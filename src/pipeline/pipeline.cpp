@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <thread>
 
 #include "core/camera.h"
@@ -430,11 +431,21 @@ void Pipeline::stepRender(FrameJob& job, const std::optional<Alignment>& newest,
       job.source_reason = "motion lost: " + job.motion.reason;
     }
   }
+  if (gps_offset_.options().visual_turn) {
+    const cv::Size size = job.frame->image.size();
+    const CameraIntrinsics K = CameraIntrinsics::fromFov(shape_.fov_deg, size.width, size.height);
+    // Measured where the frame-to-frame motion has scenery above the horizon to hold it (in fog the
+    // corners are all on the near road, and the homography's motion at the horizon is extrapolated: noise).
+    const bool held =
+        job.motion.ok && job.motion.inliers_above_middle >= gps_offset_.options().visual_turn_min_points;
+    gps_offset_.observeTurn(
+        t_s, held ? yawRightDeg(job.motion.H, K.fx, K.cx, K.cy) : std::numeric_limits<double>::quiet_NaN());
+  }
+  if (job.pose.ok()) gps_offset_.observe(t_s, *job.pose.pose);
+  correctPrior(job, t_s);
   // A newer alignment (this frame's own, or one finished since on an earlier frame) replaces it. One measured
   // on a later frame (analysis runs ahead of rendering in real time) is in that frame's pixels, and the
   // motion back to this one is not known: it waits until its own frame is rendered.
-  if (job.pose.ok()) gps_offset_.observe(t_s, *job.pose.pose);
-  correctPrior(job, t_s);
   std::optional<Alignment> fresh = job.alignment ? job.alignment : newest;
   if (fresh && fresh->seq > seq) fresh.reset();
   // A prior alignment (poses only) does not replace one measured from features.

@@ -133,7 +133,8 @@ AlignOutput Relocalizer::finish(const cv::Mat& live_bgr, AlignOutput out, double
   out.road = refineRoad(out.db->view, live_bgr, out.H_refined, live_fov_deg, &out.pose);
   out.timings_ms.emplace_back("road_plane", sw.ms());
   sw.reset();
-  out.db_lanes = lanes_.detect(out.db->view.image);
+  // The view's lanes as the prefetcher prepared them (off the frame path), else detected now.
+  out.db_lanes = out.db->lanes ? *out.db->lanes : lanes_.detect(out.db->view.image);
   out.timings_ms.emplace_back("lanes", sw.ms());
   sw.reset();
   out.H_road = out.road.H;

@@ -12,6 +12,7 @@
 
 #include "core/geodesy.h"
 #include "core/units.h"
+#include "io/frame_source.h"
 
 namespace sd::sim {
 
@@ -168,16 +169,15 @@ nlohmann::json gpsGapsJson(const std::vector<GpsRow>& gps, const std::vector<dou
                            const std::vector<double>& f1_sys, const std::vector<double>& f1_base) {
   nlohmann::json out = nlohmann::json::array();
   if (gps.size() < 3) return out;
-  std::vector<double> dt;
-  for (size_t i = 1; i < gps.size(); ++i) dt.push_back(gps[i].t - gps[i - 1].t);
-  std::vector<double> sorted = dt;
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2),
-                   sorted.end());
-  const double median_dt = sorted[sorted.size() / 2];
-  if (!(median_dt > 0)) return out;
+  std::vector<double> times;
+  times.reserve(gps.size());
+  for (const GpsRow& g : gps) times.push_back(g.t);
+  const std::optional<double> fix_rate = frameRateFromTimes(times);  // 1 / the median interval
+  if (!fix_rate) return out;
+  const double median_dt = 1.0 / *fix_rate;
   std::vector<std::pair<double, double>> gaps;
   for (size_t i = 1; i < gps.size(); ++i)
-    if (dt[i - 1] > kGapFactor * median_dt) gaps.emplace_back(gps[i - 1].t, gps[i].t);
+    if (gps[i].t - gps[i - 1].t > kGapFactor * median_dt) gaps.emplace_back(gps[i - 1].t, gps[i].t);
   auto inGap = [&](double t) {
     for (const auto& [a, b] : gaps)
       if (t > a && t < b) return true;

@@ -46,6 +46,11 @@ std::string GpsOffsetOptions::check() const {
     return "'max_age_s' must be in (0, 3600] s, got " + formatNumber(max_age_s);
   if (!(max_speed_jump_mps >= 0 && max_speed_jump_mps <= 100))
     return "'max_speed_jump_mps' must be in [0, 100] m/s, got " + formatNumber(max_speed_jump_mps);
+  if (!(visual_turn_max_gap_frames >= 0 && visual_turn_max_gap_frames <= 1000))
+    return "'visual_turn_max_gap_frames' must be in [0, 1000], got " +
+           std::to_string(visual_turn_max_gap_frames);
+  if (!(visual_turn_min_points >= 0 && visual_turn_min_points <= 100000))
+    return "'visual_turn_min_points' must be in [0, 100000], got " + std::to_string(visual_turn_min_points);
   if (!(follow_gps_turn >= 0 && follow_gps_turn <= 1))
     return "'follow_gps_turn' must be in [0, 1], got " + formatNumber(follow_gps_turn);
   return {};
@@ -65,6 +70,9 @@ void GpsOffset::reset() {
   last_obs_ = {};
   last_obs_t_s_ = odometer_m_ = odometer_at_state_m_ = 0;
   speeds_.clear();
+  yaw_sum_deg_ = yaw_at_state_deg_ = last_yaw_t_s_ = last_yaw_deg_ = 0;
+  yaw_missing_ = kNoYawYet;
+  yaw_observed_ = yaw_unbroken_ = false;
 }
 
 GpsOffset::Axis GpsOffset::predict(const Axis& a, double dt, double tau, double sigma) const {
@@ -135,6 +143,24 @@ void GpsOffset::observe(double t_s, const GeoPose& gps) {
   observed_ = true;
 }
 
+void GpsOffset::observeTurn(double t_s, double yaw_right_deg) {
+  if (!opt_.deadReckoning() || !opt_.visual_turn) return;
+  if (yaw_observed_ && !(t_s > last_yaw_t_s_)) return;  // one per frame, in frame order
+  if (std::isfinite(yaw_right_deg)) {
+    yaw_sum_deg_ += yaw_right_deg;
+    last_yaw_deg_ = yaw_right_deg;
+    yaw_missing_ = 0;
+  } else {
+    if (yaw_missing_ < kNoYawYet) ++yaw_missing_;
+    if (yaw_unbroken_ && yaw_missing_ <= opt_.visual_turn_max_gap_frames)
+      yaw_sum_deg_ += last_yaw_deg_;  // a frame whose motion was lost: turned as the last frame measured
+    else
+      yaw_unbroken_ = false;
+  }
+  yaw_observed_ = true;
+  last_yaw_t_s_ = t_s;
+}
+
 GpsOffset::Reckoned GpsOffset::reckon(double t_s, const GeoPose& gps) const {
   Reckoned r = state_;
   const double dt_s = dt(t_s);
@@ -143,7 +169,12 @@ GpsOffset::Reckoned GpsOffset::reckon(double t_s, const GeoPose& gps) const {
   try {
     // The distance the GPS says the car travelled, along the state's heading (turned halfway by the part of
     // the GPS's turn followed: the mean heading over the distance).
-    const double turn = opt_.follow_gps_turn * angleDiffDeg(gps_at_state_.heading_deg, gps.heading_deg);
+    // The turn: the frames' own rotation since the state where every frame since gave one and this frame's
+    // was observed, else the share of the GPS course's turn followed.
+    const bool visual = opt_.visual_turn && yaw_unbroken_ && yaw_observed_ && last_yaw_t_s_ == t_s;
+    const double turn = visual
+                            ? yaw_sum_deg_ - yaw_at_state_deg_
+                            : opt_.follow_gps_turn * angleDiffDeg(gps_at_state_.heading_deg, gps.heading_deg);
     const double h = std::isfinite(turn) ? r.pose.heading_deg + 0.5 * turn : r.pose.heading_deg;
     const Eigen::Vector2d ahead = aheadOf(h);
     const double s = odometer ? odometer_m_ - odometer_at_state_m_ : ahead.dot(enuFrom(gps_at_state_, gps));
@@ -199,6 +230,8 @@ void GpsOffset::measuredReckoning(double t_s, const GeoPose& gps, const GeoPose&
   gps_at_state_ = gps;
   odometer_at_state_ = observed_ && last_obs_t_s_ == t_s;
   odometer_at_state_m_ = odometer_m_;
+  yaw_at_state_deg_ = yaw_sum_deg_;
+  yaw_unbroken_ = yaw_observed_ && last_yaw_t_s_ == t_s;
   active_ = true;
   if (t_s > t_s_) t_s_ = t_s;
 }

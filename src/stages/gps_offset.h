@@ -63,6 +63,17 @@ struct GpsOffsetOptions {
   /// dead_reckoning: a frame's GPS step whose speed differs from the median of the last steps by more than
   /// this (m/s) is a new fix's jump of the GPS error, not motion: the median speed is taken for it. 0 = off.
   double max_speed_jump_mps = 0.0;
+  /// dead_reckoning: the reckoned heading turns by the frames' own rotation (observeTurn: the yaw of each
+  /// frame-to-frame homography, visual odometry of the heading) where every frame since the last measurement
+  /// gave one, instead of by the GPS course's turn (which is the fixes' noise as much as the car's yaw).
+  bool visual_turn = false;
+  /// visual_turn: up to this many frames in a row whose motion was lost are taken as turning like the frame
+  /// before them; one more, and the GPS course's turn is used until the next measurement.
+  int visual_turn_max_gap_frames = 0;
+  /// visual_turn: a frame's turn is measured only where at least this many of its motion inliers lie in the
+  /// upper half of the frame (scenery near the horizon, where the turn is read; fog leaves only the near
+  /// road).
+  int visual_turn_min_points = 5;
 
   template <class V>
   void visit(V& v) {
@@ -84,6 +95,9 @@ struct GpsOffsetOptions {
     v("max_age_s", max_age_s);
     v("follow_gps_turn", follow_gps_turn);
     v("max_speed_jump_mps", max_speed_jump_mps);
+    v("visual_turn", visual_turn);
+    v("visual_turn_max_gap_frames", visual_turn_max_gap_frames);
+    v("visual_turn_min_points", visual_turn_min_points);
   }
   bool deadReckoning() const { return mode == "dead_reckoning"; }
   /// Empty when valid, else what is wrong, naming the key.
@@ -102,6 +116,10 @@ class GpsOffset {
   /// Every frame's GPS pose, in frame order (dead_reckoning: the distance travelled is summed from these
   /// steps, a new fix's jump replaced by the recent speed). Never throws.
   void observe(double t_s, const GeoPose& gps);
+  /// Every frame's rotation about the vertical since the previous frame (degrees, to the right), measured
+  /// from the images; NaN where it was not (the frame-to-frame motion was lost), which leaves the GPS
+  /// course's turn to reckon with until the next measurement. Used with visual_turn. Never throws.
+  void observeTurn(double t_s, double yaw_right_deg);
   /// The GPS pose at t_s corrected by the error predicted to t_s (the pose as it is when nothing was
   /// measured). dead_reckoning: the state's pose moved on to t_s, with the GPS pose's height, pitch and roll.
   GeoPose corrected(double t_s, const GeoPose& gps) const;
@@ -145,6 +163,12 @@ class GpsOffset {
   double last_obs_t_s_ = 0, odometer_m_ = 0, odometer_at_state_m_ = 0;
   bool odometer_at_state_ = false;
   std::deque<double> speeds_;
+  // The visual turn (dead_reckoning with visual_turn): the frames' yaw summed, and whether every frame since
+  // the state gave one.
+  double yaw_sum_deg_ = 0, yaw_at_state_deg_ = 0, last_yaw_t_s_ = 0, last_yaw_deg_ = 0;
+  static constexpr int kNoYawYet = 1 << 30;
+  int yaw_missing_ = kNoYawYet;  // frames in a row without their own yaw since the last one that had it
+  bool yaw_observed_ = false, yaw_unbroken_ = false;
 };
 
 }  // namespace sd

@@ -1,5 +1,7 @@
 #include "stages/motion_tracker.h"
 
+#include <cmath>
+#include <limits>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
@@ -7,6 +9,7 @@
 
 #include "core/homography.h"
 #include "core/image_util.h"
+#include "core/units.h"
 
 namespace sd {
 
@@ -81,6 +84,8 @@ MotionResult MotionTracker::track(const cv::Mat& bgr) {
             r.ok = true;
             r.H = Hfull;
             r.inliers = n;
+            for (size_t i = 0; i < b.size(); ++i)
+              if (inl[i] && b[i].y < 0.5f * small.rows) ++r.inliers_above_middle;
           }
         }
       }
@@ -97,6 +102,13 @@ MotionResult MotionTracker::track(const cv::Mat& bgr) {
     r.reason = std::string("optical flow failed: ") + e.what();
   }
   return r;
+}
+
+double yawRightDeg(const cv::Matx33d& H, double fx, double cx, double cy) {
+  const cv::Vec3d p = H * cv::Vec3d(cx, cy, 1.0);
+  if (!(std::abs(p[2]) > 1e-9) || !(fx > 0)) return std::numeric_limits<double>::quiet_NaN();
+  // Turning right moves the scene left: the principal point's image moves by -fx tan(yaw).
+  return -std::atan((p[0] / p[2] - cx) / fx) * kRadToDeg;
 }
 
 }  // namespace sd

@@ -43,7 +43,15 @@ struct MotionResult {
   std::string reason;                  ///< why there is no motion estimate
   cv::Matx33d H = cv::Matx33d::eye();  ///< previous-frame pixels -> current-frame pixels (full size)
   int inliers = 0;
+  /// Of those, in the upper half of the frame (above the horizon of a level camera: scenery, not road). The
+  /// homography's motion near the horizon (yawRightDeg) is measured only where these support it.
+  int inliers_above_middle = 0;
 };
+
+/// The camera's turn to the right between the two frames of a frame-to-frame homography (degrees): the shift
+/// of the principal point's image, which lies near the horizon, where the road's and the scenery's parallax
+/// from moving forward vanish and what is left is the rotation. NaN for a degenerate H.
+double yawRightDeg(const cv::Matx33d& H, double fx, double cx, double cy);
 
 /// Holds the previous frame; not thread-safe (one instance per stream, driven by a serial stage).
 class MotionTracker {
