@@ -259,6 +259,13 @@ gps_offset:
   visual_turn: true
   visual_turn_max_gap_frames: 3
   visual_turn_min_points: 5
+  # A database view matched by fewer than 12 inliers gives way to the alignment from the reckoned pose while
+  # that pose is known within draw_unconfirmed_below_m across the road: on mixed seeds 1-3 the drawn matches
+  # of 10-11 inliers scored F1@3px 0.24-0.48 on average against 0.5-0.7 for the reckoned frames around them.
+  # 60-frame drives (2026-12-25, third session), without -> with (threshold chosen on seeds 1-3): mixed
+  # 0.526 / 0.592 / 0.594 -> 0.578 / 0.625 / 0.604, held-out seeds 4 / 5 0.490 / 0.416 -> 0.592 / 0.564;
+  # night 0.898 -> 0.901 on seed 1; fog (seeds 1-5), clear, worn, snow and night seeds 2-3 identical.
+  prefer_reckoned_below_inliers: 12
 
 relative_pose:
   # metric pose of the live camera: the chosen database view and a neighbour 2 m along the road triangulate

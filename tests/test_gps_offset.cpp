@@ -380,6 +380,9 @@ TEST_CASE("GpsOffset options: every bad value names its key") {
   CHECK(o.check().find("'correlation_s'") != std::string::npos);
   CHECK_THROWS_WITH_AS(GpsOffset{o}, doctest::Contains("gps_offset: 'correlation_s'"), std::invalid_argument);
   o = {};
+  o.prefer_reckoned_below_inliers = -3;
+  CHECK(o.check().find("'prefer_reckoned_below_inliers'") != std::string::npos);
+  o = {};
   o.visual_turn_max_gap_frames = -1;
   CHECK(o.check().find("'visual_turn_max_gap_frames'") != std::string::npos);
   o = {};
@@ -473,5 +476,48 @@ TEST_CASE(
                          << median << " m from the truth (median)");
   CHECK(median < 0.5);
   CHECK(corrected > 0);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("gps_offset through replay: a view matched by too few inliers gives way to the reckoned pose") {
+  // Mixed weather, seed 1: from frame 13 on, the database views match by 10-11 inliers, below the 12 of
+  // prefer_reckoned_below_inliers, while the reckoned pose is known within 0.4 m across the road.
+  const fs::path dir = test::tempDir("gps-offset-weak");
+  const test::RunResult s =
+      test::runSafedrive("synth --scenario mixed --seed 1 --frames 20 --out '" + (dir / "drive").string() +
+                         "' --set panoramas.enabled=false --quiet");
+  INFO(s.output);
+  REQUIRE(s.exit_code == 0);
+  const std::string d = "'" + (dir / "drive").string() + "'";
+  const auto replay = [&](const std::string& name, int below) {
+    const test::RunResult r = test::runSafedrive(
+        "replay --video " + d + "/live/video.mp4 --frames-csv " + d + "/live/frame_times.csv --poses " + d +
+        "/live/gps.csv --imu " + d + "/live/imu.csv --db-dir " + d + "/db --fov 75 --no-progress --out '" +
+        (dir / name).string() + "' --set gps_offset.prefer_reckoned_below_inliers=" + std::to_string(below));
+    INFO(r.output);
+    REQUIRE(r.exit_code == 0);
+    return readJsonl(dir / name / "frames.jsonl");
+  };
+  // A frame drawn with its own weak match while the reckoned pose was known within 1 m across the road.
+  const auto weakDrawn = [](const nlohmann::json& f) {
+    return f.value("aligned_by", "") == "features" &&
+           f.value("aligned_on_frame", -1) == f["frame"].get<int>() && f.value("inliers", 0) < 12 &&
+           f.contains("gps_offset") && f["gps_offset"].value("sigma_m", 99.0) < 1.0;
+  };
+  const auto count = [](const std::vector<nlohmann::json>& fr, auto pred) {
+    return static_cast<int>(std::count_if(fr.begin(), fr.end(), pred));
+  };
+  const auto reckoned = [](const nlohmann::json& f) {
+    return f.value("aligned_by", "") == "corrected poses";
+  };
+  const std::vector<nlohmann::json> off = replay("off", 0), on = replay("on", 12);
+  REQUIRE(off.size() == on.size());
+  const int weak_off = count(off, weakDrawn);
+  MESSAGE("weak matches drawn: " << weak_off << " without the rule, " << count(on, weakDrawn)
+                                 << " with it; frames from the reckoned pose " << count(off, reckoned)
+                                 << " -> " << count(on, reckoned));
+  REQUIRE(weak_off > 0);  // the drive has what the rule is for
+  CHECK(count(on, weakDrawn) == 0);
+  CHECK(count(on, reckoned) > count(off, reckoned));
   fs::remove_all(dir);
 }

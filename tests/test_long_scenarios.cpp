@@ -2,10 +2,10 @@
 // seeds 1-3 synthesized, replayed losslessly with the default config and scored against the simulator's
 // exact truth. Each scenario's floor is the lowest seed's F1 @3px measured on 2026-12-24 (with
 // lanes.white_strong_lo; fog: 2026-12-25, with gps_offset's dead reckoning and odometer; mixed: 2026-12-25,
-// with its visual turn) less 0.02, or the issue's own floor where that is higher and reached (worn 0.85,
-// night 0.80, snow 0.70, fog 0.80 and mixed 0.50 are reached on these seeds; mixed is not on held-out seeds
-// 4 and 5, README "Figures"), and SafeDrive is never below the live frame's own
-// detector on the same drive. Label "long" (about 5 minutes on 2 cores): run on purpose, `ctest -L long`.
+// with its visual turn and prefer_reckoned_below_inliers) less 0.02, or the issue's own floor where that is
+// higher and reached (worn 0.85, night 0.80, snow 0.70, fog 0.80 and mixed 0.50 are reached on these seeds,
+// and mixed on held-out seeds 4 and 5 too, README "Figures"), and SafeDrive is never below the live frame's
+// own detector on the same drive. Label "long" (about 5 minutes on 2 cores): run on purpose, `ctest -L long`.
 #include <doctest/doctest.h>
 
 #include <filesystem>
@@ -68,4 +68,4 @@ TEST_CASE("scenarios: worn, 60 frames, seeds 1-3 (issue 7: 0.85)") { acceptance(
 TEST_CASE("scenarios: night, 60 frames, seeds 1-3 (issue 7: 0.80)") { acceptance("night", 0.878); }
 TEST_CASE("scenarios: snow, 60 frames, seeds 1-3 (issue 7: 0.70)") { acceptance("snow", 0.745); }
 TEST_CASE("scenarios: fog, 60 frames, seeds 1-3 (issue 7: 0.80)") { acceptance("fog", 0.824); }
-TEST_CASE("scenarios: mixed, 60 frames, seeds 1-3 (issue 7: 0.50)") { acceptance("mixed", 0.506); }
+TEST_CASE("scenarios: mixed, 60 frames, seeds 1-3 (issue 7: 0.50)") { acceptance("mixed", 0.558); }

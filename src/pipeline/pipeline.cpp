@@ -318,8 +318,14 @@ void Pipeline::correctPrior(FrameJob& job, double t_s) {
   if (!gps_offset_.options().enabled || !prior_.options().enabled || !job.pose.ok() ||
       !gps_offset_.active(t_s))
     return;
-  // Only where this frame's own alignment would come from the poses: no database view matched it.
-  if (job.alignment ? !job.alignment->from_prior : !job.relocalize) return;
+  // Only where this frame's own alignment would come from the poses (no database view matched it), or where
+  // its view matched by fewer inliers than prefer_reckoned_below_inliers while the reckoned pose is known
+  // within draw_unconfirmed_below_m across the road.
+  const GpsOffsetOptions& o = gps_offset_.options();
+  const bool weak = job.alignment && !job.alignment->from_prior &&
+                    job.alignment->inliers < o.prefer_reckoned_below_inliers &&
+                    gps_offset_.sigmaM(t_s, *job.pose.pose) < o.draw_unconfirmed_below_m;
+  if (!weak && (job.alignment ? !job.alignment->from_prior : !job.relocalize)) return;
   Stopwatch sw;
   std::string why;
   std::optional<Alignment> a = priorAt(job, gps_offset_.corrected(t_s, *job.pose.pose), &why);

@@ -51,6 +51,9 @@ std::string GpsOffsetOptions::check() const {
            std::to_string(visual_turn_max_gap_frames);
   if (!(visual_turn_min_points >= 0 && visual_turn_min_points <= 100000))
     return "'visual_turn_min_points' must be in [0, 100000], got " + std::to_string(visual_turn_min_points);
+  if (!(prefer_reckoned_below_inliers >= 0 && prefer_reckoned_below_inliers <= 100000))
+    return "'prefer_reckoned_below_inliers' must be in [0, 100000], got " +
+           std::to_string(prefer_reckoned_below_inliers);
   if (!(follow_gps_turn >= 0 && follow_gps_turn <= 1))
     return "'follow_gps_turn' must be in [0, 1], got " + formatNumber(follow_gps_turn);
   return {};

@@ -74,6 +74,9 @@ struct GpsOffsetOptions {
   /// upper half of the frame (scenery near the horizon, where the turn is read; fog leaves only the near
   /// road).
   int visual_turn_min_points = 5;
+  /// A database view's match with fewer inliers than this is replaced by the alignment from the corrected
+  /// pose while that pose is known within draw_unconfirmed_below_m across the road. 0 = never.
+  int prefer_reckoned_below_inliers = 0;
 
   template <class V>
   void visit(V& v) {
@@ -98,6 +101,7 @@ struct GpsOffsetOptions {
     v("visual_turn", visual_turn);
     v("visual_turn_max_gap_frames", visual_turn_max_gap_frames);
     v("visual_turn_min_points", visual_turn_min_points);
+    v("prefer_reckoned_below_inliers", prefer_reckoned_below_inliers);
   }
   bool deadReckoning() const { return mode == "dead_reckoning"; }
   /// Empty when valid, else what is wrong, naming the key.
