@@ -170,10 +170,9 @@ GpsOffset::Reckoned GpsOffset::reckon(double t_s, const GeoPose& gps) const {
   // The odometer's distance since the state, where the steps to this pose were observed.
   const bool odometer = odometer_at_state_ && observed_ && last_obs_t_s_ == t_s;
   try {
-    // The distance the GPS says the car travelled, along the state's heading (turned halfway by the part of
-    // the GPS's turn followed: the mean heading over the distance).
     // The turn: the frames' own rotation since the state where every frame since gave one and this frame's
-    // was observed, else the share of the GPS course's turn followed.
+    // was observed, else the share of the GPS course's turn followed. The distance the GPS says the car
+    // travelled is taken along the state's heading turned halfway (the mean heading over the distance).
     const bool visual = opt_.visual_turn && yaw_unbroken_ && yaw_observed_ && last_yaw_t_s_ == t_s;
     const double turn = visual
                             ? yaw_sum_deg_ - yaw_at_state_deg_
