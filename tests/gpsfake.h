@@ -122,7 +122,10 @@ class GpsFake {
       : out_(out) {
     char cycle[32];
     std::snprintf(cycle, sizeof cycle, "%.3f", cycle_s);
-    std::vector<std::string> args = {"gpsfake", "-1",  "-q",        "-P", std::to_string(port),
+    // -n: gpsd reads the pty from the start, not only once a client watches. Without it, a client that
+    // watched before gpsfake had added the pty, or came back after its silence watchdog, got nothing for
+    // a whole run on a loaded CI machine (6 connections, no report in 30 s).
+    std::vector<std::string> args = {"gpsfake", "-1",  "-n",        "-q", "-P", std::to_string(port),
                                      "-c",      cycle, log.string()};
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
