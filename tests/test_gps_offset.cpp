@@ -302,12 +302,15 @@ TEST_CASE(
     g.heading_deg = course;
     return g;
   };
+  // The reckoned heading at frame k, when the GPS course there is `course`, as a turn from `from` (degrees).
+  const auto turnAt = [&](const GpsOffset& g, double from, int k, double course) {
+    return angleDiffDeg(from, g.corrected(k / 15.0, gpsAt(k, course)).heading_deg);
+  };
   f.observeTurn(0.0, std::nan(""));  // the first frame has no motion
   const GeoPose m0 = gpsAt(0, heading);
   f.measured(0.0, m0, m0, 0.3);
   for (int k = 1; k <= 5; ++k) f.observeTurn(k / 15.0, 0.5);
-  CHECK(angleDiffDeg(heading, f.corrected(5 / 15.0, gpsAt(5, heading + 10)).heading_deg) ==
-        doctest::Approx(2.5).epsilon(1e-6));
+  CHECK(turnAt(f, heading, 5, heading + 10) == doctest::Approx(2.5).epsilon(1e-6));
   // Without visual_turn the same frames turn with the GPS course.
   {
     GpsOffsetOptions g = o;
@@ -315,27 +318,22 @@ TEST_CASE(
     GpsOffset gps_turn(g);
     gps_turn.measured(0.0, m0, m0, 0.3);
     for (int k = 1; k <= 5; ++k) gps_turn.observeTurn(k / 15.0, 0.5);
-    CHECK(angleDiffDeg(heading, gps_turn.corrected(5 / 15.0, gpsAt(5, heading + 10)).heading_deg) ==
-          doctest::Approx(10.0).epsilon(1e-6));
+    CHECK(turnAt(gps_turn, heading, 5, heading + 10) == doctest::Approx(10.0).epsilon(1e-6));
   }
   // A frame whose motion was lost breaks the chain: the GPS course's turn is used until the next measurement.
   f.observeTurn(6 / 15.0, std::nan(""));
-  CHECK(angleDiffDeg(heading, f.corrected(6 / 15.0, gpsAt(6, heading + 7)).heading_deg) ==
-        doctest::Approx(7.0).epsilon(1e-6));
+  CHECK(turnAt(f, heading, 6, heading + 7) == doctest::Approx(7.0).epsilon(1e-6));
   f.observeTurn(7 / 15.0, 0.5);
-  CHECK(angleDiffDeg(heading, f.corrected(7 / 15.0, gpsAt(7, heading + 6)).heading_deg) ==
-        doctest::Approx(6.0).epsilon(1e-6));
+  CHECK(turnAt(f, heading, 7, heading + 6) == doctest::Approx(6.0).epsilon(1e-6));
   // A frame whose turn was not observed at all (no observeTurn for its time) is reckoned with the GPS too.
-  CHECK(angleDiffDeg(heading, f.corrected(8 / 15.0, gpsAt(8, heading + 5)).heading_deg) ==
-        doctest::Approx(5.0).epsilon(1e-6));
+  CHECK(turnAt(f, heading, 8, heading + 5) == doctest::Approx(5.0).epsilon(1e-6));
   // A measurement restarts the chain from its frame: the next frames' yaw counts again.
   GeoPose m8 = gpsAt(8, heading + 1);
   f.observeTurn(8 / 15.0, 0.5);
   f.measured(8 / 15.0, gpsAt(8, heading + 5), m8, 0.3);
   const double h8 = f.corrected(8 / 15.0, gpsAt(8, heading + 5)).heading_deg;
   f.observeTurn(9 / 15.0, -0.75);
-  CHECK(angleDiffDeg(h8, f.corrected(9 / 15.0, gpsAt(9, heading + 12)).heading_deg) ==
-        doctest::Approx(-0.75).epsilon(1e-6));
+  CHECK(turnAt(f, h8, 9, heading + 12) == doctest::Approx(-0.75).epsilon(1e-6));
   // visual_turn_max_gap_frames: a frame whose motion was lost turns as the frame before it; one frame more
   // than the gap allows breaks the chain.
   {
@@ -346,15 +344,12 @@ TEST_CASE(
     g.measured(0.0, m0, m0, 0.3);
     g.observeTurn(1 / 15.0, 0.5);
     g.observeTurn(2 / 15.0, std::nan(""));
-    CHECK(angleDiffDeg(heading, g.corrected(2 / 15.0, gpsAt(2, heading + 9)).heading_deg) ==
-          doctest::Approx(1.0).epsilon(1e-6));
+    CHECK(turnAt(g, heading, 2, heading + 9) == doctest::Approx(1.0).epsilon(1e-6));
     g.observeTurn(3 / 15.0, 0.25);
     g.observeTurn(4 / 15.0, std::nan(""));
-    CHECK(angleDiffDeg(heading, g.corrected(4 / 15.0, gpsAt(4, heading + 9)).heading_deg) ==
-          doctest::Approx(1.5).epsilon(1e-6));
+    CHECK(turnAt(g, heading, 4, heading + 9) == doctest::Approx(1.5).epsilon(1e-6));
     g.observeTurn(5 / 15.0, std::nan(""));
-    CHECK(angleDiffDeg(heading, g.corrected(5 / 15.0, gpsAt(5, heading + 9)).heading_deg) ==
-          doctest::Approx(9.0).epsilon(1e-6));
+    CHECK(turnAt(g, heading, 5, heading + 9) == doctest::Approx(9.0).epsilon(1e-6));
     // A measurement on a bridged frame: the gap goes on counting from the last frame measured, so the next
     // frame without its own turn is one too many.
     g.observeTurn(6 / 15.0, 0.25);
@@ -363,14 +358,12 @@ TEST_CASE(
     g.measured(7 / 15.0, m7, m7, 0.3);
     const double h7 = g.corrected(7 / 15.0, m7).heading_deg;
     g.observeTurn(8 / 15.0, std::nan(""));
-    CHECK(angleDiffDeg(h7, g.corrected(8 / 15.0, gpsAt(8, heading + 2)).heading_deg) ==
-          doctest::Approx(2.0).epsilon(1e-6));
+    CHECK(turnAt(g, h7, 8, heading + 2) == doctest::Approx(2.0).epsilon(1e-6));
   }
   // reset() forgets the chain as well (and a measurement on a frame whose turn was not observed starts none).
   f.reset();
   f.measured(10 / 15.0, m0, m0, 0.3);
-  CHECK(angleDiffDeg(heading, f.corrected(11 / 15.0, gpsAt(11, heading + 3)).heading_deg) ==
-        doctest::Approx(3.0).epsilon(1e-6));
+  CHECK(turnAt(f, heading, 11, heading + 3) == doctest::Approx(3.0).epsilon(1e-6));
 }
 
 TEST_CASE("GpsOffset options: every bad value names its key") {
