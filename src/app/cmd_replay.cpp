@@ -73,7 +73,10 @@ RunSummary runReplay(const ReplayArgs& a) {
   // No display: said at once (the window itself opens just before the first frame is read).
   if (a.display)
     if (const std::string why = displayUnavailable(); !why.empty()) throw std::runtime_error(why);
-  VideoFrameSource source(a.video, a.frames_csv);
+  // Opened once: with --loop it is the first pass too (the looped source opens the file again per pass
+  // after).
+  auto opened = std::make_unique<VideoFrameSource>(a.video, a.frames_csv);
+  const VideoFrameSource& source = *opened;  // read before the run only: a later pass replaces it
   // --loop N: the drive played N times as one longer one (io/looped_recording.h): its frames, fixes and IMU
   // samples each pass shifted by the recording's length plus one frame interval.
   double loop_first_s = 0, loop_period_s = 0;
@@ -129,8 +132,12 @@ RunSummary runReplay(const ReplayArgs& a) {
   std::unique_ptr<LoopedFrameSource> looped;
   if (a.loop > 1)
     looped = std::make_unique<LoopedFrameSource>(
-        [&a] { return std::make_unique<VideoFrameSource>(a.video, a.frames_csv); }, a.loop, loop_period_s);
-  FrameSource& recording = looped ? static_cast<FrameSource&>(*looped) : source;
+        [&a, &opened]() -> std::unique_ptr<FrameSource> {
+          if (opened) return std::move(opened);
+          return std::make_unique<VideoFrameSource>(a.video, a.frames_csv);
+        },
+        a.loop, loop_period_s);
+  FrameSource& recording = looped ? static_cast<FrameSource&>(*looped) : *opened;
   UndistortSource live(recording,
                        cfg.camera.calibration);  // a calibration: frames undistorted before the method
   RunSummary s = runPipeline(pipeline, live, opt);
