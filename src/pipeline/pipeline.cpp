@@ -322,17 +322,19 @@ void Pipeline::correctPrior(FrameJob& job, double t_s) {
   // its view matched by fewer inliers than prefer_reckoned_below_inliers while the reckoned pose is known
   // within draw_unconfirmed_below_m across the road.
   const GpsOffsetOptions& o = gps_offset_.options();
-  const bool weak = job.alignment && !job.alignment->from_prior &&
-                    job.alignment->inliers < o.prefer_reckoned_below_inliers &&
-                    gps_offset_.sigmaM(t_s, *job.pose.pose) < o.draw_unconfirmed_below_m;
-  if (!weak && (job.alignment ? !job.alignment->from_prior : !job.relocalize)) return;
+  const bool from_poses = job.alignment ? job.alignment->from_prior : job.relocalize;
+  const bool weak_match =
+      job.alignment && !job.alignment->from_prior && job.alignment->inliers < o.prefer_reckoned_below_inliers;
+  if (!from_poses && !weak_match) return;
+  const double sigma_m = gps_offset_.sigmaM(t_s, *job.pose.pose);
+  if (weak_match && !(sigma_m < o.draw_unconfirmed_below_m)) return;
   Stopwatch sw;
   std::string why;
   std::optional<Alignment> a = priorAt(job, gps_offset_.corrected(t_s, *job.pose.pose), &why);
   job.latency_ms["gps_offset"] = sw.ms();
   if (!a) return;
   a->from_corrected_pose = true;
-  a->offset_sigma_m = gps_offset_.sigmaM(t_s, *job.pose.pose);
+  a->offset_sigma_m = sigma_m;
   job.alignment = std::move(a);
 }
 
