@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -397,12 +396,16 @@ TEST_CASE("GpsOffset options: every bad value names its key") {
 
 namespace {
 
-std::vector<nlohmann::json> readJsonl(const fs::path& p) {
-  std::vector<nlohmann::json> out;
-  std::ifstream in(p);
-  for (std::string line; std::getline(in, line);)
-    if (!line.empty()) out.push_back(nlohmann::json::parse(line));
-  return out;
+/// frames.jsonl of `safedrive replay` of the drive synthesized into dir/drive (75 deg, the project's
+/// config), with one `--set` override, written into dir/name.
+std::vector<nlohmann::json> replaySim(const fs::path& dir, const std::string& name, const std::string& set) {
+  test::Drive drive;
+  drive.dir = dir / "drive";
+  drive.fov_deg = 75;
+  const test::RunResult r = test::runSafedrive(test::shellJoin(drive.replayArgs(dir / name, {"--set", set})));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  return test::readJsonl(dir / name / "frames.jsonl");
 }
 
 }  // namespace
@@ -418,17 +421,10 @@ TEST_CASE(
                          (dir / "drive").string() + "' --set panoramas.enabled=false --quiet");
   INFO(s.output);
   REQUIRE(s.exit_code == 0);
-  const std::string d = "'" + (dir / "drive").string() + "'";
   const auto replay = [&](const std::string& name, const std::string& on) {
-    const test::RunResult r = test::runSafedrive(
-        "replay --video " + d + "/live/video.mp4 --frames-csv " + d + "/live/frame_times.csv --poses " + d +
-        "/live/gps.csv --imu " + d + "/live/imu.csv --db-dir " + d + "/db --fov 75 --no-progress --out '" +
-        (dir / name).string() + "' --set gps_offset.enabled=" + on);
-    INFO(r.output);
-    REQUIRE(r.exit_code == 0);
-    return readJsonl(dir / name / "frames.jsonl");
+    return replaySim(dir, name, "gps_offset.enabled=" + on);
   };
-  const std::vector<nlohmann::json> truth = readJsonl(dir / "drive" / "truth" / "live.jsonl");
+  const std::vector<nlohmann::json> truth = test::readJsonl(dir / "drive" / "truth" / "live.jsonl");
   const std::vector<nlohmann::json> off = replay("off", "false");
   for (const nlohmann::json& f : off) {
     CHECK_FALSE(f.contains("gps_offset"));
@@ -481,15 +477,8 @@ TEST_CASE("gps_offset through replay: a view matched by too few inliers gives wa
                          "' --set panoramas.enabled=false --quiet");
   INFO(s.output);
   REQUIRE(s.exit_code == 0);
-  const std::string d = "'" + (dir / "drive").string() + "'";
   const auto replay = [&](const std::string& name, int below) {
-    const test::RunResult r = test::runSafedrive(
-        "replay --video " + d + "/live/video.mp4 --frames-csv " + d + "/live/frame_times.csv --poses " + d +
-        "/live/gps.csv --imu " + d + "/live/imu.csv --db-dir " + d + "/db --fov 75 --no-progress --out '" +
-        (dir / name).string() + "' --set gps_offset.prefer_reckoned_below_inliers=" + std::to_string(below));
-    INFO(r.output);
-    REQUIRE(r.exit_code == 0);
-    return readJsonl(dir / name / "frames.jsonl");
+    return replaySim(dir, name, "gps_offset.prefer_reckoned_below_inliers=" + std::to_string(below));
   };
   // A frame drawn with its own weak match while the reckoned pose was known within 1 m across the road.
   const auto weakDrawn = [](const nlohmann::json& f) {
